@@ -1,0 +1,5 @@
+import sys
+
+from monoobs.cli import main
+
+sys.exit(main())

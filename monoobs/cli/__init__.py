@@ -1,0 +1,73 @@
+"""The ``monoobs`` command line: one entry point, one module per command group.
+
+Each module in :data:`COMMAND_MODULES` defines ``register(subparsers)``, which adds its
+sub-command(s) with ``set_defaults(func=...)``.  A command returns an exit code (or ``None``
+for 0).  Bad input raises :class:`CLIError` (or ``VideoError``/``ValueError``/``OSError``
+from the library), which ``main`` prints as one line on stderr with exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from monoobs import __version__
+
+#: command modules, each with ``register(subparsers)``; missing ones are skipped
+COMMAND_MODULES = (
+    "monoobs.cli.features",
+    "monoobs.cli.synth",
+    "monoobs.cli.demo",
+    "monoobs.cli.models",
+    "monoobs.cli.serve",
+)
+
+
+class CLIError(Exception):
+    """A user error: printed as ``monoobs: error: <message>`` with exit code 2."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="monoobs",
+        description="Label, learn and review obstacles in indoor monocular video.",
+    )
+    parser.add_argument("--version", action="version", version=f"monoobs {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMAND_MODULES:
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError as exc:  # a command group not built yet
+            if exc.name == name:
+                continue
+            raise
+        module.register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the CLI; returns the process exit code."""
+    from monoobs.video import VideoError
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        rc = args.func(args)
+    except (CLIError, VideoError, ValueError, FileNotFoundError, NotADirectoryError,
+            IsADirectoryError, PermissionError) as exc:
+        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        print(f"monoobs: error: {msg}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("monoobs: interrupted", file=sys.stderr)
+        return 130
+    return int(rc or 0)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,65 @@
+"""Shared fixtures: the real data in ../shared/data, and the CI rule that nothing skips."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED = (REPO / ".." / "shared").resolve()
+DATA = SHARED / "data"
+IN_CI = os.environ.get("CI", "").lower() in ("1", "true", "yes")
+
+
+def require(condition: bool, reason: str) -> None:
+    """Skip locally with ``reason`` when ``condition`` is false; fail under ``CI=true``."""
+    if condition:
+        return
+    if IN_CI:
+        pytest.fail(f"required in CI: {reason}")
+    pytest.skip(reason)
+
+
+@pytest.fixture(scope="session")
+def data_dir() -> Path:
+    """``../shared/data`` (real, public indoor images, masks and video)."""
+    require(DATA.is_dir(), f"{DATA} is missing: check out ../shared beside the repo")
+    return DATA
+
+
+def _gray(path: Path) -> np.ndarray:
+    from monoobs.video import read_image
+
+    return read_image(path)
+
+
+@pytest.fixture(scope="session")
+def real_frames(data_dir: Path) -> dict[str, np.ndarray]:
+    """Every real still in ../shared/data as grayscale uint8, keyed by a short name."""
+    frames: dict[str, np.ndarray] = {}
+    for set_dir in ("nyuv2-test-4", "nyuv2-sample", "ade20k-sample"):
+        for p in sorted((data_dir / set_dir / "images").iterdir()):
+            frames[f"{set_dir}/{p.stem}"] = _gray(p)
+    for p in sorted((data_dir / "tum-rgbd-pairs").glob("*.png")):
+        frames[f"tum/{p.stem}"] = _gray(p)
+    bedroom = sorted((data_dir / "sam2-bedroom-video" / "frames").glob("*.jpg"))
+    for p in bedroom[:3]:
+        frames[f"bedroom/{p.stem}"] = _gray(p)
+    return frames
+
+
+@pytest.fixture(scope="session")
+def tum_pairs(data_dir: Path) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The two TUM RGB-D (prev, curr) pairs: camera moving forward a few cm."""
+    d = data_dir / "tum-rgbd-pairs"
+    return [(_gray(d / f"case{i}_prev.png"), _gray(d / f"case{i}_curr.png")) for i in (1, 2)]
+
+
+@pytest.fixture(scope="session")
+def bedroom_frames(data_dir: Path) -> list[np.ndarray]:
+    """The first 10 consecutive bedroom frames (960x540)."""
+    files = sorted((data_dir / "sam2-bedroom-video" / "frames").glob("*.jpg"))[:10]
+    return [_gray(p) for p in files]
