@@ -1,0 +1,1 @@
+"""The monoobs web app: accounts, projects, videos, per-annotator cell labels."""
