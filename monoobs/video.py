@@ -175,6 +175,49 @@ class VideoReader:
         finally:
             cap.release()
 
+    def pairs(self, *, every: int = 1, start: int = 0,
+              stop: int | None = None) -> Iterator[tuple[Frame, np.ndarray | None]]:
+        """Yield ``(frame, previous)`` for the sampled frames, ``previous`` being frame ``index - 1``.
+
+        Optical flow needs the frame just before each sampled one (paper III.B.7: "two
+        consecutive frames"); for index 0 ``previous`` is ``None``.  Frames that are neither
+        sampled nor just before a sampled one are skipped with ``grab`` (not converted).
+        """
+        if every < 1:
+            raise ValueError(f"every must be >= 1, got {every}")
+        if self._images is not None:
+            end = len(self._images) if stop is None else min(stop, len(self._images))
+            for i in range(start, end, every):
+                prev = read_image(self._images[i - 1], color=self.color) if i > 0 else None
+                yield Frame(i, read_image(self._images[i], color=self.color)), prev
+            return
+        cap = cv2.VideoCapture(str(self.path))
+        try:
+            i = 0
+            prev: np.ndarray | None = None
+            decoded_any = False
+            while stop is None or i < stop:
+                wanted = i >= start and (i - start) % every == 0
+                before_wanted = (i + 1) >= start and (i + 1 - start) % every == 0
+                if not cap.grab():
+                    break
+                if wanted or before_wanted:
+                    ok, bgr = cap.retrieve()
+                    if not ok or bgr is None:
+                        break
+                    img = _to_mode(bgr, self.color)
+                    if wanted:
+                        decoded_any = True
+                        yield Frame(i, img), (prev if i > 0 else None)
+                    prev = img
+                else:
+                    prev = None
+                i += 1
+            if not decoded_any and start == 0:
+                raise VideoError(f"{self.path}: no frames could be decoded")
+        finally:
+            cap.release()
+
     def read(self, index: int) -> np.ndarray:
         """The frame at ``index`` (decoding from the start for videos: exact, not fast)."""
         if index < 0:
