@@ -1,0 +1,52 @@
+import numpy as np
+
+from monoobs.cli import main
+from monoobs.io import read_feature_table
+
+
+def test_help_on_every_command(capsys):
+    import pytest
+
+    from monoobs.cli import build_parser
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.dest == "command")
+    assert {"features", "demo"} <= set(sub.choices)
+    for name in sub.choices:
+        with pytest.raises(SystemExit) as e:
+            main([name, "--help"])
+        assert e.value.code == 0
+    capsys.readouterr()
+
+
+def test_features_on_a_labelled_set(tmp_path, data_dir):
+    out = tmp_path / "f.npz"
+    assert main(["features", str(data_dir / "nyuv2-test-4"), "--out", str(out), "--quiet"]) == 0
+    t = read_feature_table(out)
+    assert t["features"].shape[0] == 4 * 48
+    assert t["features"].shape[1] == len(t["names"])
+    assert set(np.unique(t["label"])) <= {0, 1, 2, 3, 255}
+    assert (t["row"].max(), t["col"].max()) == (5, 7)
+
+
+def test_features_on_a_video_to_csv(tmp_path, data_dir):
+    out = tmp_path / "f.csv"
+    video = data_dir / "sam2-bedroom-video" / "bedroom.mp4"
+    assert main(["features", str(video), "--every", "100", "--set", "fd", "--out", str(out),
+                 "--quiet"]) == 0
+    lines = out.read_text().splitlines()
+    assert lines[0].startswith("source,frame,row,col,label,flow")
+    assert len(lines) == 1 + 2 * 72  # frames 0 and 100, 6x12 cells
+    assert {ln.split(",")[1] for ln in lines[1:]} == {"0", "100"}
+
+
+def test_bad_input_exits_2_with_one_line(tmp_path, capsys):
+    bad = tmp_path / "bad.mp4"
+    bad.write_text("not a video")
+    assert main(["features", str(bad), "--out", str(tmp_path / "x.npz")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "bad.mp4" in err
+    assert main(["features", str(tmp_path / "nope"), "--out", str(tmp_path / "x.npz")]) == 2
+    assert main(["features", str(bad), "--out", str(tmp_path / "x.txt")]) == 2
+    assert main(["features", str(bad), "--set", "sift", "--out", str(tmp_path / "x.npz")]) == 2
+    assert not list(tmp_path.glob("x.*"))

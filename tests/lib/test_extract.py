@@ -1,0 +1,85 @@
+import pickle
+
+import numpy as np
+import pytest
+from sklearn.base import clone
+from sklearn.exceptions import NotFittedError
+
+from monoobs.extract import FEATURE_SETS, FeatureExtractor, resolve_families
+from monoobs.features import FAMILIES
+
+
+def test_resolve_families():
+    assert resolve_families("all") == FAMILIES
+    assert resolve_families("fd") == ("flow",)
+    assert resolve_families("bss") == ("bss",)
+    assert resolve_families("hog,entropy") == ("hog", "entropy")
+    assert resolve_families(["moments", "moments", "flow"]) == ("moments", "flow")
+    with pytest.raises(ValueError, match="unknown feature family 'sift'"):
+        resolve_families("hog,sift")
+
+
+def test_params_contract():
+    ext = FeatureExtractor("fd", n_components=3)
+    assert ext.get_params()["features"] == "fd"
+    c = clone(ext)
+    assert c.get_params() == ext.get_params()
+    c.set_params(n_components=5)
+    assert c.n_components == 5 and ext.n_components == 3
+    with pytest.raises(NotFittedError):
+        ext.transform([np.zeros((80, 80))])
+
+
+def test_all_families_on_real_frames(real_frames, tum_pairs):
+    frames = list(real_frames.values())
+    inputs = frames + list(tum_pairs)
+    ext = FeatureExtractor("all")
+    X = ext.fit_transform(inputs)
+    names = ext.get_feature_names_out()
+    n_cells = sum((f.shape[0] // 80) * (f.shape[1] // 80) for f in frames) + 2 * 48
+    assert X.shape == (n_cells, len(names)) == (n_cells, ext.n_features_out_)
+    assert np.isfinite(X).all()
+    assert len(set(names)) == len(names)
+    slices = ext.family_slices()
+    assert list(slices) == list(FAMILIES)
+    for fam, sl in slices.items():
+        assert sl.stop > sl.start, fam
+        assert all(n.startswith(fam) for n in names[sl]), fam
+    # deterministic across runs and across fit/transform paths
+    X2 = FeatureExtractor("all").fit(inputs).transform(inputs)
+    np.testing.assert_allclose(X, X2, rtol=1e-9, atol=1e-9)
+    # one frame through the hot path equals its rows in the batch
+    f0 = frames[0]
+    k = (f0.shape[0] // 80) * (f0.shape[1] // 80)
+    np.testing.assert_allclose(ext.transform_frame(f0), X[:k], rtol=1e-9, atol=1e-9)
+    # fitted extractors pickle (process pools, model files)
+    np.testing.assert_allclose(pickle.loads(pickle.dumps(ext)).transform_frame(f0), X[:k])
+
+
+def test_flat_and_saturated_frames_are_finite():
+    frames = [np.zeros((480, 640), np.uint8), np.full((480, 640), 255, np.uint8)]
+    ext = FeatureExtractor("all")
+    X = ext.fit_transform(frames + [(frames[0], frames[0])])
+    assert np.isfinite(X).all()
+
+
+@pytest.mark.parametrize("name", sorted(FEATURE_SETS))
+def test_named_sets(name, tum_pairs):
+    ext = FeatureExtractor(name)
+    X = ext.fit_transform(list(tum_pairs))
+    assert X.shape[0] == 96 and np.isfinite(X).all()
+    assert set(ext.families_) == set(FEATURE_SETS[name])
+
+
+def test_flow_uses_the_previous_frame(tum_pairs):
+    ext = FeatureExtractor("fd").fit(list(tum_pairs))
+    curr, prev = tum_pairs[0][1], tum_pairs[0][0]
+    with_prev = ext.transform_frame(curr, prev)
+    without = ext.transform_frame(curr)
+    assert not np.allclose(with_prev, without)
+
+
+def test_mismatched_previous_frame():
+    ext = FeatureExtractor("fd").fit([np.zeros((160, 160))])
+    with pytest.raises(ValueError, match="previous frame"):
+        ext.transform_frame(np.zeros((160, 160)), np.zeros((160, 240)))
