@@ -43,7 +43,12 @@ def test_process_pool_gives_the_same_features(video_and_extractor):
 
 
 def test_dask_local_cluster_gives_the_same_features(video_and_extractor):
-    distributed = pytest.importorskip("distributed", reason="pip install 'monoobs[dask]'")
+    import importlib.util
+
+    from tests.support import require
+
+    require(importlib.util.find_spec("distributed") is not None, "pip install 'monoobs[dask]'")
+    import distributed
     video, ext = video_and_extractor
     serial, _ = _run(video, ext)
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
