@@ -696,7 +696,7 @@ def _check_layout(path: Path, header: dict, expected: list[str]) -> None:
 # --------------------------------------------------------------------------------------------
 # timing of the fast decision function
 # --------------------------------------------------------------------------------------------
-def benchmark_decision(*, n_cells: int = 48, n_train: int = 3200, n_features: int = 64,
+def benchmark_decision(*, n_cells: int = 48, n_train: int = 3800, n_features: int = 64,
                        kernel: str = "sigmoid", repeats: int = 200, seed: int = 0) -> dict:
     """Time :meth:`CellClassifier.decision_function` against ``SVC.decision_function``.
 
