@@ -1,18 +1,68 @@
-"""The application factory."""
+"""The application factory: ``create_app(settings=None)``.
+
+``uvicorn --factory app.main:create_app`` (or ``monoobs serve``) builds the app from the
+environment (``MONOOBS_*``).  Start-up applies the Alembic migrations; shutdown disposes the engine.
+"""
 
 from __future__ import annotations
 
+from contextlib import asynccontextmanager
 from pathlib import Path
 
-from fastapi import FastAPI
+from fastapi import FastAPI, Request
+from fastapi.concurrency import run_in_threadpool
 from fastapi.staticfiles import StaticFiles
-from fastapi.templating import Jinja2Templates
+from starlette.middleware.sessions import SessionMiddleware
+
+from app.config import Settings, get_settings
+from app.db import make_engine, make_session_factory
+from app.error_handlers import install_error_handlers
+from app.routes import admin, api_labels, api_projects, api_users, api_videos, auth, pages
+from app.security import RateLimiter
+from app.templating import templates
 
 ROOT = Path(__file__).resolve().parents[1]
-templates = Jinja2Templates(directory=str(ROOT / "templates"))
+
+__all__ = ["create_app", "templates"]
 
 
-def create_app(settings=None) -> FastAPI:
-    app = FastAPI(title="monoobs")
+def create_app(settings: Settings | None = None, *, migrate: bool = True) -> FastAPI:
+    """Build the app; ``migrate=False`` skips ``alembic upgrade head`` at start-up."""
+    settings = settings or get_settings()
+    settings.ensure_dirs()
+    engine = make_engine(settings)
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI):
+        if migrate:
+            from app.migrate import upgrade
+
+            await run_in_threadpool(upgrade, settings)
+        yield
+        engine.dispose()
+
+    app = FastAPI(title="monoobs", version="0.1.0", lifespan=lifespan,
+                  description="Label obstacles (wall/floor/ceiling vs object) in 80x80 cells of "
+                              "indoor video frames. Errors are {\"type\", \"detail\"}.")
+    app.state.settings = settings
+    app.state.engine = engine
+    app.state.session_factory = make_session_factory(engine)
+    app.state.login_limiter = RateLimiter(settings.login_max_attempts,
+                                          settings.login_window_seconds)
+    app.add_middleware(SessionMiddleware, secret_key=settings.secret(), session_cookie="monoobs",
+                       max_age=settings.session_max_age, same_site="lax",
+                       https_only=settings.cookie_secure)
+
+    @app.middleware("http")
+    async def security_headers(request: Request, call_next):
+        response = await call_next(request)
+        response.headers.setdefault("X-Content-Type-Options", "nosniff")
+        response.headers.setdefault("X-Frame-Options", "DENY")
+        response.headers.setdefault("Referrer-Policy", "same-origin")
+        return response
+
+    install_error_handlers(app)
     app.mount("/static", StaticFiles(directory=str(ROOT / "static")), name="static")
+    for module in (auth, pages, admin, api_users, api_projects, api_videos, api_labels):
+        app.include_router(module.router)
     return app

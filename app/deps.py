@@ -1,0 +1,110 @@
+"""Dependencies: ``SessionDep``, ``SettingsDep``, ``CurrentUserDep`` (API), ``PageUserDep``."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from typing import Annotated
+
+from fastapi import Depends, Request
+from sqlalchemy.orm import Session
+
+from app.config import Settings
+from app.errors import Forbidden, NotAuthenticated
+from app.models import User
+from app.security import csrf_matches
+from app.services import users as user_svc
+from app.templating import csrf_token
+
+SAFE_METHODS = ("GET", "HEAD", "OPTIONS")
+
+
+def get_settings_dep(request: Request) -> Settings:
+    return request.app.state.settings
+
+
+def get_session(request: Request) -> Iterator[Session]:
+    session = request.app.state.session_factory()
+    try:
+        yield session
+    finally:
+        session.close()
+
+
+SettingsDep = Annotated[Settings, Depends(get_settings_dep)]
+SessionDep = Annotated[Session, Depends(get_session)]
+
+
+def _bearer(request: Request) -> str | None:
+    auth = request.headers.get("authorization", "")
+    scheme, _, value = auth.partition(" ")
+    return value.strip() if scheme.lower() == "bearer" and value.strip() else None
+
+
+def _session_user(request: Request, session: Session) -> User | None:
+    uid = request.scope.get("session", {}).get("uid")
+    if not isinstance(uid, int):
+        return None
+    user = session.get(User, uid)
+    return user if user is not None and user.is_active else None
+
+
+def current_user(request: Request, session: SessionDep) -> User:
+    """The API caller: a bearer token, or the session cookie plus ``X-CSRF-Token`` on writes."""
+    token = _bearer(request)
+    if token is not None:
+        user = user_svc.user_for_token(session, token)
+        if user is None:
+            raise NotAuthenticated("invalid or revoked API token",
+                                   headers={"WWW-Authenticate": "Bearer"})
+    else:
+        user = _session_user(request, session)
+        if user is None:
+            raise NotAuthenticated("log in or send Authorization: Bearer TOKEN",
+                                   headers={"WWW-Authenticate": "Bearer"})
+        if request.method not in SAFE_METHODS and not csrf_matches(
+                request.scope["session"].get("csrf"), request.headers.get("x-csrf-token")):
+            raise Forbidden("missing or wrong X-CSRF-Token header")
+    request.state.user = user
+    return user
+
+
+def page_user(request: Request, session: SessionDep) -> User:
+    """The logged-in user of a page (a redirect to /login otherwise)."""
+    user = _session_user(request, session)
+    if user is None:
+        raise NotAuthenticated("log in first")
+    request.state.user = user
+    return user
+
+
+def optional_page_user(request: Request, session: SessionDep) -> User | None:
+    user = _session_user(request, session)
+    request.state.user = user
+    return user
+
+
+def check_form_csrf(request: Request, token: str | None) -> None:
+    if not csrf_matches(request.scope.get("session", {}).get("csrf"), token):
+        raise Forbidden("the form has expired or did not come from this site (CSRF); reload it")
+
+
+def admin_user(user: Annotated[User, Depends(current_user)]) -> User:
+    if user.role != "admin":
+        raise Forbidden("this needs the admin role")
+    return user
+
+
+def admin_page_user(user: Annotated[User, Depends(page_user)]) -> User:
+    if user.role != "admin":
+        raise Forbidden("this needs the admin role")
+    return user
+
+
+CurrentUserDep = Annotated[User, Depends(current_user)]
+AdminDep = Annotated[User, Depends(admin_user)]
+PageUserDep = Annotated[User, Depends(page_user)]
+OptionalPageUserDep = Annotated[User | None, Depends(optional_page_user)]
+AdminPageDep = Annotated[User, Depends(admin_page_user)]
+
+__all__ = ["SessionDep", "SettingsDep", "CurrentUserDep", "AdminDep", "PageUserDep",
+           "OptionalPageUserDep", "AdminPageDep", "check_form_csrf", "csrf_token"]

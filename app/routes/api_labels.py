@@ -1,0 +1,90 @@
+"""Cell labels of one frame per annotator: read, write (upsert), history, batch."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import APIRouter, Query
+
+from app.deps import CurrentUserDep, SessionDep
+from app.errors import Forbidden
+from app.models import User
+from app.routes.common import Id
+from app.schemas import (
+    BatchIn,
+    BatchOut,
+    Cell,
+    HistoryOut,
+    LabelsIn,
+    LabelsOut,
+    LabelsSaved,
+    Name,
+    Problem,
+)
+from app.services import labels as label_svc
+from app.services import videos as video_svc
+from monoobs.labels import LABEL_NAMES
+
+router = APIRouter(prefix="/api", tags=["labels"],
+                   responses={401: {"model": Problem}, 403: {"model": Problem},
+                              404: {"model": Problem}, 422: {"model": Problem}})
+
+
+@router.get("/frames/{frame_id}/labels", response_model=LabelsOut)
+def get_labels(frame_id: Id, session: SessionDep, user: CurrentUserDep,
+               annotator: Annotated[Name | None, Query()] = None) -> LabelsOut:
+    """The caller's labels of the frame; reviewers and admins (or anyone when the project is
+    not blind) may read another annotator's with ``?annotator=NAME``."""
+    frame = video_svc.get_frame(session, user, frame_id)
+    project = frame.video.project
+    who = label_svc.read_annotator(session, user, project, annotator)
+    return LabelsOut(frame_id=frame.id, rows=frame.rows, cols=frame.cols,
+                     cell_size=project.cell_size, annotator=who.name,
+                     cells=[Cell(**c) for c in label_svc.get_cells(session, frame, who)])
+
+
+def _edits(cells) -> list[label_svc.CellEdit]:
+    return [label_svc.CellEdit(c.row, c.col, c.label) for c in cells]
+
+
+@router.put("/frames/{frame_id}/labels", response_model=LabelsSaved)
+def put_labels(frame_id: Id, body: LabelsIn, session: SessionDep,
+               user: CurrentUserDep) -> LabelsSaved:
+    """Upsert the caller's labels of these cells (``label: null`` clears); all or nothing."""
+    frame = video_svc.get_frame(session, user, frame_id)
+    saved = label_svc.put_cells(session, frame.video.project, frame, user, _edits(body.cells))
+    cells = [Cell(**c) for c in label_svc.get_cells(session, frame, user)]
+    return LabelsSaved(saved=saved, cells=cells, client_seq=body.client_seq)
+
+
+@router.get("/frames/{frame_id}/history", response_model=list[HistoryOut])
+def get_history(frame_id: Id, session: SessionDep, user: CurrentUserDep,
+                annotator: Annotated[Name | None, Query()] = None) -> list[HistoryOut]:
+    """Every change of the caller's (or, as for labels, ``annotator``'s) labels of the frame."""
+    frame = video_svc.get_frame(session, user, frame_id)
+    who = label_svc.read_annotator(session, user, frame.video.project, annotator)
+    names: dict[int, str] = {}
+
+    def name(uid: int) -> str:
+        if uid not in names:
+            names[uid] = session.get(User, uid).name
+        return names[uid]
+
+    return [HistoryOut(row=h.row, col=h.col,
+                       old=None if h.old_label is None else LABEL_NAMES[h.old_label],
+                       new=None if h.new_label is None else LABEL_NAMES[h.new_label],
+                       changed_by=name(h.changed_by_id), changed_at=h.changed_at)
+            for h in label_svc.history(session, frame, who)]
+
+
+@router.post("/labels/batch", response_model=BatchOut)
+def put_batch(body: BatchIn, session: SessionDep, user: CurrentUserDep) -> BatchOut:
+    """The caller's labels of several frames in one transaction; any bad cell stores nothing."""
+    items = []
+    for item in body.frames:
+        frame = video_svc.get_frame(session, user, item.frame_id)
+        items.append((frame, _edits(item.cells)))
+    if not items:
+        raise Forbidden("no frames")
+    saved = label_svc.put_batch(session, user, items)
+    return BatchOut(saved=saved, frames=len(items))

@@ -1,0 +1,157 @@
+"""Export labels as CSV / JSON rows and as PNG masks in the labelled-set layout; import sets."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import zipfile
+from collections import defaultdict
+from collections.abc import Iterator
+from pathlib import Path
+
+import cv2
+import numpy as np
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from app.config import Settings
+from app.errors import Invalid, NotFound
+from app.models import Frame, Label, Project, User, Video
+from app.services import labels as label_svc
+from app.services import projects as project_svc
+from app.services import users as user_svc
+from app.services import videos as video_svc
+from monoobs.grid import mask_to_cell_labels
+from monoobs.labels import LABEL_NAMES, UNLABELLED
+from monoobs.video import list_images, read_image
+
+CSV_COLUMNS = ["project", "video", "frame_index", "row", "col", "annotator", "label", "time"]
+
+
+def label_rows(session: Session, project: Project, annotator: User | None = None) -> list[dict]:
+    """Every stored label of the project (optionally one annotator's), in a stable order."""
+    q = (select(Video.id, Frame.index, Label.row, Label.col, User.name, Label.label,
+                Label.updated_at)
+         .join(Frame, Frame.id == Label.frame_id).join(Video, Video.id == Frame.video_id)
+         .join(User, User.id == Label.annotator_id).where(Video.project_id == project.id)
+         .order_by(Video.id, Frame.index, User.name, Label.row, Label.col))
+    if annotator is not None:
+        q = q.where(Label.annotator_id == annotator.id)
+    return [{"project": project.name, "video": v, "frame_index": i, "row": r, "col": c,
+             "annotator": a, "label": LABEL_NAMES[lab], "time": t.isoformat() if t else None}
+            for v, i, r, c, a, lab, t in session.execute(q)]
+
+
+def to_csv(rows: list[dict]) -> str:
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=CSV_COLUMNS, lineterminator="\n")
+    w.writeheader()
+    w.writerows(rows)
+    return buf.getvalue()
+
+
+def to_json(project: Project, rows: list[dict]) -> str:
+    return json.dumps({"project": project.name, "label_set": project.label_set,
+                       "cell_size": project.cell_size, "labels": rows})
+
+
+def cell_grids(session: Session, project: Project, *, annotator: User | None,
+               consensus: bool = False) -> Iterator[tuple[Frame, np.ndarray]]:
+    """``(frame, (rows, cols) uint8 codes)`` for each frame with labels: one annotator's, or the
+    per-cell majority over annotators (a tie leaves the cell unlabelled)."""
+    q = (select(Label.frame_id, Label.annotator_id, Label.row, Label.col, Label.label)
+         .join(Frame, Frame.id == Label.frame_id).join(Video, Video.id == Frame.video_id)
+         .where(Video.project_id == project.id))
+    if not consensus:
+        if annotator is None:
+            raise Invalid("name an annotator or ask for the consensus")
+        q = q.where(Label.annotator_id == annotator.id)
+    votes: dict[int, dict[tuple[int, int], list[int]]] = defaultdict(lambda: defaultdict(list))
+    for fid, _aid, r, c, lab in session.execute(q):
+        votes[fid][(r, c)].append(lab)
+    for fid in sorted(votes):
+        frame = session.get(Frame, fid)
+        grid = np.full((frame.rows, frame.cols), UNLABELLED, dtype=np.uint8)
+        for (r, c), labs in votes[fid].items():
+            counts = np.bincount(labs, minlength=4)
+            best = np.flatnonzero(counts == counts.max())
+            if len(best) == 1:
+                grid[r, c] = best[0]
+        yield frame, grid
+
+
+def grid_to_mask(frame: Frame, grid: np.ndarray, cell_size: int) -> np.ndarray:
+    """A pixel mask of the frame's size: each cell painted with its code, the rest 255."""
+    mask = np.full((frame.height, frame.width), UNLABELLED, dtype=np.uint8)
+    block = np.kron(grid, np.ones((cell_size, cell_size), dtype=np.uint8))
+    mask[: block.shape[0], : block.shape[1]] = block
+    return mask
+
+
+def mask_files(session: Session, settings: Settings, project: Project, *,
+               annotator: User | None, consensus: bool = False) -> Iterator[tuple[str, bytes]]:
+    """``(relative path, PNG bytes)`` of ``images/STEM.png`` and ``masks/STEM.png`` pairs."""
+    for frame, grid in cell_grids(session, project, annotator=annotator, consensus=consensus):
+        stem = f"v{frame.video_id:04d}_{frame.stem}"
+        image = cv2.imread(str(video_svc.frame_file(settings, frame)), cv2.IMREAD_COLOR)
+        ok_i, img_png = cv2.imencode(".png", image)
+        ok_m, mask_png = cv2.imencode(".png", grid_to_mask(frame, grid, project.cell_size))
+        if not (ok_i and ok_m):  # pragma: no cover - encoder failure
+            raise OSError(f"could not encode frame {frame.id}")
+        yield f"images/{stem}.png", img_png.tobytes()
+        yield f"masks/{stem}.png", mask_png.tobytes()
+
+
+def masks_zip(session: Session, settings: Settings, project: Project, *,
+              annotator: User | None, consensus: bool = False) -> bytes:
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_STORED) as zf:
+        meta = {"project": project.name, "cell_size": project.cell_size,
+                "annotator": None if consensus else annotator.name, "consensus": consensus}
+        zf.writestr("manifest.json", json.dumps(meta))
+        for rel, data in mask_files(session, settings, project, annotator=annotator,
+                                    consensus=consensus):
+            zf.writestr(rel, data)
+    return buf.getvalue()
+
+
+def write_mask_set(session: Session, settings: Settings, project: Project, out_dir: Path, *,
+                   annotator: User | None, consensus: bool = False) -> int:
+    """Write a labelled set into ``out_dir`` (for ``monoobs train``); returns frames written."""
+    n = 0
+    for rel, data in mask_files(session, settings, project, annotator=annotator,
+                                consensus=consensus):
+        path = out_dir / rel
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_bytes(data)
+        n += rel.startswith("masks/")
+    return n
+
+
+def import_labelled_set(session: Session, settings: Settings, project: Project, set_dir: Path, *,
+                        annotator_name: str, changed_by: User | None = None) -> Video:
+    """Import ``SET/images`` as one image-set video and ``SET/masks`` as one annotator's labels.
+
+    The annotator is created (without a password) if missing and added to the project.  Cell
+    labels come from the masks by the paper's rule (:func:`monoobs.grid.mask_to_cell_labels`).
+    """
+    images_dir, masks_dir = set_dir / "images", set_dir / "masks"
+    if not images_dir.is_dir():
+        raise NotFound(f"{set_dir}: no images/ folder")
+    images = list_images(images_dir)
+    if not images:
+        raise Invalid(f"{images_dir}: no images")
+    annotator = user_svc.ensure_user(session, annotator_name, "annotator")
+    video = video_svc.ingest_folder(session, settings, project, images_dir,
+                                    display_name=set_dir.name, kind="set", every=1,
+                                    stems=[p.stem for p in images])
+    project_svc.add_member(session, project, annotator)
+    for frame in video_svc.video_frames(session, video):
+        mask_path = masks_dir / f"{frame.stem}.png"
+        if not mask_path.is_file():
+            continue
+        mask = read_image(mask_path)
+        grid = mask_to_cell_labels(mask, cell_size=project.cell_size)
+        label_svc.set_grid(session, frame, annotator, grid, changed_by=changed_by or annotator)
+    return video

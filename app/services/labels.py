@@ -1,0 +1,138 @@
+"""Per-annotator cell labels: read, upsert (all-or-nothing), history of every change."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from sqlalchemy import delete, select, tuple_
+from sqlalchemy.dialects import postgresql, sqlite
+from sqlalchemy.orm import Session
+
+from app.db import write_transaction
+from app.errors import Forbidden, Invalid
+from app.models import Frame, Label, LabelHistory, Project, User, utcnow
+from app.services import projects as project_svc
+from monoobs.labels import LABEL_NAMES, NAME_TO_LABEL
+
+
+@dataclass(frozen=True)
+class CellEdit:
+    row: int
+    col: int
+    label: str | None
+
+
+def read_annotator(session: Session, viewer: User, project: Project, name: str | None) -> User:
+    """Whose labels ``viewer`` may read: their own, or (reviewer/admin, or not blind) ``name``."""
+    if name is None or name == viewer.name:
+        return viewer
+    if viewer.role == "annotator" and project.blind:
+        raise Forbidden("blind mode: annotators see only their own labels")
+    from app.services.users import require_by_name
+
+    return require_by_name(session, name)
+
+
+def get_cells(session: Session, frame: Frame, annotator: User) -> list[dict]:
+    rows = session.execute(select(Label.row, Label.col, Label.label)
+                           .where(Label.frame_id == frame.id, Label.annotator_id == annotator.id)
+                           .order_by(Label.row, Label.col)).all()
+    return [{"row": r, "col": c, "label": LABEL_NAMES[v]} for r, c, v in rows]
+
+
+def validate_edits(project: Project, frame: Frame, cells: list[CellEdit]) -> dict[tuple[int, int], int | None]:
+    """Check every edit against the grid and label set; the last edit of a cell wins."""
+    allowed = set(project.label_set)
+    out: dict[tuple[int, int], int | None] = {}
+    for i, c in enumerate(cells):
+        if not (0 <= c.row < frame.rows and 0 <= c.col < frame.cols):
+            raise Invalid(f"cells[{i}]: cell ({c.row}, {c.col}) is outside the "
+                          f"{frame.rows}x{frame.cols} grid")
+        if c.label is not None and c.label not in allowed:
+            raise Invalid(f"cells[{i}]: label {c.label!r} is not in the project's label set "
+                          f"{project.label_set}")
+        out[(c.row, c.col)] = None if c.label is None else NAME_TO_LABEL[c.label]
+    return out
+
+
+def _insert(session: Session):
+    return (postgresql.insert if session.get_bind().dialect.name == "postgresql" else sqlite.insert)
+
+
+def _apply(session: Session, frame: Frame, annotator: User, changed_by: User,
+           edits: dict[tuple[int, int], int | None]) -> int:
+    """Write ``edits`` inside the caller's transaction; returns the number of cells changed."""
+    if not edits:
+        return 0
+    keys = list(edits)
+    q = (select(Label.row, Label.col, Label.label)
+         .where(Label.frame_id == frame.id, Label.annotator_id == annotator.id,
+                tuple_(Label.row, Label.col).in_(keys)))
+    if session.get_bind().dialect.name == "postgresql":
+        q = q.with_for_update()
+    old = {(r, c): v for r, c, v in session.execute(q)}
+    now = utcnow()
+    upserts, clears, history = [], [], []
+    for (r, c), new in edits.items():
+        before = old.get((r, c))
+        if before == new:
+            continue
+        history.append({"frame_id": frame.id, "annotator_id": annotator.id, "row": r, "col": c,
+                        "old_label": before, "new_label": new, "changed_by_id": changed_by.id,
+                        "changed_at": now})
+        if new is None:
+            clears.append((r, c))
+        else:
+            upserts.append({"frame_id": frame.id, "annotator_id": annotator.id, "row": r, "col": c,
+                            "label": new, "updated_at": now})
+    if upserts:
+        ins = _insert(session)(Label)
+        stmt = ins.on_conflict_do_update(
+            index_elements=[Label.frame_id, Label.annotator_id, Label.row, Label.col],
+            set_={"label": ins.excluded.label, "updated_at": ins.excluded.updated_at})
+        session.execute(stmt, upserts)
+    if clears:
+        session.execute(delete(Label).where(Label.frame_id == frame.id,
+                                            Label.annotator_id == annotator.id,
+                                            tuple_(Label.row, Label.col).in_(clears)))
+    if history:
+        session.execute(LabelHistory.__table__.insert(), history)
+    return len(history)
+
+
+def put_cells(session: Session, project: Project, frame: Frame, annotator: User,
+              cells: list[CellEdit], *, changed_by: User | None = None) -> int:
+    """Upsert one frame's cells for ``annotator`` (``label=None`` clears); all or nothing."""
+    edits = validate_edits(project, frame, cells)
+    with write_transaction(session):
+        return _apply(session, frame, annotator, changed_by or annotator, edits)
+
+
+def put_batch(session: Session, user: User, items: list[tuple[Frame, list[CellEdit]]]) -> int:
+    """Several frames' cells for ``user`` in one transaction; a bad cell anywhere stores nothing."""
+    checked = []
+    for frame, cells in items:
+        project = frame.video.project
+        checked.append((frame, validate_edits(project, frame, cells)))
+    with write_transaction(session):
+        return sum(_apply(session, frame, user, user, edits) for frame, edits in checked)
+
+
+def set_grid(session: Session, frame: Frame, annotator: User, grid, *, changed_by: User) -> int:
+    """Store a whole ``(rows, cols)`` array of label codes (255 = leave unlabelled)."""
+    edits = {(int(r), int(c)): int(grid[r, c])
+             for r in range(min(frame.rows, grid.shape[0]))
+             for c in range(min(frame.cols, grid.shape[1])) if int(grid[r, c]) in LABEL_NAMES}
+    with write_transaction(session):
+        return _apply(session, frame, annotator, changed_by, edits)
+
+
+def history(session: Session, frame: Frame, annotator: User) -> list[LabelHistory]:
+    return list(session.scalars(select(LabelHistory)
+                                .where(LabelHistory.frame_id == frame.id,
+                                       LabelHistory.annotator_id == annotator.id)
+                                .order_by(LabelHistory.id)))
+
+
+def can_write(session: Session, user: User, project: Project) -> bool:
+    return user.role in ("admin", "reviewer", "annotator") and project_svc.can_see(session, user, project)

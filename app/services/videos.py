@@ -1,0 +1,253 @@
+"""Videos and image sets: validate by decoding, extract the sampled frames once, then commit.
+
+Every upload is stored under a generated name in ``data_dir``; the uploader's file name is kept
+only as display text.  On any failure the temp files, extracted frames and rows are removed.
+"""
+
+from __future__ import annotations
+
+import re
+import shutil
+import uuid
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from app.config import Settings
+from app.db import write_transaction
+from app.errors import BadRequest, Invalid, NotFound, PayloadTooLarge, UnsupportedMedia
+from app.models import Frame, Project, User, Video
+from app.services import projects as project_svc
+from monoobs.grid import grid_shape
+from monoobs.video import IMAGE_SUFFIXES, VideoError, VideoReader, list_images
+
+VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv", ".webm", ".m4v", ".mpg", ".mpeg")
+ARCHIVE_SUFFIXES = (".zip",)
+_BAD_NAME = re.compile(r"[\x00-\x1f\x7f<>\"'&`/\\]")
+
+
+def check_file_name(name: str | None) -> str:
+    """The uploader's file name if harmless as display text; ``BadRequest`` otherwise.
+
+    Names holding a path (``/``, ``\\``, ``..``), control characters or HTML/quote characters
+    are refused outright rather than silently rewritten.
+    """
+    if not name:
+        raise BadRequest("the upload has no file name")
+    if len(name) > 200 or ".." in name or _BAD_NAME.search(name):
+        raise BadRequest("file name not allowed: use a plain name without path separators, "
+                         "'..', control characters or any of < > \" ' & `")
+    suffix = Path(name).suffix.lower()
+    if suffix not in VIDEO_SUFFIXES + ARCHIVE_SUFFIXES:
+        raise UnsupportedMedia(f"unsupported file type {suffix or '(none)'!r}; expected a video "
+                               f"({', '.join(VIDEO_SUFFIXES)}) or a .zip of images")
+    return name
+
+
+@dataclass
+class _Extracted:
+    folder: Path           # data_dir/frames/<uuid>
+    frames: list[dict]     # index, stem, image_path, width, height, rows, cols
+    frame_count: int
+    fps: float
+    width: int
+    height: int
+
+
+def _public(msg: str, path: Path, display: str) -> str:
+    """A decoder message with server paths replaced by the display name."""
+    return msg.replace(str(path), display).replace(str(path.resolve()), display)
+
+
+def _write_frame(folder: Path, name: str, rgb: np.ndarray, fmt: str) -> None:
+    img = cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR) if rgb.ndim == 3 else rgb
+    if not cv2.imwrite(str(folder / name), img):
+        raise OSError(f"could not write frame {name}")
+
+
+def _extract(settings: Settings, source: Path, display: str, every: int, cell_size: int,
+             stems: list[str] | None = None) -> _Extracted:
+    try:
+        info = VideoReader(source, count_frames=True).info
+    except VideoError as exc:
+        raise Invalid(f"not a readable video: {_public(str(exc), source, display)}") from None
+    try:
+        grid_shape(info.height, info.width, cell_size=cell_size)
+    except ValueError as exc:
+        raise Invalid(f"{display}: {exc}") from None
+    fmt = "jpg" if settings.frame_format.lower() in ("jpg", "jpeg") else "png"
+    folder = settings.frames_dir / uuid.uuid4().hex
+    folder.mkdir(parents=True)
+    frames: list[dict] = []
+    try:
+        for fr in VideoReader(source, color=True).frames(every=every):
+            h, w = fr.image.shape[:2]
+            try:
+                g = grid_shape(h, w, cell_size=cell_size)
+            except ValueError as exc:
+                raise Invalid(f"{display}: frame {fr.index}: {exc}") from None
+            stem = stems[fr.index] if stems else f"{fr.index:06d}"
+            name = f"{fr.index:06d}.{fmt}"
+            _write_frame(folder, name, fr.image, fmt)
+            frames.append({"index": fr.index, "stem": stem, "image_path": f"{folder.name}/{name}",
+                           "width": w, "height": h, "rows": g.rows, "cols": g.cols})
+    except VideoError as exc:
+        shutil.rmtree(folder, ignore_errors=True)
+        raise Invalid(f"not a readable video: {_public(str(exc), source, display)}") from None
+    except BaseException:
+        shutil.rmtree(folder, ignore_errors=True)
+        raise
+    if not frames:
+        shutil.rmtree(folder, ignore_errors=True)
+        raise Invalid(f"{display}: no frames could be decoded")
+    return _Extracted(folder, frames, info.frame_count, info.fps, info.width, info.height)
+
+
+def _unzip_images(settings: Settings, archive: Path, display: str) -> tuple[Path, list[str]]:
+    """Extract the images of a zip (flattened, under generated names) into a temp folder."""
+    from monoobs.video import _natural_key
+
+    try:
+        zf = zipfile.ZipFile(archive)
+    except (zipfile.BadZipFile, OSError):
+        raise Invalid(f"{display}: not a readable zip archive") from None
+    with zf:
+        members = [m for m in zf.infolist() if not m.is_dir()
+                   and Path(m.filename).suffix.lower() in IMAGE_SUFFIXES
+                   and not Path(m.filename).name.startswith(".")]
+        if not members:
+            raise Invalid(f"{display}: the archive holds no images ({', '.join(IMAGE_SUFFIXES)})")
+        if len(members) > settings.max_zip_images:
+            raise PayloadTooLarge(f"{display}: more than {settings.max_zip_images} images")
+        total = sum(m.file_size for m in members)
+        if total > 4 * settings.max_upload_bytes:
+            raise PayloadTooLarge(f"{display}: the images unpack to more than "
+                                  f"{4 * settings.max_upload_mb:g} MB")
+        members.sort(key=lambda m: _natural_key(Path(m.filename).name))
+        folder = settings.tmp_dir / f"unzip-{uuid.uuid4().hex}"
+        folder.mkdir(parents=True)
+        stems = []
+        try:
+            for i, m in enumerate(members):
+                target = folder / f"{i:06d}{Path(m.filename).suffix.lower()}"
+                with zf.open(m) as src, open(target, "wb") as dst:
+                    shutil.copyfileobj(src, dst, 1 << 20)
+                stems.append(re.sub(r"[^A-Za-z0-9_.-]", "_", Path(m.filename).stem)[:100] or f"{i:06d}")
+        except (zipfile.BadZipFile, OSError, EOFError, RuntimeError):
+            shutil.rmtree(folder, ignore_errors=True)
+            raise Invalid(f"{display}: the archive is damaged") from None
+    return folder, stems
+
+
+def _save_rows(session: Session, project: Project, ex: _Extracted, *, original_name: str,
+               stored_name: str, kind: str, every: int, size: int) -> Video:
+    try:
+        with write_transaction(session):
+            video = Video(project_id=project.id, original_name=original_name, stored_name=stored_name,
+                          kind=kind, frame_count=ex.frame_count, fps=ex.fps, width=ex.width,
+                          height=ex.height, every=every, size_bytes=size)
+            session.add(video)
+            session.flush()
+            session.add_all([Frame(video_id=video.id, **f) for f in ex.frames])
+    except BaseException:
+        shutil.rmtree(ex.folder, ignore_errors=True)
+        raise
+    project_svc.rebalance_assignments(session, project)
+    return video
+
+
+def ingest_upload(session: Session, settings: Settings, project: Project, tmp_path: Path, *,
+                  original_name: str, every: int | None = None) -> Video:
+    """Validate an uploaded file (already streamed to ``tmp_path``), extract frames, store rows.
+
+    ``tmp_path`` is moved into ``data_dir/uploads`` on success and deleted on failure.
+    """
+    check_file_name(original_name)
+    is_zip = Path(original_name).suffix.lower() in ARCHIVE_SUFFIXES
+    if every is not None and not 1 <= every <= 100_000:
+        raise Invalid(f"every must be in 1..100000, got {every}")
+    step = every or (1 if is_zip else project.every)
+    unzipped: Path | None = None
+    try:
+        size = tmp_path.stat().st_size
+        if size == 0:
+            raise Invalid(f"{original_name}: file is empty")
+        if size > settings.max_upload_bytes:
+            raise PayloadTooLarge(f"upload larger than {settings.max_upload_mb:g} MB")
+        if is_zip:
+            unzipped, stems = _unzip_images(settings, tmp_path, original_name)
+            ex = _extract(settings, unzipped, original_name, step, project.cell_size, stems)
+        else:
+            ex = _extract(settings, tmp_path, original_name, step, project.cell_size)
+        stored = f"{uuid.uuid4().hex}{Path(original_name).suffix.lower()}"
+        video = _save_rows(session, project, ex, original_name=original_name, stored_name=stored,
+                           kind="images" if is_zip else "video", every=step, size=size)
+        settings.uploads_dir.mkdir(parents=True, exist_ok=True)
+        tmp_path.replace(settings.uploads_dir / stored)
+        return video
+    finally:
+        tmp_path.unlink(missing_ok=True)
+        if unzipped is not None:
+            shutil.rmtree(unzipped, ignore_errors=True)
+
+
+def ingest_folder(session: Session, settings: Settings, project: Project, source: Path, *,
+                  display_name: str, kind: str = "video", every: int | None = None,
+                  stems: list[str] | None = None) -> Video:
+    """Like :func:`ingest_upload` for a server-side video file or image folder (CLI, demo, import)."""
+    step = every or (1 if source.is_dir() else project.every)
+    ex = _extract(settings, source, display_name, step, project.cell_size, stems)
+    return _save_rows(session, project, ex, original_name=display_name[:255], stored_name="",
+                      kind=kind, every=step, size=0)
+
+
+def image_stems(folder: Path) -> list[str]:
+    return [p.stem for p in list_images(folder)]
+
+
+# -- reading --------------------------------------------------------------------------------------
+def get_video(session: Session, user: User, video_id: int) -> Video:
+    video = session.get(Video, video_id)
+    if video is None or not project_svc.can_see(session, user, video.project):
+        raise NotFound(f"video {video_id} not found")
+    return video
+
+
+def get_frame(session: Session, user: User, frame_id: int) -> Frame:
+    frame = session.get(Frame, frame_id)
+    if frame is None or not project_svc.can_see(session, user, frame.video.project):
+        raise NotFound(f"frame {frame_id} not found")
+    return frame
+
+
+def project_videos(session: Session, project: Project) -> list[Video]:
+    return list(session.scalars(select(Video).where(Video.project_id == project.id)
+                                .order_by(Video.id)))
+
+
+def video_frames(session: Session, video: Video) -> list[Frame]:
+    return list(session.scalars(select(Frame).where(Frame.video_id == video.id)
+                                .order_by(Frame.index)))
+
+
+def neighbours(session: Session, frame: Frame) -> tuple[Frame | None, Frame | None]:
+    """The previous and next sampled frame of the same video."""
+    prev = session.scalar(select(Frame).where(Frame.video_id == frame.video_id,
+                                              Frame.index < frame.index)
+                          .order_by(Frame.index.desc()).limit(1))
+    nxt = session.scalar(select(Frame).where(Frame.video_id == frame.video_id,
+                                             Frame.index > frame.index)
+                         .order_by(Frame.index).limit(1))
+    return prev, nxt
+
+
+def frame_file(settings: Settings, frame: Frame) -> Path:
+    path = (settings.frames_dir / frame.image_path).resolve()
+    if settings.frames_dir.resolve() not in path.parents or not path.is_file():
+        raise NotFound(f"image of frame {frame.id} is missing")
+    return path

@@ -1,0 +1,137 @@
+"""Stream a multipart upload straight to a temp file in the data dir, enforcing the size limit.
+
+Starlette's form parser spools files to the system temp dir and only then lets us look at the
+size; this parser writes the ``file`` part to ``data_dir/tmp`` as it arrives and stops at the
+limit, so an over-limit upload never fills a disk.
+"""
+
+from __future__ import annotations
+
+import uuid
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from fastapi import Request
+from python_multipart.multipart import MultipartParser, parse_options_header
+
+from app.config import Settings
+from app.errors import BadRequest, Invalid, PayloadTooLarge, UnsupportedMedia
+from app.services.videos import check_file_name
+
+MAX_FIELD = 64 * 1024
+
+UPLOAD_OPENAPI = {
+    "requestBody": {
+        "required": True,
+        "content": {"multipart/form-data": {"schema": {
+            "type": "object", "required": ["file"],
+            "properties": {
+                "file": {"type": "string", "format": "binary",
+                         "description": "a video (.mp4, .avi, ...) or a .zip of images"},
+                "every": {"type": "integer", "minimum": 1, "maximum": 100000,
+                          "description": "sampling step (default: the project's)"},
+            }}}},
+    }
+}
+
+
+@dataclass
+class Upload:
+    path: Path | None = None
+    filename: str | None = None
+    size: int = 0
+    fields: dict[str, str] = field(default_factory=dict)
+
+    def discard(self) -> None:
+        if self.path is not None:
+            self.path.unlink(missing_ok=True)
+
+
+async def receive_upload(request: Request, settings: Settings, *, file_field: str = "file") -> Upload:
+    """Parse the request body; the file lands in ``data_dir/tmp``; raise a 4xx on bad input."""
+    ctype, params = parse_options_header(request.headers.get("content-type", ""))
+    if ctype != b"multipart/form-data" or not params.get(b"boundary"):
+        raise UnsupportedMedia("send the file as multipart/form-data with a 'file' field")
+    limit = settings.max_upload_bytes
+    declared = request.headers.get("content-length")
+    if declared and declared.isdigit() and int(declared) > limit + MAX_FIELD:
+        raise PayloadTooLarge(f"upload larger than {settings.max_upload_mb:g} MB")
+    settings.tmp_dir.mkdir(parents=True, exist_ok=True)
+    up = Upload()
+    state: dict = {"hname": b"", "hval": b"", "headers": {}, "kind": None, "name": "",
+                   "buf": bytearray(), "fh": None}
+
+    def on_part_begin() -> None:
+        state.update(headers={}, kind=None, name="", buf=bytearray())
+
+    def on_header_field(data: bytes, start: int, end: int) -> None:
+        state["hname"] += data[start:end]
+
+    def on_header_value(data: bytes, start: int, end: int) -> None:
+        state["hval"] += data[start:end]
+
+    def on_header_end() -> None:
+        state["headers"][state["hname"].decode("latin-1").lower()] = state["hval"]
+        state["hname"], state["hval"] = b"", b""
+
+    def on_headers_finished() -> None:
+        disp, opts = parse_options_header(state["headers"].get("content-disposition", b""))
+        name = opts.get(b"name", b"").decode("utf-8", "replace")
+        state["name"] = name
+        if b"filename" in opts:
+            if name != file_field or up.path is not None:
+                state["kind"] = "skip"
+                return
+            fname = opts[b"filename"].decode("utf-8", "replace")
+            up.filename = check_file_name(fname)
+            up.path = settings.tmp_dir / f"upload-{uuid.uuid4().hex}"
+            state["fh"] = open(up.path, "wb")  # noqa: SIM115 - closed in on_part_end/finally
+            state["kind"] = "file"
+        else:
+            state["kind"] = "field"
+
+    def on_part_data(data: bytes, start: int, end: int) -> None:
+        kind = state["kind"]
+        if kind == "file":
+            up.size += end - start
+            if up.size > limit:
+                raise PayloadTooLarge(f"upload larger than {settings.max_upload_mb:g} MB")
+            state["fh"].write(data[start:end])
+        elif kind == "field":
+            state["buf"] += data[start:end]
+            if len(state["buf"]) > MAX_FIELD:
+                raise PayloadTooLarge("a form field is too large")
+
+    def on_part_end() -> None:
+        if state["kind"] == "file":
+            state["fh"].close()
+            state["fh"] = None
+        elif state["kind"] == "field":
+            up.fields[state["name"]] = state["buf"].decode("utf-8", "replace")
+
+    parser = MultipartParser(params[b"boundary"], {
+        "on_part_begin": on_part_begin, "on_part_data": on_part_data, "on_part_end": on_part_end,
+        "on_header_field": on_header_field, "on_header_value": on_header_value,
+        "on_header_end": on_header_end, "on_headers_finished": on_headers_finished})
+    try:
+        async for chunk in request.stream():
+            parser.write(chunk)
+        parser.finalize()
+    except (PayloadTooLarge, BadRequest, UnsupportedMedia):
+        _close(state)
+        up.discard()
+        raise
+    except Exception as exc:  # the parser's own errors on malformed bodies
+        _close(state)
+        up.discard()
+        raise BadRequest(f"malformed multipart body: {type(exc).__name__}") from None
+    _close(state)
+    if up.path is None:
+        raise Invalid(f"multipart field {file_field!r} (a file) is required")
+    return up
+
+
+def _close(state: dict) -> None:
+    if state.get("fh") is not None:
+        state["fh"].close()
+        state["fh"] = None

@@ -1,0 +1,353 @@
+"""``monoobs serve``, ``db upgrade``, ``user add``, ``token create``, ``project ...``: the web app.
+
+Every command takes ``--data DIR`` (default ``$MONOOBS_DATA_DIR`` or ``./monoobs-data``); the
+database is the SQLite file in it unless ``MONOOBS_DATABASE_URL`` names another.  The app
+package is imported lazily so the library CLI works without the web dependencies.
+"""
+
+from __future__ import annotations
+
+import argparse
+import secrets
+import sys
+from pathlib import Path
+
+from monoobs.cli import CLIError
+
+DEMO_PROJECT = "demo"
+DEMO_ADMIN = "admin"
+DEMO_ANNOTATOR = "synth"
+
+
+def _data_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--data", metavar="DIR", default=None,
+                   help="data directory (database, uploads, frames); default $MONOOBS_DATA_DIR "
+                        "or ./monoobs-data")
+
+
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser("serve", help="run the web app (uvicorn)",
+                       description="Apply the migrations and serve the web app.")
+    p.add_argument("--host", default="127.0.0.1")
+    p.add_argument("--port", type=int, default=8000)
+    p.add_argument("--demo", action="store_true",
+                   help="create a demo project from a synthetic video and an admin account "
+                        "(its password is printed once)")
+    p.add_argument("--log-level", default="info")
+    _data_arg(p)
+    p.set_defaults(func=run_serve)
+
+    db = sub.add_parser("db", help="database maintenance").add_subparsers(dest="db_cmd",
+                                                                        metavar="COMMAND")
+    up = db.add_parser("upgrade", help="apply the Alembic migrations (alembic upgrade head)")
+    up.add_argument("revision", nargs="?", default="head")
+    _data_arg(up)
+    up.set_defaults(func=run_db_upgrade)
+
+    user = sub.add_parser("user", help="accounts").add_subparsers(dest="user_cmd", metavar="COMMAND")
+    add = user.add_parser("add", help="create an account (prints a generated password unless "
+                                      "--password-stdin)")
+    add.add_argument("name")
+    add.add_argument("--role", choices=("admin", "reviewer", "annotator"), required=True)
+    add.add_argument("--password-stdin", action="store_true",
+                     help="read the password from the first line of stdin")
+    _data_arg(add)
+    add.set_defaults(func=run_user_add)
+
+    token = sub.add_parser("token", help="API tokens").add_subparsers(dest="token_cmd",
+                                                                     metavar="COMMAND")
+    tc = token.add_parser("create", help="create an API token for a user and print it")
+    tc.add_argument("name", help="user name")
+    tc.add_argument("--label", default="cli", help="a note stored with the token")
+    _data_arg(tc)
+    tc.set_defaults(func=run_token_create)
+
+    proj = sub.add_parser("project", help="projects (headless set-up)").add_subparsers(
+        dest="project_cmd", metavar="COMMAND")
+    pc = proj.add_parser("create", help="create a project")
+    pc.add_argument("name")
+    pc.add_argument("--every", type=int, default=50, help="sampling step N (default 50)")
+    pc.add_argument("--overlap", type=int, default=1, help="annotators per frame (default 1)")
+    pc.add_argument("--cell-size", type=int, default=80)
+    pc.add_argument("--open", action="store_true", help="not blind: annotators see each other's labels")
+    _data_arg(pc)
+    pc.set_defaults(func=run_project_create)
+
+    pm = proj.add_parser("add-member", help="add users to a project")
+    pm.add_argument("project")
+    pm.add_argument("users", nargs="+")
+    _data_arg(pm)
+    pm.set_defaults(func=run_project_add_member)
+
+    pv = proj.add_parser("add-video", help="add a video file or image folder to a project")
+    pv.add_argument("project")
+    pv.add_argument("source", type=Path)
+    pv.add_argument("--every", type=int, default=None)
+    _data_arg(pv)
+    pv.set_defaults(func=run_project_add_video)
+
+    pi = proj.add_parser("import-set", help="import a labelled set (SET/images, SET/masks) with "
+                                            "its masks as one annotator's labels")
+    pi.add_argument("project")
+    pi.add_argument("set_dir", type=Path)
+    pi.add_argument("--annotator", required=True, help="whose labels the masks become")
+    _data_arg(pi)
+    pi.set_defaults(func=run_project_import_set)
+
+    pe = proj.add_parser("export-masks", help="write labels as a labelled set (images/, masks/) "
+                                              "for monoobs train")
+    pe.add_argument("project")
+    pe.add_argument("out", type=Path)
+    who = pe.add_mutually_exclusive_group(required=True)
+    who.add_argument("--annotator")
+    who.add_argument("--consensus", action="store_true", help="per-cell majority of annotators")
+    _data_arg(pe)
+    pe.set_defaults(func=run_project_export_masks)
+
+
+# -- helpers --------------------------------------------------------------------------------------
+def _settings(args: argparse.Namespace):
+    from app.config import Settings
+
+    overrides = {"data_dir": Path(args.data)} if getattr(args, "data", None) else {}
+    return Settings(**overrides)
+
+
+def _open(args: argparse.Namespace, *, migrate: bool = True):
+    """Settings and a session on the (migrated) database."""
+    from app.db import make_engine, make_session_factory
+    from app.migrate import upgrade
+
+    settings = _settings(args)
+    if migrate:
+        upgrade(settings)
+    engine = make_engine(settings)
+    return settings, engine, make_session_factory(engine)()
+
+
+def _app_errors():
+    from app.errors import AppError
+
+    return AppError
+
+
+def _run_service(fn, *a, **kw):
+    try:
+        return fn(*a, **kw)
+    except _app_errors() as exc:
+        raise CLIError(exc.detail) from None
+
+
+# -- commands -------------------------------------------------------------------------------------
+def run_db_upgrade(args: argparse.Namespace) -> int:
+    from app.migrate import upgrade
+
+    settings = _settings(args)
+    upgrade(settings, args.revision)
+    print(f"database at {settings.db_url.split('@')[-1]} is at revision {args.revision}")
+    return 0
+
+
+def run_user_add(args: argparse.Namespace) -> int:
+    from app.services import users as user_svc
+
+    generated = not args.password_stdin
+    if args.password_stdin:
+        password = sys.stdin.readline().rstrip("\r\n")
+        if not password:
+            raise CLIError("no password on stdin")
+    else:
+        password = secrets.token_urlsafe(12)
+    settings, engine, session = _open(args)
+    try:
+        user = _run_service(user_svc.create_user, session, args.name, args.role, password)
+    finally:
+        session.close()
+        engine.dispose()
+    print(f"created {user.role} {user.name!r}")
+    if generated:
+        print(f"password (shown once): {password}")
+    return 0
+
+
+def run_token_create(args: argparse.Namespace) -> int:
+    from app.services import users as user_svc
+
+    settings, engine, session = _open(args)
+    try:
+        user = _run_service(user_svc.require_by_name, session, args.name)
+        token = _run_service(user_svc.create_token, session, user, args.label)
+    finally:
+        session.close()
+        engine.dispose()
+    print(token)
+    return 0
+
+
+def run_project_create(args: argparse.Namespace) -> int:
+    from app.services import projects as project_svc
+
+    settings, engine, session = _open(args)
+    try:
+        p = _run_service(project_svc.create_project, session, args.name, every=args.every,
+                         overlap=args.overlap, cell_size=args.cell_size, blind=not args.open)
+    finally:
+        session.close()
+        engine.dispose()
+    print(f"created project {p.name!r} (id {p.id})")
+    return 0
+
+
+def run_project_add_member(args: argparse.Namespace) -> int:
+    from app.services import projects as project_svc
+    from app.services import users as user_svc
+
+    settings, engine, session = _open(args)
+    try:
+        project = _run_service(project_svc.get_by_name, session, args.project)
+        for name in args.users:
+            user = _run_service(user_svc.require_by_name, session, name)
+            _run_service(project_svc.add_member, session, project, user)
+            print(f"added {name!r} to {project.name!r}")
+    finally:
+        session.close()
+        engine.dispose()
+    return 0
+
+
+def run_project_add_video(args: argparse.Namespace) -> int:
+    from app.services import projects as project_svc
+    from app.services import videos as video_svc
+
+    if not args.source.exists():
+        raise CLIError(f"{args.source}: no such file or folder")
+    settings, engine, session = _open(args)
+    try:
+        project = _run_service(project_svc.get_by_name, session, args.project)
+        v = _run_service(video_svc.ingest_folder, session, settings, project, args.source,
+                         display_name=args.source.name, every=args.every,
+                         kind="images" if args.source.is_dir() else "video")
+        n = len(video_svc.video_frames(session, v))
+    finally:
+        session.close()
+        engine.dispose()
+    print(f"added video {v.id} ({v.frame_count} frames, {n} sampled) to {args.project!r}")
+    return 0
+
+
+def run_project_import_set(args: argparse.Namespace) -> int:
+    from app.services import export as export_svc
+    from app.services import projects as project_svc
+
+    settings, engine, session = _open(args)
+    try:
+        project = _run_service(project_svc.get_by_name, session, args.project)
+        v = _run_service(export_svc.import_labelled_set, session, settings, project, args.set_dir,
+                         annotator_name=args.annotator)
+    finally:
+        session.close()
+        engine.dispose()
+    print(f"imported {v.frame_count} frames of {args.set_dir} as video {v.id}, "
+          f"labels by {args.annotator!r}")
+    return 0
+
+
+def run_project_export_masks(args: argparse.Namespace) -> int:
+    from app.services import export as export_svc
+    from app.services import projects as project_svc
+    from app.services import users as user_svc
+
+    settings, engine, session = _open(args)
+    try:
+        project = _run_service(project_svc.get_by_name, session, args.project)
+        who = None if args.consensus else _run_service(user_svc.require_by_name, session,
+                                                       args.annotator)
+        n = _run_service(export_svc.write_mask_set, session, settings, project, args.out,
+                         annotator=who, consensus=args.consensus)
+    finally:
+        session.close()
+        engine.dispose()
+    print(f"wrote {n} masks to {args.out}")
+    return 0
+
+
+def create_demo(settings, session, *, frames: int = 250, seed: int = 0, every: int = 50,
+                out=print) -> str | None:
+    """Create the demo project (once): a synthetic video, its masks as labels of ``synth``, and
+    an ``admin`` account.  Returns the admin's password when the account was created now."""
+    from app.services import labels as label_svc
+    from app.services import projects as project_svc
+    from app.services import users as user_svc
+    from app.services import videos as video_svc
+    from monoobs.grid import mask_to_cell_labels
+    from monoobs.video import read_image
+
+    password = None
+    admin = user_svc.get_by_name(session, DEMO_ADMIN)
+    if admin is None:
+        password = secrets.token_urlsafe(12)
+        admin = user_svc.create_user(session, DEMO_ADMIN, "admin", password)
+    if session.scalar(_project_exists(DEMO_PROJECT)) is not None:
+        return password
+    try:
+        from monoobs import synth
+    except ImportError as exc:
+        raise CLIError(f"--demo needs monoobs.synth ({exc})") from None
+    src = settings.data_dir / "demo-source"
+    if not (src / "video.mp4").is_file():
+        out(f"generating the synthetic demo video in {src} ...")
+        synth.generate(src, frames=frames, seed=seed, size=(640, 480), every=every, fps=25.0)
+    project = project_svc.create_project(session, DEMO_PROJECT, every=every, overlap=1)
+    video = video_svc.ingest_folder(session, settings, project, src / "video.mp4",
+                                    display_name=f"synthetic corridor (seed {seed})",
+                                    every=every)
+    project_svc.add_member(session, project, admin)
+    synth_user = user_svc.ensure_user(session, DEMO_ANNOTATOR, "annotator")
+    project_svc.add_member(session, project, synth_user)
+    n = 0
+    for frame in video_svc.video_frames(session, video):
+        mask_path = src / "masks" / f"{frame.index:06d}.png"
+        if mask_path.is_file():
+            grid = mask_to_cell_labels(read_image(mask_path), cell_size=project.cell_size)
+            label_svc.set_grid(session, frame, synth_user, grid, changed_by=synth_user)
+            n += 1
+    out(f"demo project {DEMO_PROJECT!r}: {n} frames labelled by {DEMO_ANNOTATOR!r}")
+    return password
+
+
+def _project_exists(name: str):
+    from sqlalchemy import select
+
+    from app.models import Project
+
+    return select(Project.id).where(Project.name == name)
+
+
+def run_serve(args: argparse.Namespace) -> int:
+    import uvicorn
+
+    from app.db import make_engine, make_session_factory
+    from app.main import create_app
+    from app.migrate import upgrade
+
+    settings = _settings(args)
+    upgrade(settings)
+    if args.demo:
+        engine = make_engine(settings)
+        session = make_session_factory(engine)()
+        try:
+            password = _run_service(create_demo, settings, session)
+        finally:
+            session.close()
+            engine.dispose()
+        if password:
+            print(f"demo admin account: user {DEMO_ADMIN!r}, password (shown once): {password}",
+                  flush=True)
+        else:
+            print(f"demo: the {DEMO_ADMIN!r} account exists already (password not shown again; "
+                  f"reset with `monoobs user add`)", flush=True)
+    app = create_app(settings, migrate=False)
+    print(f"monoobs serving http://{args.host}:{args.port}/ (data in {settings.data_dir})",
+          flush=True)
+    uvicorn.run(app, host=args.host, port=args.port, log_level=args.log_level)
+    return 0
