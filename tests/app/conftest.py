@@ -1,0 +1,196 @@
+"""App test fixtures: a real database built by ``alembic upgrade head`` (SQLite file or
+PostgreSQL), an app on it, users with API tokens, small videos, and a live server.
+
+``backend`` is parametrised over ``sqlite`` and ``postgres``; PostgreSQL is the server on
+127.0.0.1:5432 (trust auth, user postgres or root), with a fresh database per test session
+(``monoobs_test_<random>``, dropped at the end).  Missing PostgreSQL skips locally and fails in
+CI (``tests.support.require``).
+"""
+
+from __future__ import annotations
+
+import os
+import secrets
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tests.support import require
+
+PG_HOST = os.environ.get("MONOOBS_TEST_PG_HOST", "127.0.0.1")
+PG_PORT = int(os.environ.get("MONOOBS_TEST_PG_PORT", "5432"))
+PG_USERS = ("postgres", "root")
+
+
+def _pg_admin_conn():
+    """An autocommit connection to the server's ``test`` (or ``postgres``) database."""
+    try:
+        import psycopg
+    except ImportError:
+        return None, None
+    for user in PG_USERS:
+        for db in ("test", "postgres"):
+            try:
+                conn = psycopg.connect(host=PG_HOST, port=PG_PORT, user=user, dbname=db,
+                                       autocommit=True, connect_timeout=3)
+                return conn, user
+            except psycopg.Error:
+                continue
+    return None, None
+
+
+@pytest.fixture(scope="session")
+def pg_database() -> Iterator[str]:
+    """A fresh PostgreSQL database for this test session, migrated to head; yields its URL."""
+    conn, user = _pg_admin_conn()
+    require(conn is not None, f"PostgreSQL on {PG_HOST}:{PG_PORT} (user postgres or root, "
+                              f"trust auth) is not reachable")
+    name = f"monoobs_test_{secrets.token_hex(4)}"
+    conn.execute(f'CREATE DATABASE "{name}"')
+    url = f"postgresql+psycopg://{user}@{PG_HOST}:{PG_PORT}/{name}"
+    try:
+        from app.config import Settings
+        from app.migrate import upgrade
+
+        upgrade(Settings(database_url=url, secret_key="x", data_dir=Path("/tmp/monoobs-pg-unused")))
+        yield url
+    finally:
+        conn.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
+        conn.close()
+
+
+def _truncate_pg(url: str) -> None:
+    from sqlalchemy import create_engine, text
+
+    from app.db import Base
+
+    engine = create_engine(url)
+    with engine.begin() as c:
+        names = ", ".join(f'"{t.name}"' for t in Base.metadata.sorted_tables)
+        c.execute(text(f"TRUNCATE {names} RESTART IDENTITY CASCADE"))
+    engine.dispose()
+
+
+@pytest.fixture(params=["sqlite", "postgres"])
+def backend(request) -> str:
+    return request.param
+
+
+@pytest.fixture
+def settings(backend, tmp_path, request):
+    """Settings on a migrated, empty database of the chosen backend; data in ``tmp_path``."""
+    from app.config import Settings
+    from app.migrate import upgrade
+
+    url = None
+    if backend == "postgres":
+        url = request.getfixturevalue("pg_database")
+        _truncate_pg(url)
+    s = Settings(data_dir=tmp_path / "data", database_url=url, secret_key="test-secret",
+                 max_upload_mb=2, login_max_attempts=5, login_window_seconds=60)
+    if backend == "sqlite":
+        upgrade(s)
+    s.ensure_dirs()
+    return s
+
+
+@dataclass
+class Ctx:
+    """An app, a test client and helpers to make users."""
+
+    app: object
+    client: object
+    settings: object
+
+    def session(self):
+        return self.app.state.session_factory()
+
+    def user(self, name: str, role: str = "annotator", password: str | None = None) -> dict:
+        """Create a user; returns ``{"name", "token", "headers"}`` for bearer requests."""
+        from app.services import users as user_svc
+
+        with self.session() as s:
+            u = user_svc.create_user(s, name, role, password or f"{name}-password")
+            token = user_svc.create_token(s, u)
+        return {"name": name, "token": token, "headers": {"Authorization": f"Bearer {token}"}}
+
+    def files(self) -> list[Path]:
+        """Every file under the data dir except the database and the secret key."""
+        root = Path(self.settings.data_dir)
+        return sorted(p for p in root.rglob("*") if p.is_file()
+                      and not p.name.startswith("monoobs.sqlite3") and p.name != "secret_key")
+
+    def count(self, model) -> int:
+        from sqlalchemy import func, select
+
+        with self.session() as s:
+            return s.scalar(select(func.count()).select_from(model))
+
+
+@pytest.fixture
+def ctx(settings) -> Iterator[Ctx]:
+    from fastapi.testclient import TestClient
+
+    from app.main import create_app
+
+    app = create_app(settings, migrate=False)
+    with TestClient(app) as client:
+        yield Ctx(app, client, settings)
+    app.state.engine.dispose()
+
+
+@pytest.fixture(scope="session")
+def small_video(tmp_path_factory) -> Path:
+    """A 30-frame 320x240 mp4 of noise with a moving square (4 x 3 cells of 80)."""
+    from monoobs.video import write_video
+
+    rng = np.random.default_rng(0)
+    frames = []
+    for i in range(30):
+        f = rng.integers(0, 255, (240, 320, 3), dtype=np.uint8)
+        f[50:120, 10 + 5 * i: 80 + 5 * i] = 255
+        frames.append(f)
+    path = tmp_path_factory.mktemp("video") / "clip.mp4"
+    write_video(path, frames, fps=25.0)
+    return path
+
+
+@pytest.fixture
+def project(ctx) -> dict:
+    """Admin + annotators ann1/ann2 + reviewer rev, project p1 (every 10) with the small video."""
+    admin = ctx.user("admin", "admin")
+    ann1, ann2, rev = ctx.user("ann1"), ctx.user("ann2"), ctx.user("rev", "reviewer")
+    H = admin["headers"]
+    p = ctx.client.post("/api/projects", json={"name": "p1", "every": 10}, headers=H)
+    assert p.status_code == 201, p.text
+    return {"admin": admin, "ann1": ann1, "ann2": ann2, "rev": rev, "id": p.json()["id"]}
+
+
+@pytest.fixture
+def video(ctx, project, small_video) -> dict:
+    """The small video uploaded to p1, members ann1, ann2, rev added; returns its frames."""
+    H = project["admin"]["headers"]
+    with open(small_video, "rb") as f:
+        r = ctx.client.post(f"/api/projects/{project['id']}/videos",
+                            files={"file": ("clip.mp4", f, "video/mp4")}, headers=H)
+    assert r.status_code == 201, r.text
+    for who in ("ann1", "ann2", "rev"):
+        assert ctx.client.post(f"/api/projects/{project['id']}/members", json={"user": who},
+                               headers=H).status_code == 201
+    frames = ctx.client.get(f"/api/videos/{r.json()['id']}/frames", headers=H).json()
+    return {"video": r.json(), "frames": frames}
+
+
+@pytest.fixture
+def live_server(tmp_path) -> Iterator[tuple[str, object]]:
+    """A live ``monoobs serve`` on a free port with a temp data dir (SQLite)."""
+    from tests.live_server import start_live_server, stop
+
+    url, server = start_live_server(tmp_path / "live")
+    try:
+        yield url, server
+    finally:
+        stop(server)
