@@ -1,0 +1,234 @@
+"""Moment-based texture (family 6), after Tuceryan (1994).
+
+Stages, as in Tuceryan's paper, computed once for the whole frame and pooled per cell:
+
+1. Moment images.  For each pixel, the moments up to second order of the ``W x W`` window
+   centred on it, with window coordinates normalised to ``[-1, 1]``:
+   ``M_pq(i, j) = 1/W^2 sum_{m,n} I(i+n, j+m) x_m^p y_n^q`` for
+   ``(p, q)`` in ``(0,0) (1,0) (0,1) (2,0) (1,1) (0,2)``; ``x`` runs along columns (rightwards),
+   ``y`` along rows (downwards).  The masks are separable (``x^p y^q``), so each moment image is
+   a row pass and a column pass of :func:`cv2.filter2D` (correlation, reflect-101 border).
+   We divide by ``W^2`` (Tuceryan sums): the moments are then local averages in grey levels and
+   ``sigma`` means the same for every window size (``sigma_ours = sigma_Tuceryan * W^2``).
+2. Non-linear transducer.  ``T_k = tanh(sigma * (M_k - mean_cell(M_k)))``.  The mean is taken
+   over the cell, not the frame: the paper computes texture "for an ROI", so the ROI plays the
+   role of Tuceryan's image, and a cell's features then do not change when something appears
+   elsewhere in the frame, nor with a brightness offset of the cell.
+3. Strength.  Tuceryan averages ``|T_k|`` over a window; we average it over the cell
+   (``*_strength``) and add its standard deviation over the cell (``*_std``), which separates a
+   uniformly textured cell from one that is half flat and half busy.
+
+Steps 2-3 are evaluated on every ``stride``-th pixel of each axis (default 2: the moment images
+are smooth at the scale of the 9-pixel window, so the cell statistics change by a few
+thousandths, and the frame costs a quarter of the per-pixel work); ``stride=1`` uses every
+pixel.
+
+References
+----------
+.. [1] M. Tuceryan, "Moment based texture segmentation", Pattern Recognition Letters 15,
+       1994, pp. 659-668.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from functools import lru_cache
+
+import cv2
+import numpy as np
+
+from monoobs.grid import DEFAULT_CELL_SIZE
+
+__all__ = ["MOMENT_ORDERS", "moment_masks", "texture_moment_images", "texture_features",
+           "texture_names"]
+
+MOMENT_ORDERS: tuple[tuple[int, int], ...] = ((0, 0), (1, 0), (0, 1), (2, 0), (1, 1), (0, 2))
+"""``(p, q)`` of the moment masks ``x^p y^q``, in output order (m00 m10 m01 m20 m11 m02)."""
+
+DEFAULT_WINDOW = 9
+DEFAULT_SIGMA = 0.05
+DEFAULT_STRIDE = 2
+
+
+def _check_window(window: int) -> None:
+    if window < 3 or window % 2 == 0:
+        raise ValueError(f"window must be an odd integer >= 3, got {window}")
+
+
+@lru_cache(maxsize=16)
+def _axis_kernels(window: int) -> tuple[np.ndarray, ...]:
+    """``x^p / W`` for ``p = 0, 1, 2`` as float32 1-D kernels (coordinates in [-1, 1])."""
+    x = np.linspace(-1.0, 1.0, window)
+    return tuple((x**p / window).astype(np.float32) for p in range(3))
+
+
+def moment_masks(window: int = DEFAULT_WINDOW) -> np.ndarray:
+    """Tuceryan's moment masks up to second order, normalised by the window area.
+
+    Parameters
+    ----------
+    window : int
+        Odd window size ``W``.
+
+    Returns
+    -------
+    ndarray of float64, shape (6, W, W)
+        ``masks[k, n, m] = x_m^p y_n^q / W^2`` for ``(p, q) = MOMENT_ORDERS[k]``, with
+        ``x_m = y_m = -1 + 2 m / (W - 1)``.
+
+    Raises
+    ------
+    ValueError
+        If ``window`` is not an odd integer >= 3.
+    """
+    _check_window(window)
+    x = np.linspace(-1.0, 1.0, window)
+    return np.stack([np.outer(x**q, x**p) for p, q in MOMENT_ORDERS]) / window**2
+
+
+def _check_frame(frame: np.ndarray, cell_size: int) -> tuple[int, int]:
+    if frame.ndim != 2:
+        raise ValueError(f"frame must be 2-D grayscale, got shape {frame.shape}")
+    if cell_size <= 0:
+        raise ValueError(f"cell_size must be positive, got {cell_size}")
+    h, w = frame.shape
+    if h == 0 or w == 0 or h % cell_size or w % cell_size:
+        raise ValueError(
+            f"frame is {w}x{h}: height and width must be positive multiples of "
+            f"cell_size={cell_size} (crop with monoobs.grid.crop_to_grid)"
+        )
+    return h // cell_size, w // cell_size
+
+
+def _moment_images(f: np.ndarray, window: int, stride: int,
+                   scale: np.ndarray | None = None) -> np.ndarray:
+    """``(6, H // stride, W // stride)`` float32 moment images sampled every ``stride`` px,
+    each multiplied by ``scale[k]`` (folded into the column kernels)."""
+    kern = _axis_kernels(window)
+    o = stride // 2
+    h, w = f.shape
+    out = np.empty((6, h // stride, w // stride), np.float32)
+    border = cv2.BORDER_REFLECT_101
+    rows_p = {}
+    for p in range(3):
+        r = cv2.filter2D(f, cv2.CV_32F, kern[p][None, :], borderType=border)
+        rows_p[p] = r if stride == 1 else np.ascontiguousarray(r[:, o::stride])
+    for k, (p, q) in enumerate(MOMENT_ORDERS):
+        kq = kern[q] if scale is None else kern[q] * scale[k]
+        m = cv2.filter2D(rows_p[p], cv2.CV_32F, np.ascontiguousarray(kq[:, None]),
+                         borderType=border)
+        out[k] = m if stride == 1 else m[o::stride]
+    return out
+
+
+def _cell_means(flat: np.ndarray, rows: int, cols: int) -> np.ndarray:
+    """Block means of a ``(6 * rows * c, cols * c)`` float32 image: ``(6 * rows, cols)``."""
+    # area interpolation by an integer factor is the exact block average
+    return cv2.resize(flat, (cols, 6 * rows), interpolation=cv2.INTER_AREA)
+
+
+def texture_moment_images(frame: np.ndarray, *, window: int = DEFAULT_WINDOW) -> np.ndarray:
+    """The six moment images of a frame (stage 1), at every pixel.
+
+    Parameters
+    ----------
+    frame : ndarray, shape (H, W)
+        Grayscale.
+    window : int
+        Odd window size ``W``.
+
+    Returns
+    -------
+    ndarray of float32, shape (6, H, W)
+        ``out[k]`` is the correlation of the frame with ``moment_masks(window)[k]``
+        (reflect-101 border, as ``scipy.ndimage.correlate(mode="mirror")``).
+
+    Raises
+    ------
+    ValueError
+        If ``frame`` is not 2-D or ``window`` is not an odd integer >= 3.
+    """
+    f = np.asarray(frame)
+    if f.ndim != 2:
+        raise ValueError(f"frame must be 2-D grayscale, got shape {f.shape}")
+    _check_window(window)
+    return _moment_images(np.ascontiguousarray(f, dtype=np.float32), window, 1)
+
+
+def _sigmas(sigma: float | Sequence[float]) -> np.ndarray:
+    s = np.broadcast_to(np.asarray(sigma, dtype=np.float32), (6,))
+    if not np.all(np.isfinite(s)) or np.any(s <= 0):
+        raise ValueError(f"sigma must be positive (a number or 6 numbers), got {sigma!r}")
+    return s
+
+
+def texture_features(frame: np.ndarray, *, cell_size: int = DEFAULT_CELL_SIZE,
+                     window: int = DEFAULT_WINDOW,
+                     sigma: float | Sequence[float] = DEFAULT_SIGMA,
+                     stride: int = DEFAULT_STRIDE) -> np.ndarray:
+    """Tuceryan's moment-based texture strength of every cell (paper section III.B.6).
+
+    Parameters
+    ----------
+    frame : ndarray, shape (H, W)
+        Grayscale, values 0..255, ``H`` and ``W`` multiples of ``cell_size``.
+    cell_size : int
+    window : int
+        Odd moment window ``W`` (Tuceryan used 3..9; larger windows see coarser texture).
+    sigma : float or sequence of 6 floats
+        Slope of the ``tanh`` transducer, per grey level of moment deviation, one for all
+        moments (Tuceryan) or one per moment in ``MOMENT_ORDERS`` order.  With the default
+        0.05 a deviation of 20 grey levels maps to ``tanh(1) = 0.76``.
+    stride : int
+        Sampling step of the moment images for the per-cell statistics (module docstring);
+        must divide ``cell_size``.
+
+    Returns
+    -------
+    ndarray of float64, shape (n_cells, 12)
+        Per cell, ``mean |T_k|`` for the six moments, then ``std |T_k|`` for the six
+        (:func:`texture_names`); all in ``[0, 1]``.  A flat cell gives zeros.
+
+    Raises
+    ------
+    ValueError
+        If the frame is not 2-D, its sides are not multiples of ``cell_size``, ``window`` is
+        not odd >= 3, ``sigma`` is not positive or ``stride`` does not divide ``cell_size``.
+
+    References
+    ----------
+    .. [1] M. Tuceryan, "Moment based texture segmentation", Pattern Recognition Letters 15,
+           1994, pp. 659-668.
+    """
+    f = np.asarray(frame)
+    rows, cols = _check_frame(f, cell_size)
+    _check_window(window)
+    if stride < 1 or cell_size % stride:
+        raise ValueError(f"stride must be a positive divisor of cell_size={cell_size}, "
+                         f"got {stride}")
+    sig = _sigmas(sigma)
+    f = np.ascontiguousarray(f, dtype=np.float32)
+
+    # stage 1: moment images (whole frame) times sigma, sampled every `stride` pixels
+    m = _moment_images(f, window, stride, scale=sig)
+    c = cell_size // stride
+    flat = m.reshape(6 * rows * c, cols * c)
+    blocks = m.reshape(6 * rows, c, cols, c)
+
+    # stage 2: tanh of the deviation from the cell's mean moment (in place)
+    blocks -= _cell_means(flat, rows, cols)[:, None, :, None]
+    np.tanh(m, out=m)
+    np.abs(m, out=m)
+
+    # stage 3: strength = mean |T| over the cell, plus its spread
+    strength = _cell_means(flat, rows, cols).astype(np.float64).reshape(6, rows * cols)
+    np.square(m, out=m)
+    sq = _cell_means(flat, rows, cols).astype(np.float64).reshape(6, rows * cols)
+    std = np.sqrt(np.maximum(sq - strength**2, 0.0))
+    return np.concatenate([strength.T, std.T], axis=1)
+
+
+def texture_names(**_: object) -> list[str]:
+    """Column names of :func:`texture_features` (the same for every parameter value)."""
+    tags = [f"m{p}{q}" for p, q in MOMENT_ORDERS]
+    return [f"texture_{t}_strength" for t in tags] + [f"texture_{t}_std" for t in tags]
