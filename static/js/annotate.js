@@ -230,12 +230,13 @@ class AnnotatePage {
     this.undoStack = [];
     this.redoStack = [];
     this.stroke = null; // {pointerId, changes: Map(index -> change), last: [r, c]}
-    this.ready = false;
+    this.ready = false; // labels loaded
+    this.writable = cfg.can_write !== false;
     this.pendingNav = null;
     this.state = "loading";
     this.current = this.restoreSelected();
     this.progress = cfg.progress ? { ...cfg.progress } : null;
-    this.labelledAtLoad = false;
+    this.completeAtLoad = false;
 
     this.els = {
       grid: $('[data-testid="grid"]', root),
@@ -253,6 +254,7 @@ class AnnotatePage {
       prev: $('[data-testid="prev"]', root),
       next: $('[data-testid="next"]', root),
       progress: $('[data-testid="progress"]', root),
+      cellCount: $('[data-testid="cells-labelled"]', root),
     };
     const csrf = cfg.csrf_token || $('meta[name="csrf-token"]')?.content || "";
     this.csrf = csrf;
@@ -389,8 +391,12 @@ class AnnotatePage {
       }
       this.cells.fill(null);
       this.applyServerCells((data && data.cells) || []);
-      this.labelledAtLoad = this.cells.some((v) => v !== null);
+      this.completeAtLoad = this.cells.every((v) => v !== null);
+      this.updateProgressLocally();
       this.ready = true;
+      if (!this.writable) {
+        this.showNotice("Read-only: you may look at this frame but not label it.", { sticky: true });
+      }
       this.root.dataset.ready = "true";
       this.hideError();
       this.showState("saved", { pending: 0 });
@@ -409,6 +415,7 @@ class AnnotatePage {
     next.forEach((label, i) => {
       if (this.cells[i] !== label) this.setCell(i, label);
     });
+    this.updateProgressLocally();
   }
 
   // ------------------------------------------------------------------ painting
@@ -459,7 +466,7 @@ class AnnotatePage {
     const grid = this.els.grid;
     grid.addEventListener("contextmenu", (e) => e.preventDefault());
     grid.addEventListener("pointerdown", (e) => {
-      if (!this.ready) return;
+      if (!this.ready || !this.writable) return;
       if (e.pointerType === "mouse" && e.button !== 0 && e.button !== 2) return;
       if (this.stroke) this.endStroke();
       e.preventDefault();
@@ -534,6 +541,7 @@ class AnnotatePage {
   }
 
   undo() {
+    if (!this.writable) return;
     if (this.stroke) this.endStroke();
     const changes = this.undoStack.pop();
     if (!changes) return;
@@ -544,6 +552,7 @@ class AnnotatePage {
   }
 
   redo() {
+    if (!this.writable) return;
     if (this.stroke) this.endStroke();
     const changes = this.redoStack.pop();
     if (!changes) return;
@@ -563,7 +572,7 @@ class AnnotatePage {
    * Cells the previous frame labels take its label; cells it leaves empty keep theirs.
    */
   async copyPrevious() {
-    if (!this.ready) return;
+    if (!this.ready || !this.writable) return;
     const url = this.prevLabelsUrl();
     if (!url) {
       this.showNotice("This is the first sampled frame: there is no previous frame to copy.");
@@ -708,15 +717,17 @@ class AnnotatePage {
     this.errorKind = null;
   }
 
-  showNotice(message) {
+  showNotice(message, { sticky = false } = {}) {
     const el = this.els.notice;
     if (!el) return;
     el.textContent = message;
     el.hidden = false;
     clearTimeout(this.noticeTimer);
-    this.noticeTimer = setTimeout(() => {
-      el.hidden = true;
-    }, 5000);
+    if (!sticky) {
+      this.noticeTimer = setTimeout(() => {
+        el.hidden = true;
+      }, 6000);
+    }
   }
 
   setProgress(p) {
@@ -727,12 +738,25 @@ class AnnotatePage {
     el.textContent = `${this.progress.done} / ${this.progress.assigned} frames done`;
   }
 
-  /** Until the server says otherwise, a frame counts as done once it holds any label. */
+  /** Keep the counters current between page loads.
+   *
+   * The backend counts an assigned frame as done when every cell of the grid is labelled
+   * (`project_svc.progress`); the page applies the same rule to this frame, relative to the
+   * count it was given, unless the context says the frame is not assigned to this user.
+   */
   updateProgressLocally() {
-    if (!this.progress) return;
-    const labelled = this.cells.some((v) => v !== null);
-    const base = this.cfg.progress.done - (this.labelledAtLoad ? 1 : 0);
-    this.setProgress({ done: Math.max(0, base + (labelled ? 1 : 0)), assigned: this.progress.assigned });
+    const labelled = this.cells.filter((v) => v !== null).length;
+    const total = this.cells.length;
+    const count = this.els.cellCount;
+    if (count) {
+      count.dataset.labelled = String(labelled);
+      count.dataset.total = String(total);
+      count.textContent = `${labelled} / ${total} cells labelled`;
+    }
+    if (!this.progress || this.cfg.frame.assigned === false) return;
+    const base = this.cfg.progress.done - (this.completeAtLoad ? 1 : 0);
+    const done = Math.max(0, base + (labelled === total ? 1 : 0));
+    if (done !== this.progress.done) this.setProgress({ done, assigned: this.progress.assigned });
   }
 
   // ------------------------------------------------------------------ navigation & keys

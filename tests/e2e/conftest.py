@@ -1,0 +1,152 @@
+"""Browser tests: the system Chromium against a live uvicorn with a small blind project.
+
+Set-up (once per session): a fresh data dir, two annotators (alice, bob) in a blind project
+with overlap 2, so both are assigned every frame of one short video made of the first real
+bedroom frames in ../shared/data (960x540: a 6x12 grid and a 60 px unlabelled strip).
+Each user logs in through the login page once; tests reuse that session cookie.
+"""
+
+from __future__ import annotations
+
+import shutil
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import pytest
+
+from tests.e2e.pages import Account, Annotator, FrameInfo, Site
+from tests.support import require
+
+CHROMIUM = Path("/usr/bin/chromium")
+CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                 "--disable-component-update", "--disable-sync", "--no-first-run"]
+VIEWPORT = {"width": 1280, "height": 900}
+N_FRAMES = 3
+
+
+@pytest.fixture(scope="session")
+def chromium():
+    require(CHROMIUM.exists(), "install chromium: apt-get install -y chromium")
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS,
+                                    headless=True)
+        yield browser
+        browser.close()
+
+
+def _source_frames(data_dir: Path, out: Path) -> Path:
+    frames = sorted((data_dir / "sam2-bedroom-video" / "frames").glob("*.jpg"))[:N_FRAMES]
+    require(len(frames) == N_FRAMES, f"{data_dir}/sam2-bedroom-video/frames has too few frames")
+    out.mkdir()
+    for f in frames:
+        shutil.copy(f, out / f.name)
+    return out
+
+
+@pytest.fixture(scope="session")
+def site(data_dir, tmp_path_factory, chromium) -> Iterator[Site]:
+    from tests.live_server import add_user, cli, create_token, start_live_server, stop
+
+    root = tmp_path_factory.mktemp("e2e")
+    data = root / "data"
+    url, server = start_live_server(data)
+    try:
+        accounts = {}
+        for name in ("alice", "bob"):
+            password = f"{name}-e2e-password"
+            add_user(data, name, "annotator", password)
+            accounts[name] = Account(name, password, create_token(data, name))
+        cli(["project", "create", "e2e", "--every", "1", "--overlap", "2"], data)  # blind
+        cli(["project", "add-video", "e2e", str(_source_frames(data_dir, root / "source")),
+             "--every", "1"], data)
+        cli(["project", "add-member", "e2e", *accounts], data)
+        s = Site(url=url, alice=accounts["alice"], bob=accounts["bob"], frames=[])
+        with s.api(s.alice) as api:
+            (project,) = api.get("/api/projects").raise_for_status().json()
+            assert project["blind"], project
+            s.cell_size = project["cell_size"]
+            (video,) = api.get(f"/api/projects/{project['id']}/videos").raise_for_status().json()
+            frames = api.get(f"/api/videos/{video['id']}/frames").raise_for_status().json()
+        s.frames = [FrameInfo(f["id"], f["index"], f["rows"], f["cols"], f["width"],
+                              f["height"], f["annotate_url"]) for f in frames]
+        assert len(s.frames) == N_FRAMES and all(f.rows * f.cols > 16 for f in s.frames), frames
+        for acc in accounts.values():
+            s.storage[acc.name] = _log_in(chromium, url, acc)
+        yield s
+    finally:
+        stop(server)
+
+
+def _log_in(browser, url: str, acc: Account) -> dict:
+    """Log in through the login form once; the session cookie is reused by later contexts."""
+    ctx = browser.new_context(base_url=url)
+    page = ctx.new_page()
+    page.goto("/login")
+    page.fill("input[name=username]", acc.name)
+    page.fill("input[name=password]", acc.password)
+    page.locator("form button[type=submit]").first.click()
+    page.wait_for_url(lambda u: "/login" not in u)
+    state = ctx.storage_state()
+    ctx.close()
+    return state
+
+
+@pytest.fixture
+def new_context(chromium, site) -> Iterator[Callable]:
+    """``new_context(user_name or None, **options)``: a fresh browser context (closed after)."""
+    made = []
+
+    def make(who: str | None, **options):
+        ctx = chromium.new_context(base_url=site.url, viewport=VIEWPORT,
+                                   storage_state=site.storage[who] if who else None, **options)
+        ctx.set_default_timeout(10_000)
+        made.append(ctx)
+        return ctx
+
+    yield make
+    for ctx in made:
+        ctx.close()
+
+
+def _annotator(site: Site, new_context, acc: Account, **options) -> Annotator:
+    for f in site.frames:
+        site.clear(acc, f)
+    page = new_context(acc.name, **options).new_page()
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    ann = Annotator(page, site, acc)
+    ann.page_errors = errors
+    return ann
+
+
+class _User:
+    """``alice.open(i)``: her page, on the i-th frame of the video."""
+
+    def __init__(self, ann: Annotator) -> None:
+        self.ann = ann
+
+    def open(self, i: int) -> Annotator:
+        return self.ann.open(i)
+
+
+@pytest.fixture
+def alice(site, new_context) -> Iterator[_User]:
+    ann = _annotator(site, new_context, site.alice)
+    yield _User(ann)
+    assert not ann.page_errors, f"JavaScript errors on the page: {ann.page_errors}"
+
+
+@pytest.fixture
+def bob(site, new_context) -> Iterator[_User]:
+    ann = _annotator(site, new_context, site.bob)
+    yield _User(ann)
+    assert not ann.page_errors, f"JavaScript errors on the page: {ann.page_errors}"
+
+
+@pytest.fixture
+def alice_touch(site, new_context) -> Iterator[_User]:
+    ann = _annotator(site, new_context, site.alice, has_touch=True)
+    yield _User(ann)
+    assert not ann.page_errors, f"JavaScript errors on the page: {ann.page_errors}"
