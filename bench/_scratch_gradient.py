@@ -1,0 +1,66 @@
+"""Scratch timing of the gradient, Hessian and moment families on one core (not a benchmark).
+
+Run: OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/_scratch_gradient.py
+"""
+
+import os
+import time
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import cv2  # noqa: E402
+import numpy as np  # noqa: E402
+
+from monoobs.grid import crop_to_grid  # noqa: E402
+from monoobs.video import read_image  # noqa: E402
+
+cv2.setNumThreads(1)
+IMG = "../shared/data/nyuv2-sample/images/nyuv2-sample.png"
+
+
+def timeit(fn, n=50, blocks=8):
+    """(best block median, overall median) in ms: the machine is shared, the best block is the
+    one least disturbed by other processes."""
+    for _ in range(10):
+        fn()
+    meds, allts = [], []
+    for _ in range(blocks):
+        ts = []
+        for _ in range(n):
+            t0 = time.perf_counter()
+            fn()
+            ts.append(time.perf_counter() - t0)
+        meds.append(np.median(ts))
+        allts += ts
+    return min(meds) * 1e3, np.median(allts) * 1e3
+
+
+def main():
+    frame = np.ascontiguousarray(crop_to_grid(read_image(IMG))).astype(np.float32)
+    from monoobs.features import gradient
+
+    fams = {
+        "hog": lambda: gradient.hog_features(frame),
+        "e1": lambda: gradient.e1_descriptors(frame),
+        "ehog": lambda: gradient.ehog_descriptors(frame),
+    }
+    try:
+        from monoobs.features import hessian
+
+        fams["hessian"] = lambda: hessian.hessian_features(frame)
+    except ImportError:
+        pass
+    try:
+        from monoobs.features import moments
+
+        fams["moments"] = lambda: moments.moment_features(frame)
+    except ImportError:
+        pass
+    for name, fn in fams.items():
+        best, med = timeit(fn)
+        print(f"{name:8s} best-block median {best:6.2f} ms   overall median {med:6.2f} ms")
+
+
+if __name__ == "__main__":
+    main()

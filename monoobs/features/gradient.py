@@ -1,0 +1,540 @@
+"""Gradient families: HOG (1), energy e1 (2) and energy of HOG (3), section III.B of [1]_.
+
+Every function takes a whole frame (2-D ``float32``, 0..255, height and width multiples of
+``cell_size``) and returns one row per cell in row-major order (``monoobs.grid.cell_view``).
+
+Gradients
+---------
+Two gradient operators are used, each for a reason:
+
+* :func:`hog_features` treats every cell as its own image and reproduces
+  :func:`skimage.feature.hog` on it exactly: unnormalised central differences ``[-1, 0, 1]``
+  computed inside the cell, with the gradient component *across* a cell border set to 0 on the
+  first and last row (column) of the cell, as skimage does.
+* :func:`gradient_energy`, :func:`e1_descriptors` and :func:`ehog_descriptors` use the gradient
+  of the whole frame, ``numpy.gradient`` with unit spacing: central differences
+  ``(I[x+1] - I[x-1]) / 2`` inside, one-sided differences on the frame's border.  It estimates
+  the derivative (a ramp of slope ``a`` gives ``a`` everywhere, border included) and has no
+  artificial zeros on cell borders.
+
+Orientation binning (HOG and eHOG)
+----------------------------------
+Unsigned orientations ``atan2(g_row, g_col)`` in degrees modulo 180 fall in ``orientations``
+equal bins with hard assignment, bin ``i`` covering ``[(180 / n) i, (180 / n) (i + 1))`` as in
+skimage's ``_hoghistogram.pyx``; each pixel votes with its gradient magnitude.  For speed the
+angle comes from :func:`cv2.cartToPolar` (float32, accurate to 0.01 degree) and the bin from
+one multiplication; the few pixels within 0.05 degree of a bin edge are re-binned from the
+float64 ``atan2`` exactly as skimage bins them, so the bins are skimage's.
+
+References
+----------
+.. [1] Kumar, A. and Mansur, S., "Monocular obstacle detection" (the paper this library follows),
+       ``../shared/paper/monocular-obstacle-detection.txt``, section III.B, items 1-3.
+.. [2] Dalal, N. and Triggs, B., "Histograms of Oriented Gradients for Human Detection",
+       CVPR 2005, :DOI:`10.1109/CVPR.2005.177`.
+.. [3] Avidan, S. and Shamir, A., "Seam Carving for Content-Aware Image Resizing",
+       ACM SIGGRAPH 2007, :DOI:`10.1145/1275808.1276390` (the e1 and eHOG energies).
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import cv2
+import numpy as np
+
+from monoobs.grid import DEFAULT_CELL_SIZE, cell_stack
+
+__all__ = [
+    "hog_features",
+    "hog_names",
+    "gradient_energy",
+    "e1_descriptors",
+    "e1_names",
+    "ehog_descriptors",
+    "ehog_names",
+]
+
+_BLOCK_NORMS = ("L1", "L1-sqrt", "L2", "L2-Hys")
+_EDGE_DEG = 0.05  # degrees: cv2 angles this close to a bin edge are re-binned exactly
+_CHUNK_PIXELS = 65536  # pixels per chunk of work: temporaries stay in cache
+
+
+# --------------------------------------------------------------------------------------------
+# Shared helpers
+# --------------------------------------------------------------------------------------------
+
+def _check_frame(frame: np.ndarray, cell_size: int) -> np.ndarray:
+    """The frame as a 2-D ``float32`` array, or ``ValueError`` naming what was expected."""
+    frame = np.asarray(frame)
+    if frame.ndim != 2:
+        raise ValueError(f"frame must be 2-D grayscale, got shape {frame.shape}")
+    if cell_size <= 0:
+        raise ValueError(f"cell_size must be positive, got {cell_size}")
+    h, w = frame.shape
+    if h == 0 or w == 0 or h % cell_size or w % cell_size:
+        raise ValueError(
+            f"frame is {w}x{h}: height and width must be positive multiples of "
+            f"cell_size={cell_size} (crop with monoobs.grid.crop_to_grid)"
+        )
+    frame = frame.astype(np.float32, copy=False)
+    if not np.isfinite(frame).all():
+        raise ValueError("frame holds NaN or infinite values")
+    return frame
+
+
+def _check_positive(**values: int) -> None:
+    for name, v in values.items():
+        if int(v) != v or v < 1:
+            raise ValueError(f"{name} must be a positive integer, got {v!r}")
+
+
+def _names(prefix: str, k: int) -> list[str]:
+    width = max(3, len(str(k - 1)))
+    return [f"{prefix}_{i:0{width}d}" for i in range(k)]
+
+
+@lru_cache(maxsize=16)
+def _bin_edges(orientations: int) -> np.ndarray:
+    """Bin edges in degrees, computed as skimage's Cython does: ``(180 / n) * i``."""
+    return (180.0 / orientations) * np.arange(orientations + 1)
+
+
+def _exact_bins(g_row: np.ndarray, g_col: np.ndarray, orientations: int) -> np.ndarray:
+    """skimage's bin of each pixel (``orientations`` for "no bin"), from float64 angles."""
+    deg = np.arctan2(g_row, g_col, dtype=np.float64) * (180 / np.pi)
+    # numpy's ``deg % 180`` for deg in [-180, 180]: a tiny negative angle becomes 180.0,
+    # which skimage leaves out of every bin
+    negative = deg < 0
+    deg[deg >= 180] -= 180.0
+    deg[negative] += 180.0
+    return np.searchsorted(_bin_edges(orientations), deg, side="right") - 1
+
+
+def _orientation_histograms(g_row: np.ndarray, g_col: np.ndarray, slot: np.ndarray,
+                            n_slots: int, orientations: int) -> np.ndarray:
+    """Gradient magnitude summed per (slot, orientation bin): ``(n_slots, orientations)``.
+
+    ``slot`` (same shape as the gradients, ``intp``) holds ``slot_index * (2 n + 1)`` for each
+    pixel.  Angles come from :func:`cv2.cartToPolar` in degrees over 0..360 (accurate to
+    0.01 degree); ``angle * n / 180`` then indexes ``2 n + 1`` half-turn bins that are folded
+    to ``n`` after counting (0..180 and 180..360 are the same orientations).  Pixels whose
+    angle lies within ``_EDGE_DEG`` of a bin edge (and is not the exact 0 / 180 of a
+    horizontal gradient) are re-binned from float64 ``atan2`` exactly as skimage does.
+    """
+    n = orientations
+    width = 2 * n + 1
+    shape = g_row.shape
+    gc2 = g_col.reshape(-1, shape[-1])
+    gr2 = g_row.reshape(-1, shape[-1])
+    mag, ang = cv2.cartToPolar(gc2, gr2, angleInDegrees=True)
+    u = ang.ravel()
+    u *= np.float32(n / 180.0)
+    fl = np.floor(u)
+    u -= fl  # fractional part
+    u -= 0.5
+    np.abs(u, out=u)
+    near = np.flatnonzero((u > np.float32(0.5 - _EDGE_DEG * n / 180.0)) & (gr2.ravel() != 0))
+    b = fl.astype(np.intp)
+    weight = mag.ravel()
+    if near.size:
+        exact = _exact_bins(gr2.ravel()[near], gc2.ravel()[near], n)
+        outside = exact >= n
+        weight[near[outside]] = 0
+        exact[outside] = 0
+        b[near] = exact
+    b += slot.ravel()
+    hist = np.bincount(b, weights=weight, minlength=n_slots * width).reshape(n_slots, width)
+    out = hist[:, :n] + hist[:, n : 2 * n]
+    out[:, 0] += hist[:, 2 * n]
+    return out
+
+
+def _gradient_rows(frame: np.ndarray, y0: int, y1: int) -> tuple[np.ndarray, np.ndarray]:
+    """Rows ``y0:y1`` of ``numpy.gradient(frame)`` along rows and columns, in float32."""
+    h, w = frame.shape
+    band = frame[y0:y1]
+    g_row = np.empty_like(band)
+    g_col = np.empty_like(band)
+    if h > 1:
+        lo, hi = max(y0, 1), min(y1, h - 1)  # rows with both neighbours
+        if hi > lo:
+            np.subtract(frame[lo + 1 : hi + 1], frame[lo - 1 : hi - 1], out=g_row[lo - y0 : hi - y0])
+            g_row[lo - y0 : hi - y0] *= 0.5
+        if y0 == 0:
+            g_row[0] = frame[1] - frame[0]
+        if y1 == h:
+            g_row[-1] = frame[-1] - frame[-2]
+    else:
+        g_row[:] = 0
+    if w > 1:
+        np.subtract(band[:, 2:], band[:, :-2], out=g_col[:, 1:-1])
+        g_col[:, 1:-1] *= 0.5
+        g_col[:, 0] = band[:, 1] - band[:, 0]
+        g_col[:, -1] = band[:, -1] - band[:, -2]
+    else:
+        g_col[:] = 0
+    return g_row, g_col
+
+
+def _bands(h: int, w: int, cell_size: int):
+    """Row ranges of whole cell rows holding about ``_CHUNK_PIXELS`` pixels each."""
+    step = cell_size * max(1, _CHUNK_PIXELS // (cell_size * w))
+    return [(y0, min(y0 + step, h)) for y0 in range(0, h, step)]
+
+
+def _pool_cells(values: np.ndarray, cell_size: int, pool: int) -> np.ndarray:
+    """Block means of a float32 per-pixel map: ``(n_cells, pool * pool)``, cells row-major.
+
+    :func:`cv2.resize` with ``INTER_AREA`` by an integer factor is the exact box mean (summed in
+    float32: relative error below 1e-6), ten times faster than a numpy reshape-sum.
+    """
+    h, w = values.shape
+    rows, cols = h // cell_size, w // cell_size
+    means = cv2.resize(values, (cols * pool, rows * pool), interpolation=cv2.INTER_AREA)
+    # (rows, pool, cols, pool) -> (rows, cols, pool, pool)
+    means = means.reshape(rows, pool, cols, pool).transpose(0, 2, 1, 3)
+    return means.reshape(rows * cols, pool * pool).astype(np.float64)
+
+
+# --------------------------------------------------------------------------------------------
+# 1) HOG, per cell
+# --------------------------------------------------------------------------------------------
+
+def _hog_shape(cell_size: int, orientations: int, pixels_per_cell: int,
+               cells_per_block: int) -> tuple[int, int]:
+    """``(n_sub, n_blocks)`` per side, or ``ValueError`` when no block fits in a cell."""
+    _check_positive(orientations=orientations, pixels_per_cell=pixels_per_cell,
+                    cells_per_block=cells_per_block)
+    n_sub = cell_size // pixels_per_cell
+    n_blocks = n_sub - cells_per_block + 1
+    if n_blocks <= 0:
+        raise ValueError(
+            f"a {cell_size}x{cell_size} cell holds no block of {cells_per_block}x"
+            f"{cells_per_block} HOG cells of {pixels_per_cell} pixels: it needs at least "
+            f"{cells_per_block * pixels_per_cell} pixels per side"
+        )
+    return n_sub, n_blocks
+
+
+@lru_cache(maxsize=8)
+def _hog_slots(n_cells: int, cell_size: int, orientations: int,
+               pixels_per_cell: int) -> np.ndarray:
+    """``(n_cells, s, s)`` histogram slot of each pixel, times ``2 * orientations + 1``.
+
+    Slots are cell-major, then HOG cell (row-major).  Every grid cell has one extra dump slot
+    for the pixels skimage does not count: the strip beyond the last full HOG cell when
+    ``pixels_per_cell`` does not divide ``cell_size``.
+    """
+    p = pixels_per_cell
+    n_sub = cell_size // p
+    k = np.arange(cell_size) // p
+    inside = k < n_sub
+    local = k[:, None] * n_sub + k[None, :]
+    local = np.where(inside[:, None] & inside[None, :], local, n_sub * n_sub)
+    slots = local[None] + (np.arange(n_cells) * (n_sub * n_sub + 1))[:, None, None]
+    slots = (slots * (2 * orientations + 1)).astype(np.intp)
+    slots.setflags(write=False)
+    return slots
+
+
+def _hog_histograms(cells: np.ndarray, orientations: int, pixels_per_cell: int) -> np.ndarray:
+    """Un-normalised orientation histograms: ``(n_cells, n_sub, n_sub, orientations)``."""
+    n, s = cells.shape[0], cells.shape[1]
+    n_sub = s // pixels_per_cell
+    out = np.empty((n, n_sub * n_sub, orientations))
+    step = max(1, _CHUNK_PIXELS // (s * s))
+    for i in range(0, n, step):  # chunks of cells, each vectorised
+        chunk = cells[i : i + step]
+        k = chunk.shape[0]
+        # skimage's _hog_channel_gradient on each cell, in the image dtype (float32): central
+        # differences, 0 for the component across the cell's border
+        g_row = np.empty_like(chunk)
+        g_col = np.empty_like(chunk)
+        np.subtract(chunk[:, 2:, :], chunk[:, :-2, :], out=g_row[:, 1:-1, :])
+        g_row[:, 0, :] = 0
+        g_row[:, -1, :] = 0
+        np.subtract(chunk[:, :, 2:], chunk[:, :, :-2], out=g_col[:, :, 1:-1])
+        g_col[:, :, 0] = 0
+        g_col[:, :, -1] = 0
+        slots = _hog_slots(k, s, orientations, pixels_per_cell)
+        hist = _orientation_histograms(g_row, g_col, slots, k * (n_sub * n_sub + 1),
+                                       orientations)
+        out[i : i + k] = hist.reshape(k, n_sub * n_sub + 1, orientations)[:, : n_sub * n_sub]
+    # skimage stores the mean vote per pixel of the HOG cell
+    out /= pixels_per_cell * pixels_per_cell
+    return out.reshape(n, n_sub, n_sub, orientations)
+
+
+def _normalize_blocks(blocks: np.ndarray, method: str, eps: float = 1e-5) -> np.ndarray:
+    """skimage's ``_hog_normalize_block`` over the last three axes of ``blocks``."""
+    axes = (-3, -2, -1)
+    if method == "L1":
+        return blocks / (np.abs(blocks).sum(axis=axes, keepdims=True) + eps)
+    if method == "L1-sqrt":
+        return np.sqrt(blocks / (np.abs(blocks).sum(axis=axes, keepdims=True) + eps))
+    out = blocks / np.sqrt((blocks**2).sum(axis=axes, keepdims=True) + eps**2)
+    if method == "L2":
+        return out
+    np.minimum(out, 0.2, out=out)
+    out /= np.sqrt((out**2).sum(axis=axes, keepdims=True) + eps**2)
+    return out
+
+
+def hog_features(frame: np.ndarray, *, cell_size: int = DEFAULT_CELL_SIZE, orientations: int = 9,
+                 pixels_per_cell: int = 20, cells_per_block: int = 2,
+                 block_norm: str = "L2-Hys") -> np.ndarray:
+    """Dalal-Triggs HOG of every cell, each cell taken as its own image.
+
+    Row ``i`` equals ``skimage.feature.hog(cell_i, orientations=orientations,
+    pixels_per_cell=(p, p), cells_per_block=(b, b), block_norm=block_norm,
+    feature_vector=True)`` (to float rounding), for all cells at once.
+
+    Parameters
+    ----------
+    frame : ndarray, shape (H, W)
+        Grayscale ``float32`` frame, 0..255; ``H`` and ``W`` multiples of ``cell_size``.
+    cell_size : int
+        Side of a grid cell (the paper's 80-pixel ROI).
+    orientations : int
+        Number of unsigned orientation bins over 0..180 degrees.
+    pixels_per_cell : int
+        Side ``p`` of a HOG cell (a sub-cell of the grid cell), in pixels.
+    cells_per_block : int
+        Side ``b`` of a normalisation block, in HOG cells.
+    block_norm : {"L2-Hys", "L2", "L1", "L1-sqrt"}
+        Block normalisation, as in skimage (``eps = 1e-5``).
+
+    Returns
+    -------
+    ndarray of float64, shape (n_cells, k)
+        ``k = n_blocks**2 * b**2 * orientations`` with ``n_blocks = cell_size // p - b + 1``:
+        324 for the defaults.  Columns are ordered as skimage's flattened
+        ``(block_row, block_col, cell_row, cell_col, orientation)``.
+
+    Raises
+    ------
+    ValueError
+        If the frame is not 2-D, not a multiple of ``cell_size`` or not finite; if a parameter
+        is not a positive integer; if no block fits in a cell; for an unknown ``block_norm``.
+
+    References
+    ----------
+    .. [1] Dalal, N. and Triggs, B., "Histograms of Oriented Gradients for Human Detection",
+           CVPR 2005, :DOI:`10.1109/CVPR.2005.177`.
+    .. [2] scikit-image, ``skimage/feature/_hog.py`` and ``_hoghistogram.pyx``.
+    """
+    frame = _check_frame(frame, cell_size)
+    _, n_blocks = _hog_shape(cell_size, orientations, pixels_per_cell, cells_per_block)
+    if block_norm not in _BLOCK_NORMS:
+        raise ValueError(f"block_norm must be one of {_BLOCK_NORMS}, got {block_norm!r}")
+
+    # Stages 2-3 (gradient, orientation histogram per HOG cell), per grid cell.
+    cells = cell_stack(frame, cell_size=cell_size)
+    hist = _hog_histograms(cells, orientations, pixels_per_cell)
+
+    # Stage 4: contrast-normalise overlapping blocks of b x b HOG cells.
+    b = cells_per_block
+    windows = np.lib.stride_tricks.sliding_window_view(hist, (b, b), axis=(1, 2))
+    # (n, nbr, nbc, orient, b, b) -> (n, nbr, nbc, b, b, orient)
+    blocks = np.ascontiguousarray(windows.transpose(0, 1, 2, 4, 5, 3))
+    out = _normalize_blocks(blocks, block_norm)
+
+    # Stage 5: one flat descriptor per grid cell.
+    return out.reshape(cells.shape[0], n_blocks * n_blocks * b * b * orientations)
+
+
+def hog_names(*, cell_size: int = DEFAULT_CELL_SIZE, orientations: int = 9,
+              pixels_per_cell: int = 20, cells_per_block: int = 2,
+              block_norm: str = "L2-Hys") -> list[str]:
+    """Column names of :func:`hog_features`: ``hog_000`` ... (same parameters)."""
+    if block_norm not in _BLOCK_NORMS:
+        raise ValueError(f"block_norm must be one of {_BLOCK_NORMS}, got {block_norm!r}")
+    _, n_blocks = _hog_shape(cell_size, orientations, pixels_per_cell, cells_per_block)
+    return _names("hog", n_blocks * n_blocks * cells_per_block**2 * orientations)
+
+
+# --------------------------------------------------------------------------------------------
+# 2) Energy e1 (paper eq. 1)
+# --------------------------------------------------------------------------------------------
+
+def gradient_energy(frame: np.ndarray) -> np.ndarray:
+    """Per-pixel gradient energy ``e1 = |dI/dx| + |dI/dy|`` (paper eq. 1, [1]_).
+
+    The derivatives are ``numpy.gradient`` of the frame with unit spacing: central differences
+    ``(I[x+1] - I[x-1]) / 2`` inside, one-sided differences ``I[1] - I[0]`` on the border.
+
+    Parameters
+    ----------
+    frame : ndarray, shape (H, W)
+        Grayscale frame (any size), converted to ``float32``.
+
+    Returns
+    -------
+    ndarray of float32, shape (H, W)
+        Intensity units per pixel; a ramp of slope ``a`` gives ``|a|`` everywhere.
+
+    Raises
+    ------
+    ValueError
+        If the frame is not 2-D or holds NaN or infinite values.
+
+    References
+    ----------
+    .. [1] Avidan, S. and Shamir, A., "Seam Carving for Content-Aware Image Resizing",
+           ACM SIGGRAPH 2007, :DOI:`10.1145/1275808.1276390`.
+    """
+    frame = np.asarray(frame)
+    if frame.ndim != 2 or frame.size == 0:
+        raise ValueError(f"frame must be a non-empty 2-D grayscale array, got shape {frame.shape}")
+    frame = _check_frame(frame, 1)
+    out = np.empty_like(frame)
+    for y0, y1 in _bands(frame.shape[0], frame.shape[1], 1):
+        g_row, g_col = _gradient_rows(frame, y0, y1)
+        np.abs(g_row, out=out[y0:y1])
+        out[y0:y1] += np.abs(g_col, out=g_col)
+    return out
+
+
+def _check_pool(cell_size: int, pool: int) -> None:
+    _check_positive(pool=pool)
+    if cell_size % pool:
+        raise ValueError(f"pool={pool} must divide cell_size={cell_size}")
+
+
+def e1_descriptors(frame: np.ndarray, *, cell_size: int = DEFAULT_CELL_SIZE,
+                   pool: int = 8) -> np.ndarray:
+    """Each cell's e1 map pooled to a ``pool x pool`` grid of block means.
+
+    The paper runs PCA "on the energy values" of each ROI; this is the raw vector that
+    :class:`monoobs.extract.FeatureExtractor` projects on its learned basis.  Pooling to
+    ``cell_size / pool``-pixel blocks (10 pixels for the defaults) keeps the layout of the
+    energy in the cell while making PCA cheap and robust to one-pixel shifts.
+
+    Parameters
+    ----------
+    frame : ndarray, shape (H, W)
+        Grayscale ``float32`` frame, 0..255; ``H`` and ``W`` multiples of ``cell_size``.
+    cell_size : int
+    pool : int
+        Blocks per side; must divide ``cell_size``.
+
+    Returns
+    -------
+    ndarray of float64, shape (n_cells, pool**2)
+        Mean e1 of each block, blocks row-major within the cell (64 columns by default).
+
+    Raises
+    ------
+    ValueError
+        For a bad frame (see :func:`hog_features`) or a ``pool`` that does not divide
+        ``cell_size``.
+    """
+    frame = _check_frame(frame, cell_size)
+    _check_pool(cell_size, pool)
+    out = []
+    for y0, y1 in _bands(frame.shape[0], frame.shape[1], cell_size):
+        g_row, g_col = _gradient_rows(frame, y0, y1)
+        np.abs(g_row, out=g_row)
+        g_row += np.abs(g_col, out=g_col)
+        out.append(_pool_cells(g_row, cell_size, pool))
+    return np.concatenate(out)
+
+
+def e1_names(*, cell_size: int = DEFAULT_CELL_SIZE, pool: int = 8) -> list[str]:
+    """Column names of :func:`e1_descriptors`: ``e1_raw_000`` ..."""
+    _check_pool(cell_size, pool)
+    return _names("e1_raw", pool * pool)
+
+
+# --------------------------------------------------------------------------------------------
+# 3) Energy of HOG (paper eq. 2)
+# --------------------------------------------------------------------------------------------
+
+def ehog_descriptors(frame: np.ndarray, *, cell_size: int = DEFAULT_CELL_SIZE, pool: int = 8,
+                     orientations: int = 9, pixels_per_cell: int = 20) -> np.ndarray:
+    """Energy of HOG, ``eHOG = e1 / max(HOG)``, pooled per cell like :func:`e1_descriptors`.
+
+    Our reading of paper eq. 2 (after Avidan and Shamir [1]_, who divide e1 by the largest bin
+    of a HOG taken over a small window around each pixel): the frame is tiled into HOG cells of
+    ``p = pixels_per_cell`` pixels, each tile gets its un-normalised orientation histogram
+    ``H_b`` (gradient magnitude summed per orientation bin, the frame gradient of
+    :func:`gradient_energy`), and every pixel's e1 is divided by its tile's largest bin,
+    expressed per pixel::
+
+        eHOG(x) = e1(x) / (max_b H_b / p**2)
+
+    The ``p**2`` only sets the scale.  The ratio is invariant to contrast and measures how the
+    tile's energy spreads over orientations: a patch with one gradient direction (a straight
+    edge, a smooth wall ramp) gives about 1, energy spread evenly over the ``n`` bins gives
+    about ``n`` (times ``e1 / |grad|``, between 1 and sqrt 2).  A tile with no gradient at all
+    (``max H = 0``, hence ``e1 = 0``) gives 0.
+
+    Parameters
+    ----------
+    frame : ndarray, shape (H, W)
+        Grayscale ``float32`` frame, 0..255; ``H`` and ``W`` multiples of ``cell_size``.
+    cell_size : int
+    pool : int
+        Blocks per side of the pooled grid; must divide ``cell_size``.
+    orientations : int
+        Orientation bins of the histograms (binning as :func:`hog_features`).
+    pixels_per_cell : int
+        Side of the tiles whose histogram max normalises e1; must divide ``cell_size``.
+
+    Returns
+    -------
+    ndarray of float64, shape (n_cells, pool**2)
+        Mean eHOG of each block (64 columns by default); the raw vector for PCA.
+
+    Raises
+    ------
+    ValueError
+        For a bad frame, or ``pool`` / ``pixels_per_cell`` not dividing ``cell_size``.
+
+    References
+    ----------
+    .. [1] Avidan, S. and Shamir, A., "Seam Carving for Content-Aware Image Resizing",
+           ACM SIGGRAPH 2007, :DOI:`10.1145/1275808.1276390`.
+    """
+    frame = _check_frame(frame, cell_size)
+    _check_pool(cell_size, pool)
+    _check_positive(orientations=orientations, pixels_per_cell=pixels_per_cell)
+    p = pixels_per_cell
+    if cell_size % p:
+        raise ValueError(f"pixels_per_cell={p} must divide cell_size={cell_size}")
+
+    h, w = frame.shape
+    tc = w // p
+    out = []
+    for y0, y1 in _bands(h, w, cell_size):  # bands of whole cell rows, each vectorised
+        tr = (y1 - y0) // p
+        # e1 and the frame gradient it comes from
+        g_row, g_col = _gradient_rows(frame, y0, y1)
+        e1 = np.abs(g_row)
+        e1 += np.abs(g_col)
+        # orientation histogram of every p x p tile, in one bincount
+        slots = _tile_slots(y1 - y0, w, p, orientations)
+        hmax = _orientation_histograms(g_row, g_col, slots, tr * tc, orientations).max(axis=1)
+        # e1 over the tile's largest bin per pixel; a tile without gradient gives 0
+        denom = np.full(tr * tc, np.inf, dtype=np.float32)
+        np.divide(hmax, p * p, out=denom, where=hmax > 0, casting="unsafe")
+        e1.reshape(tr, p, tc, p)[:] /= denom.reshape(tr, 1, tc, 1)
+        out.append(_pool_cells(e1, cell_size, pool))
+    return np.concatenate(out)
+
+
+@lru_cache(maxsize=8)
+def _tile_slots(h: int, w: int, p: int, orientations: int) -> np.ndarray:
+    """``(h, w)`` tile index of each pixel (tiles of ``p`` pixels), times ``2 n + 1``."""
+    r = np.arange(h) // p
+    c = np.arange(w) // p
+    slots = ((r[:, None] * (w // p) + c[None, :]) * (2 * orientations + 1)).astype(np.intp)
+    slots.setflags(write=False)
+    return slots
+
+
+def ehog_names(*, cell_size: int = DEFAULT_CELL_SIZE, pool: int = 8) -> list[str]:
+    """Column names of :func:`ehog_descriptors`: ``ehog_raw_000`` ..."""
+    _check_pool(cell_size, pool)
+    return _names("ehog_raw", pool * pool)
