@@ -45,7 +45,10 @@ from sklearn.model_selection import GroupKFold, StratifiedKFold, cross_val_predi
 from sklearn.pipeline import make_pipeline
 from sklearn.preprocessing import StandardScaler
 
+from monoobs.features import FAMILIES
 from monoobs.labels import UNLABELLED
+
+KNOWN_FAMILIES = (*FAMILIES, "brightness")
 
 __all__ = [
     "MRMRResult",
@@ -204,8 +207,11 @@ def feature_families(feature_names: Sequence[str], *,
 
     With ``prefixes`` (e.g. ``["hog_", "bss_"]``) each column joins the longest prefix it
     starts with (the family is named by the prefix without a trailing ``_``); a column matching
-    none is an error.  Without, the family is the name minus a trailing ``_<digits>``
-    (``hog_017`` -> ``hog``, ``hist_pca_003`` -> ``hist_pca``, ``entropy`` -> ``entropy``).
+    none is an error.  Without, a column named ``<family>`` or ``<family>_...`` for one of the
+    paper's families (:data:`monoobs.features.FAMILIES`, plus ``brightness``) joins it, the
+    longest such family winning (``hist_pca_003`` -> ``hist_pca``, ``bss_demix_04`` -> ``bss``,
+    ``texture_l_strength`` -> ``texture``); any other column's family is its name minus a
+    trailing ``_<digits>`` (``sift_017`` -> ``sift``).
 
     Returns
     -------
@@ -215,7 +221,8 @@ def feature_families(feature_names: Sequence[str], *,
     for i, name in enumerate(feature_names):
         name = str(name)
         if prefixes is None:
-            fam = re.sub(r"_\d+$", "", name)
+            known = [f for f in KNOWN_FAMILIES if name == f or name.startswith(f + "_")]
+            fam = max(known, key=len) if known else re.sub(r"_\d+$", "", name)
         else:
             hits = [p for p in prefixes if name.startswith(p)]
             if not hits:

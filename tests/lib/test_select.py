@@ -69,7 +69,12 @@ def test_quotient_scheme_and_unlabelled_rows():
 def test_feature_families():
     names = ["hog_000", "hog_001", "hist_pca_000", "hist_pca_001", "entropy", "bss_v_000"]
     assert feature_families(names) == {"hog": [0, 1], "hist_pca": [2, 3], "entropy": [4],
-                                       "bss_v": [5]}
+                                       "bss": [5]}
+    # the colleagues' naming: family prefixes from monoobs.features, others by trailing digits
+    more = ["ehog_001", "e1_000", "texture_l_strength", "bss_demix_04", "flow_mean", "sift_017",
+            "sift_018", "hogwash"]
+    assert feature_families(more) == {"ehog": [0], "e1": [1], "texture": [2], "bss": [3],
+                                      "flow": [4], "sift": [5, 6], "hogwash": [7]}
     by_prefix = feature_families(names, prefixes=["hog_", "hist_", "hist_pca_", "entropy", "bss_"])
     assert by_prefix == {"hog": [0, 1], "hist_pca": [2, 3], "entropy": [4], "bss": [5]}
     with pytest.raises(ValueError, match="matches none"):
