@@ -146,6 +146,7 @@ def _unzip_images(settings: Settings, archive: Path, display: str) -> tuple[Path
 
 def _save_rows(session: Session, project: Project, ex: _Extracted, *, original_name: str,
                stored_name: str, kind: str, every: int, size: int) -> Video:
+    """Insert the video, its frames and their assignments in one transaction."""
     try:
         with write_transaction(session):
             video = Video(project_id=project.id, original_name=original_name, stored_name=stored_name,
@@ -154,10 +155,11 @@ def _save_rows(session: Session, project: Project, ex: _Extracted, *, original_n
             session.add(video)
             session.flush()
             session.add_all([Frame(video_id=video.id, **f) for f in ex.frames])
+            session.flush()
+            project_svc.rebalance_assignments(session, project)
     except BaseException:
         shutil.rmtree(ex.folder, ignore_errors=True)
         raise
-    project_svc.rebalance_assignments(session, project)
     return video
 
 

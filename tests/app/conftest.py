@@ -74,6 +74,14 @@ def _truncate_pg(url: str) -> None:
     engine.dispose()
 
 
+@pytest.fixture(autouse=True)
+def _cheap_password_hashing(monkeypatch):
+    """Tests make many accounts: a lower scrypt cost (stored in each hash, so checks still work)."""
+    import app.security
+
+    monkeypatch.setattr(app.security, "_N", 2**8)
+
+
 @pytest.fixture(params=["sqlite", "postgres"])
 def backend(request) -> str:
     return request.param
