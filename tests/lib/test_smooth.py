@@ -172,3 +172,28 @@ def test_cells_grid_round_trip():
     np.testing.assert_array_equal(back, vals[order])
     part, _ = cells_to_grid(vals[:5, 0], frames[:5], rows[:5], cols[:5], shape=(3, 4), fill=-9)
     assert part.shape == (1, 3, 4) and part[0, 2, 3] == -9
+
+
+def test_classifier_smoothing_evaluation_chain():
+    """Per-cell rows -> CellClassifier scores -> grid -> MRF -> evaluate: smoothing helps."""
+    from monoobs.classify import CellClassifier
+    from monoobs.evaluate import evaluate
+
+    def video(seed):
+        truth, _ = noisy_field(seed, frames=6)
+        f, r, c = np.meshgrid(*(np.arange(n) for n in truth.shape), indexing="ij")
+        rng = np.random.default_rng(100 + seed)
+        y = np.where(truth.ravel() == 1, OBJECT, WALL)
+        X = rng.normal(size=(y.size, 4)) + 1.1 * (y == OBJECT)[:, None]
+        return X, y, f.ravel(), r.ravel(), c.ravel()
+
+    X, y, *_ = video(0)
+    clf = CellClassifier(kernel="rbf", unknown_threshold=None).fit(X, y)
+    Xt, yt, ft, rt, ct = video(1)
+    grid, ids = cells_to_grid(clf.decision_function(Xt), ft, rt, ct)
+    smoothed = grid_to_cells(smooth_scores(grid, spatial=0.5, temporal=0.3, classes=clf.classes_),
+                             ft, rt, ct, ids)
+    raw = evaluate(yt, clf.predict(Xt), frames=ft, every=1)
+    better = evaluate(yt, smoothed, frames=ft, every=1)
+    assert raw.misclassification_pct > 8
+    assert better.misclassification_pct < 0.7 * raw.misclassification_pct
