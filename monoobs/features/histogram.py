@@ -1,7 +1,9 @@
 """Histogram families: entropy (8), histogram PCA (9), blind source separation (10).
 
 All three start from the same per-cell grey-level histogram, computed for every cell of a frame
-in one :func:`numpy.bincount` over ``cell_index * bins + level``.
+at once: one 2-D :func:`cv2.calcHist` over ``(cell index, level)`` for up to 256 cells, else one
+:func:`numpy.bincount` over ``cell_index * bins + bin`` (both are tested against
+:func:`numpy.histogram` per cell, exactly).
 
 Binning
 -------
@@ -103,11 +105,33 @@ def cell_histograms(frame: np.ndarray, *, cell_size: int = DEFAULT_CELL_SIZE,
         raise ValueError(f"bins must be in 1..256, got {bins}")
     n = rows * cols
     q = _levels(frame)
+    if n <= 256:
+        # a 2-D histogram over (cell id, level) in one OpenCV call: same counts, half the time
+        cid = _cell_ids(rows, cols, cell_size)
+        counts = cv2.calcHist([cid, q], [0, 1], None, [n, bins], [0, n, 0, 256])
+        return counts.astype(np.float64)
+    return _bincount_histograms(q, rows, cols, cell_size, bins)
+
+
+def _bincount_histograms(q: np.ndarray, rows: int, cols: int, cell_size: int,
+                         bins: int) -> np.ndarray:
+    """The same counts by one ``np.bincount`` over ``cell * bins + bin`` (any cell count)."""
+    n = rows * cols
     cells = q.reshape(rows, cell_size, cols, cell_size).transpose(0, 2, 1, 3).reshape(n, -1)
     idx = cells.astype(np.intp) if bins == 256 else _bin_of_level(bins)[cells]
     idx += (np.arange(n, dtype=np.intp) * bins)[:, None]
     counts = np.bincount(idx.ravel(), minlength=n * bins)
     return counts.reshape(n, bins).astype(np.float64)
+
+
+@lru_cache(maxsize=8)
+def _cell_ids(rows: int, cols: int, cell_size: int) -> np.ndarray:
+    """``uint8`` image of row-major cell indices (at most 256 cells)."""
+    r = np.arange(rows * cell_size) // cell_size
+    c = np.arange(cols * cell_size) // cell_size
+    ids = (r[:, None] * cols + c[None, :]).astype(np.uint8)
+    ids.flags.writeable = False
+    return ids
 
 
 def cell_histogram_names(*, bins: int = 256) -> list[str]:

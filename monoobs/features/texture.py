@@ -31,6 +31,7 @@ References
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Sequence
 from functools import lru_cache
 
@@ -100,24 +101,52 @@ def _check_frame(frame: np.ndarray, cell_size: int) -> tuple[int, int]:
     return h // cell_size, w // cell_size
 
 
+_scratch = threading.local()
+
+
+def _buffers(shape: tuple[int, int], stride: int) -> tuple[np.ndarray, ...]:
+    """Per-thread work arrays for one frame size, reused across calls.
+
+    Fresh multi-megabyte arrays cost a page fault per 4 KiB on every call (about a third of
+    the frame's time); results never alias these buffers.
+    """
+    key = (shape, stride)
+    if getattr(_scratch, "key", None) != key:
+        h, w = shape
+        hs, ws = h // stride, w // stride
+        _scratch.key = key
+        _scratch.bufs = (
+            np.empty((h, w), np.float32),  # a row pass
+            np.empty((3, h, ws), np.float32),  # row passes, columns sampled
+            np.empty((h, ws), np.float32),  # a column pass
+            np.empty((6, hs, ws), np.float32),  # the sampled moment images
+        )
+    return _scratch.bufs
+
+
 def _moment_images(f: np.ndarray, window: int, stride: int,
-                   scale: np.ndarray | None = None) -> np.ndarray:
+                   scale: np.ndarray | None = None, *, reuse: bool = False) -> np.ndarray:
     """``(6, H // stride, W // stride)`` float32 moment images sampled every ``stride`` px,
-    each multiplied by ``scale[k]`` (folded into the column kernels)."""
+    each multiplied by ``scale[k]`` (folded into the column kernels).  With ``reuse`` the
+    result is a per-thread scratch array, overwritten by the next call."""
     kern = _axis_kernels(window)
     o = stride // 2
-    h, w = f.shape
-    out = np.empty((6, h // stride, w // stride), np.float32)
+    if reuse:
+        row, rows_p, col, out = _buffers(f.shape, stride)
+    else:
+        h, w = f.shape
+        row, rows_p = np.empty((h, w), np.float32), np.empty((3, h, w // stride), np.float32)
+        col, out = np.empty((h, w // stride), np.float32), np.empty((6, h // stride, w // stride),
+                                                                   np.float32)
     border = cv2.BORDER_REFLECT_101
-    rows_p = {}
     for p in range(3):
-        r = cv2.filter2D(f, cv2.CV_32F, kern[p][None, :], borderType=border)
-        rows_p[p] = r if stride == 1 else np.ascontiguousarray(r[:, o::stride])
+        cv2.filter2D(f, cv2.CV_32F, kern[p][None, :], dst=row, borderType=border)
+        np.copyto(rows_p[p], row[:, o::stride])
     for k, (p, q) in enumerate(MOMENT_ORDERS):
         kq = kern[q] if scale is None else kern[q] * scale[k]
-        m = cv2.filter2D(rows_p[p], cv2.CV_32F, np.ascontiguousarray(kq[:, None]),
-                         borderType=border)
-        out[k] = m if stride == 1 else m[o::stride]
+        cv2.filter2D(rows_p[p], cv2.CV_32F, np.ascontiguousarray(kq[:, None]), dst=col,
+                     borderType=border)
+        np.copyto(out[k], col[o::stride])
     return out
 
 
@@ -210,7 +239,7 @@ def texture_features(frame: np.ndarray, *, cell_size: int = DEFAULT_CELL_SIZE,
     f = np.ascontiguousarray(f, dtype=np.float32)
 
     # stage 1: moment images (whole frame) times sigma, sampled every `stride` pixels
-    m = _moment_images(f, window, stride, scale=sig)
+    m = _moment_images(f, window, stride, scale=sig, reuse=True)
     c = cell_size // stride
     flat = m.reshape(6 * rows * c, cols * c)
     blocks = m.reshape(6 * rows, c, cols, c)

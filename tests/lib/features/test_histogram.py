@@ -33,6 +33,20 @@ def test_histograms_match_np_histogram_per_cell(frames):
         np.testing.assert_array_equal(got, want, err_msg=name)
 
 
+def test_bincount_path_matches_calchist_path(frames):
+    f = next(iter(frames.values()))
+    q = hist._levels(f)
+    rows, cols = f.shape[0] // 80, f.shape[1] // 80
+    for bins in (256, 64, 10):
+        np.testing.assert_array_equal(hist._bincount_histograms(q, rows, cols, 80, bins),
+                                      hist.cell_histograms(f, bins=bins))
+    # more than 256 cells: the bincount path
+    big = np.tile(f[:80, :80], (17, 16))
+    h = hist.cell_histograms(big)
+    assert h.shape == (272, 256)
+    np.testing.assert_array_equal(h, np.tile(h[:1], (272, 1)))
+
+
 def test_histograms_fewer_bins_match_np_histogram(frames):
     f = next(iter(frames.values()))
     got = hist.cell_histograms(f, bins=64)
