@@ -12,13 +12,14 @@ const RETRY_MAX_MS = 15000;
 const REQUEST_TIMEOUT_MS = 20000;
 const SELECTED_KEY = "monoobs.annotate.label";
 
-// Used when the backend sends no colour for a label; white = wall, red = object as in the
-// review overlays.
-const FALLBACK_COLORS = {
+// The review overlays' convention (monoobs.overlay, the paper's Figure 1): white = wall,
+// red = object, floor and ceiling in their "distinct" tints.  These win over the label set's
+// `color` so the page reads like the overlays; a label the page does not know uses `color`.
+const PALETTE = {
   wall: "#ffffff",
-  floor: "#2f80ed",
-  ceiling: "#f2c94c",
-  object: "#eb3b2f",
+  floor: "#5aa0ff",
+  ceiling: "#ffdc3c",
+  object: "#ff0000",
 };
 
 // ---------------------------------------------------------------------------- helpers
@@ -291,7 +292,7 @@ class AnnotatePage {
 
   injectColors() {
     const rules = this.cfg.labels.map((l) => {
-      const rgb = hexToRgb(l.color) || hexToRgb(FALLBACK_COLORS[l.name]) || [128, 128, 128];
+      const rgb = hexToRgb(PALETTE[l.name]) || hexToRgb(l.color) || [128, 128, 128];
       const [r, g, b] = rgb;
       // Light labels (wall is white) need a darker outline to read on bright frames.
       const light = 0.299 * r + 0.587 * g + 0.114 * b > 186;
@@ -678,14 +679,14 @@ class AnnotatePage {
         text = "All changes saved";
         break;
       case "retrying":
-        text = `Unsaved: ${changes}. ${info.message || "Save failed"}; retrying in ${Math.max(1, Math.round(info.delay / 1000))} s (attempt ${info.attempt + 1})`;
+        text = `Unsaved: ${changes} · ${info.message || "save failed"} · retry ${info.attempt + 1} in ${Math.max(1, Math.round(info.delay / 1000))} s`;
         break;
       default:
-        text = n ? `Not saved: ${changes}. ${info.message || ""}` : `Error: ${info.message || ""}`;
+        text = n ? `Not saved: ${changes} · ${info.message || ""}` : `Error: ${info.message || ""}`;
     }
     el.textContent = text;
     el.title = text;
-    this.els.saveRetry.hidden = !(state === "retrying" || (state === "error" && info.retry));
+    this.els.saveRetry.hidden = state !== "retrying"; // the error banner has its own button
     if (state === "error" && info.retry) {
       this.showError(
         `Your changes are not saved: ${info.message}.` +
