@@ -27,6 +27,31 @@ from dataclasses import dataclass
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
+PG_HOST = os.environ.get("MONOOBS_TEST_PG_HOST", "127.0.0.1")
+PG_PORT = int(os.environ.get("MONOOBS_TEST_PG_PORT", "5432"))
+PG_USERS = ("postgres", "root")
+
+
+def pg_admin_connection():
+    """``(autocommit psycopg connection, user)`` to the local PostgreSQL, or ``(None, None)``.
+
+    Tries users postgres and root (trust auth) on databases ``test`` then ``postgres``; use it to
+    ``CREATE DATABASE`` a fresh one and pass
+    ``MONOOBS_DATABASE_URL=postgresql+psycopg://USER@HOST:PORT/NAME`` to the server.
+    """
+    try:
+        import psycopg
+    except ImportError:
+        return None, None
+    for user in PG_USERS:
+        for db in ("test", "postgres"):
+            try:
+                conn = psycopg.connect(host=PG_HOST, port=PG_PORT, user=user, dbname=db,
+                                       autocommit=True, connect_timeout=3)
+                return conn, user
+            except psycopg.Error:
+                continue
+    return None, None
 
 
 @dataclass

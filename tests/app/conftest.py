@@ -9,7 +9,6 @@ CI (``tests.support.require``).
 
 from __future__ import annotations
 
-import os
 import secrets
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -18,34 +17,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.live_server import PG_HOST, PG_PORT, pg_admin_connection
 from tests.support import require
-
-PG_HOST = os.environ.get("MONOOBS_TEST_PG_HOST", "127.0.0.1")
-PG_PORT = int(os.environ.get("MONOOBS_TEST_PG_PORT", "5432"))
-PG_USERS = ("postgres", "root")
-
-
-def _pg_admin_conn():
-    """An autocommit connection to the server's ``test`` (or ``postgres``) database."""
-    try:
-        import psycopg
-    except ImportError:
-        return None, None
-    for user in PG_USERS:
-        for db in ("test", "postgres"):
-            try:
-                conn = psycopg.connect(host=PG_HOST, port=PG_PORT, user=user, dbname=db,
-                                       autocommit=True, connect_timeout=3)
-                return conn, user
-            except psycopg.Error:
-                continue
-    return None, None
 
 
 @pytest.fixture(scope="session")
 def pg_database() -> Iterator[str]:
     """A fresh PostgreSQL database for this test session, migrated to head; yields its URL."""
-    conn, user = _pg_admin_conn()
+    conn, user = pg_admin_connection()
     require(conn is not None, f"PostgreSQL on {PG_HOST}:{PG_PORT} (user postgres or root, "
                               f"trust auth) is not reachable")
     name = f"monoobs_test_{secrets.token_hex(4)}"
