@@ -1,0 +1,285 @@
+"""``monoobs train``, ``predict``, ``evaluate`` and ``experiment``."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from monoobs.cli import CLIError
+
+
+def _positive(v: str) -> int:
+    try:
+        n = int(v)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {v!r}") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"expected a number >= 1, got {n}")
+    return n
+
+
+def _gamma(v: str) -> str | float:
+    if v in ("scale", "auto"):
+        return v
+    try:
+        return float(v)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"gamma must be scale, auto or a number, got {v!r}") from None
+
+
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    t = sub.add_parser("train", help="train a cell classifier on labelled sets",
+                       description="Train the paper's per-class SVMs (max vote, unknown) on the "
+                                   "cells of one or more labelled sets (images/, masks/).")
+    t.add_argument("sets", nargs="+", metavar="SET", help="labelled set folders")
+    t.add_argument("--features", default="all", help="all, fd, bss, brightness or families (comma-separated)")
+    t.add_argument("--out", required=True, metavar="MODEL", help="model file to write")
+    t.add_argument("--kernel", default="sigmoid", choices=("sigmoid", "rbf", "linear"))
+    t.add_argument("--C", type=float, default=1.0)
+    t.add_argument("--gamma", type=_gamma, default="scale")
+    t.add_argument("--coef0", type=float, default=0.0)
+    t.add_argument("--class-weight", choices=("none", "balanced"), default="none")
+    t.add_argument("--mode", choices=("wall_object", "four"), default="wall_object",
+                   help="two classes as in the paper, or wall/floor/ceiling/object")
+    t.add_argument("--unknown-threshold", type=float, default=0.0,
+                   help="a cell no model claims with a decision value above this is unknown")
+    t.add_argument("--search", action="store_true",
+                   help="choose C and gamma by cross-validation grouped by set (needs >= 2 sets)")
+    t.add_argument("--quiet", action="store_true")
+    t.set_defaults(func=run_train)
+
+    p = sub.add_parser("predict", help="classify the cells of every Nth frame of a video",
+                       description="Predict wall / object / unknown for the cells of every Nth "
+                                   "frame; write a CSV and optionally an overlay video "
+                                   "(white = wall, red = object).")
+    p.add_argument("model", help="model file from `monoobs train`")
+    p.add_argument("video", help="video file or image folder")
+    p.add_argument("--every", type=_positive, default=50)
+    p.add_argument("--out", required=True, metavar="CSV")
+    p.add_argument("--overlay", metavar="OUT.mp4", help="write the overlaid sampled frames as a video")
+    p.add_argument("--smooth", action="store_true", help="MRF smoothing over cells and frames")
+    p.add_argument("--workers", type=int, default=1, help="frame-parallel processes (default 1)")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=run_predict)
+
+    e = sub.add_parser("evaluate", help="percent misclassification of a model on labelled sets",
+                       description="Score a model by the paper's metric on labelled sets: "
+                                   "misclassification, majority baseline, object recall, unknown rate.")
+    e.add_argument("model")
+    e.add_argument("sets", nargs="+", metavar="SET")
+    e.add_argument("--every", type=_positive, default=50,
+                   help="score every Nth frame of video sets (still-image sets: every image)")
+    e.add_argument("--smooth", action="store_true")
+    e.add_argument("--json", action="store_true", help="print one JSON object")
+    e.add_argument("--report", metavar="DIR", help="also write pictures and a report into DIR")
+    e.add_argument("--quiet", action="store_true")
+    e.set_defaults(func=run_evaluate)
+
+    x = sub.add_parser("experiment", help="the paper's experiment on synthetic videos",
+                       description="Generate synthetic videos, train on the first N, test on the "
+                                   "rest with FD / BSS / All (and a brightness baseline), write "
+                                   "the table (results.md, results.json).")
+    x.add_argument("--out", default="experiment", help="working folder (default ./experiment)")
+    x.add_argument("--videos", type=_positive, default=9)
+    x.add_argument("--train", type=_positive, default=2)
+    x.add_argument("--frames", type=_positive, default=300)
+    x.add_argument("--every", type=_positive, default=50)
+    x.add_argument("--train-every", type=_positive, default=10)
+    x.add_argument("--seed", type=int, default=1)
+    x.add_argument("--search", action="store_true", help="grouped CV over C and gamma")
+    x.add_argument("--quiet", action="store_true")
+    x.set_defaults(func=run_experiment)
+
+
+def _read_sets(paths: list[str]):  # type: ignore[no-untyped-def]
+    from monoobs.dataset import read_sets
+
+    return read_sets(paths)
+
+
+def _table(sets, extractor, quiet: bool):  # type: ignore[no-untyped-def]
+    from monoobs.training import cell_table
+
+    total = sum(len(s) for s in sets)
+    with tqdm(total=total, desc="features", unit="frame", disable=quiet) as bar:
+        return cell_table(sets, extractor, progress=bar.update)
+
+
+def _load(path: str):  # type: ignore[no-untyped-def]
+    from monoobs.training import load_cell_model
+
+    return load_cell_model(path)
+
+
+def run_train(args: argparse.Namespace) -> int:
+    from monoobs.classify import CellClassifier
+    from monoobs.extract import FeatureExtractor, resolve_families
+    from monoobs.training import save_cell_model, train_model
+
+    resolve_families(args.features)
+    out = Path(args.out)
+    if out.is_dir():
+        raise CLIError(f"--out {out}: is a folder, expected a model file path")
+    if args.search and len(args.sets) < 2:
+        raise CLIError("--search needs at least 2 sets (folds are grouped by set)")
+    sets = _read_sets(args.sets)
+    table = _table(sets, FeatureExtractor(args.features), args.quiet)
+    clf = CellClassifier(kernel=args.kernel, C=args.C, gamma=args.gamma, coef0=args.coef0,
+                         class_weight=None if args.class_weight == "none" else "balanced",
+                         mode=args.mode, unknown_threshold=args.unknown_threshold)
+    grid = {"C": [0.3, 1.0, 3.0], "gamma": ["scale", 0.3]} if args.search else None
+    if not args.quiet:
+        print(f"training on {int((table.y != 255).sum())} labelled cells ...", file=sys.stderr)
+    model = train_model(table, features=args.features, classifier=clf, param_grid=grid)
+    save_cell_model(model, out, table=table, sets=[s.name for s in sets])
+    ext = model.named_steps["features"]
+    print(f"{out}: {args.kernel} SVMs on {ext.n_features_out_} features "
+          f"({', '.join(ext.families_)}) from {len(sets)} set(s)")
+    return 0
+
+
+def run_predict(args: argparse.Namespace) -> int:
+    from concurrent.futures import ProcessPoolExecutor
+
+    from monoobs.labels import PREDICTION_NAMES
+    from monoobs.overlay import overlay_frame
+    from monoobs.pipeline import iter_video
+    from monoobs.smooth import smooth_scores
+    from monoobs.video import VideoReader, write_video
+
+    model = _load(args.model)
+    ext, clf = model.named_steps["features"], model.named_steps["classifier"]
+    reader = VideoReader(args.video)  # validates the input before any output exists
+    out = Path(args.out)
+    if args.overlay and Path(args.overlay).suffix.lower() not in (".mp4", ".avi"):
+        raise CLIError(f"--overlay {args.overlay}: must end in .mp4 or .avi")
+    total = len(reader.sample_indices(args.every))
+    results = []
+    executor = ProcessPoolExecutor(args.workers) if args.workers > 1 else None
+    try:
+        with tqdm(total=total, desc="predict", unit="frame", disable=args.quiet) as bar:
+            for r in iter_video(args.video, ext, clf, every=args.every, executor=executor,
+                                progress=lambda d, t: bar.update(d - bar.n)):
+                results.append(r)
+    finally:
+        if executor is not None:
+            executor.shutdown()
+    if args.smooth and results and results[0].scores is not None:
+        thr = clf.unknown_threshold if clf.unknown_threshold not in (None, 0.0) else None
+        grid = np.stack([r.scores for r in results])
+        lab = smooth_scores(grid, classes=list(clf.classes_), unknown_threshold=thr)
+        for r, lb in zip(results, lab, strict=True):
+            r.labels = lb
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", dir=out.parent)
+    try:
+        with os.fdopen(fd, "w", newline="") as fh:
+            w = csv.writer(fh)
+            classes = [PREDICTION_NAMES[int(c)] for c in clf.classes_]
+            w.writerow(["frame", "row", "col", "label", "name", *[f"score_{c}" for c in classes]])
+            for r in results:
+                rows, cols = r.shape
+                for i in range(rows):
+                    for j in range(cols):
+                        code = int(r.labels[i, j])
+                        sc = [] if r.scores is None else [f"{v:.6g}" for v in r.scores[i, j]]
+                        w.writerow([r.index, i, j, code, PREDICTION_NAMES[code], *sc])
+        os.replace(tmp, out)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    if args.overlay:
+        by_index = {r.index: r for r in results}
+        frames = (overlay_frame(fr.image, by_index[fr.index].labels, cell_size=ext.cell_size)
+                  for fr in VideoReader(args.video, color=True).frames(every=args.every))
+        fps = max(1.0, reader.info.fps / args.every)
+        n = write_video(args.overlay, frames, fps=fps)
+        print(f"{args.overlay}: {n} overlaid frames at {fps:.1f} fps")
+    counts = np.bincount(np.concatenate([r.labels.ravel() for r in results]), minlength=5) if results else []
+    summary = ", ".join(f"{PREDICTION_NAMES[k]} {int(v)}" for k, v in enumerate(counts) if v)
+    print(f"{out}: {len(results)} frames, {summary}")
+    return 0
+
+
+def run_evaluate(args: argparse.Namespace) -> int:
+    from monoobs.evaluate import results_table, table_markdown, write_report
+    from monoobs.training import evaluate_table
+
+    model = _load(args.model)
+    sets = _read_sets(args.sets)
+    table = _table(sets, model.named_steps["features"], args.quiet or args.json)
+    header = getattr(model, "model_header_", {}) or {}
+    counts = (header.get("metadata") or {}).get("training_label_counts") or {}
+    majority = None
+    if counts:
+        wall = sum(v for k, v in counts.items() if int(k) in (0, 1, 2))
+        majority = 0 if wall >= counts.get("3", 0) else 3
+    evals = evaluate_table(model, table, every=args.every, smooth=args.smooth,
+                           majority_label=majority)
+    name = Path(args.model).stem
+    res = results_table({g: {name: ev} for g, ev in evals.items()}, experiments=[name])
+    pooled = res["pooled"]["results"][name]
+    if args.report:
+        write_report(args.report, {g: {name: ev} for g, ev in evals.items()},
+                     title=f"monoobs evaluate {name}")
+    if args.json:
+        obj = {"model": str(args.model), "every": args.every, "smoothed": bool(args.smooth),
+               "misclassification_pct": pooled["misclassification_pct"],
+               "majority_baseline_pct": res["pooled"]["majority_baseline_pct"],
+               "paper_baseline_pct": 50.0,
+               "object_recall": pooled["object_recall"],
+               "object_precision": pooled.get("object_precision"),
+               "unknown_pct": pooled["unknown_pct"],
+               "sets": [{"set": r["dataset"], "n": r["n"],
+                         "majority_baseline_pct": r["majority_baseline_pct"],
+                         **r["results"][name]} for r in res["rows"]]}
+        print(json.dumps(obj, default=float))
+        return 0
+    print(table_markdown(res), end="")
+    print(f"object recall {pooled['object_recall']}, unknown {pooled['unknown_pct']:.1f}%")
+    return 0
+
+
+def run_experiment(args: argparse.Namespace) -> int:
+    from monoobs.experiment import DEFAULT_GRID, synth_sets
+    from monoobs.experiment import run_experiment as run
+
+    if args.train >= args.videos:
+        raise CLIError(f"--train {args.train} leaves no test video out of --videos {args.videos}")
+    root = Path(args.out)
+    bars: dict[str, tqdm] = {}
+
+    def prog(name: str, done: int, total: int) -> None:
+        if args.quiet:
+            return
+        bar = bars.setdefault(name, tqdm(total=total, desc=f"synth {name}", unit="frame", leave=False))
+        bar.update(done - bar.n)
+
+    train, test = synth_sets(root / "videos", n_videos=args.videos, n_train=args.train,
+                             frames=args.frames, every=args.every, train_every=args.train_every,
+                             seed=args.seed, progress=prog)
+    for b in bars.values():
+        b.close()
+    res = run(train, test, every=args.every, param_grid=DEFAULT_GRID if args.search else None,
+              progress=None if args.quiet else (lambda s: print(s, file=sys.stderr)))
+    (root / "results.json").write_text(json.dumps(res, indent=2, default=float))
+    md = ["# monoobs experiment (paper protocol on synthetic videos)", "",
+          f"Train: {', '.join(res['protocol']['train_sets'])}; test: every {args.every}th frame of "
+          f"{', '.join(res['protocol']['test_sets'])}.", "",
+          "## Percent misclassification", "", res["markdown"],
+          "## Object recall", "", res["object_recall_markdown"],
+          "## Unknown %", "", res["unknown_markdown"]]
+    if "smoothed_markdown" in res:
+        md += ["## Percent misclassification with MRF smoothing", "", res["smoothed_markdown"]]
+    (root / "results.md").write_text("\n".join(md))
+    print(res["markdown"], end="")
+    print(f"written: {root / 'results.md'}, {root / 'results.json'}")
+    return 0
