@@ -41,8 +41,8 @@ import numpy as np
 
 from monoobs.grid import DEFAULT_CELL_SIZE
 
-__all__ = ["FLOW_COLUMNS", "grid_points", "grid_flow", "divergence", "flow_divergence_features",
-           "flow_divergence_names"]
+__all__ = ["FLOW_COLUMNS", "default_step", "grid_points", "grid_flow", "divergence",
+           "flow_divergence_features", "flow_divergence_names"]
 
 FLOW_COLUMNS = ("div_mean", "div_median", "div_std", "div_pos_frac", "mag_mean",
                 "tracked_frac", "valid")
@@ -53,6 +53,12 @@ DEFAULT_MAX_LEVEL = 3
 DEFAULT_MIN_EIG = 1e-4
 DEFAULT_MAX_ERR = 20.0
 _CRITERIA = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 10, 0.03)
+
+
+def default_step(cell_size: int) -> int:
+    """The grid step used when ``step=None``: the largest divisor of ``cell_size`` up to
+    ``DEFAULT_STEP``: 16 for 80- or 64-pixel cells, 10 for 40 or 100."""
+    return max(d for d in range(1, DEFAULT_STEP + 1) if cell_size % d == 0)
 
 
 def _check_frame(frame: np.ndarray, cell_size: int, step: int) -> tuple[int, int]:
@@ -188,7 +194,7 @@ def _masked_stats(x: np.ndarray) -> tuple[np.ndarray, ...]:
 
 
 def flow_divergence_features(frame: np.ndarray, prev_frame: np.ndarray | None, *,
-                             cell_size: int = DEFAULT_CELL_SIZE, step: int = DEFAULT_STEP,
+                             cell_size: int = DEFAULT_CELL_SIZE, step: int | None = None,
                              win_size: int = DEFAULT_WIN_SIZE,
                              max_level: int = DEFAULT_MAX_LEVEL,
                              min_eig: float = DEFAULT_MIN_EIG,
@@ -202,9 +208,10 @@ def flow_divergence_features(frame: np.ndarray, prev_frame: np.ndarray | None, *
     prev_frame : ndarray, shape (H, W), or None
         The frame before ``frame`` in its video; ``None`` for the first frame of a source.
     cell_size : int
-    step : int
-        Grid spacing of the tracked points; must divide ``cell_size`` (the default 16 gives
-        5 x 5 points per 80-pixel cell, 1200 points for 640x480: LK costs about 1.5 us per
+    step : int, optional
+        Grid spacing of the tracked points; must divide ``cell_size``.  ``None``: the largest
+        divisor of ``cell_size`` up to 16 (:func:`default_step`): 16 for 80-pixel cells, i.e.
+        5 x 5 points per cell and 1200 points for 640x480 (LK costs about 1.5 us per
         point, which sets the frame budget).
     win_size : int
         Lucas-Kanade window side in pixels.
@@ -236,7 +243,10 @@ def flow_divergence_features(frame: np.ndarray, prev_frame: np.ndarray | None, *
            IEEE PAMI 11(10):1102-1106, 1989.
     """
     f = np.asarray(frame)
-    rows, cols = _check_frame(f, cell_size, step)
+    if cell_size > 0 and step is None:
+        step = default_step(cell_size)
+    rows, cols = _check_frame(f, cell_size, -1 if step is None else step)
+    assert step is not None
     n = rows * cols
     if prev_frame is None:
         return np.zeros((n, len(FLOW_COLUMNS)))

@@ -38,6 +38,7 @@ __all__ = [
     "bss_features",
     "bss_from_histograms",
     "bss_names",
+    "bss_stages",
 ]
 
 
@@ -423,10 +424,9 @@ def _check_bss(bins: int, nperseg: int, noverlap: int, n_sources: int, max_iter:
     return n_freq, n_seg
 
 
-def bss_from_histograms(counts: np.ndarray, *, nperseg: int = 32, noverlap: int = 16,
-                        n_sources: int = 2, max_iter: int = 50, tol: float = 1e-4,
-                        return_parts: bool = False) -> np.ndarray | dict[str, np.ndarray]:
-    """Blind source separation features from per-cell histograms (see :func:`bss_features`).
+def bss_stages(counts: np.ndarray, *, nperseg: int = 32, noverlap: int = 16,
+               n_sources: int = 2, max_iter: int = 50, tol: float = 1e-4) -> dict[str, np.ndarray]:
+    """Every stage of the blind source separation of per-cell histograms (eqs. 7-12).
 
     Parameters
     ----------
@@ -434,13 +434,15 @@ def bss_from_histograms(counts: np.ndarray, *, nperseg: int = 32, noverlap: int 
         Histogram counts (any non-negative scale: rows are normalised to sum 1).
     nperseg, noverlap, n_sources, max_iter, tol
         As for :func:`bss_features`.
-    return_parts : bool
-        Return a dict of the stages (``F``, ``V``, ``FW``, ``W`` (= ``H^T``), ``DM``, ``SI``,
-        ``valid``, ``n_iter``) instead of the feature matrix (for tests and inspection).
 
     Returns
     -------
-    ndarray of float64, shape (n_cells, k * (2 * n_freq + n_seg)), or dict
+    dict of ndarray
+        ``F`` (n, n_freq, n_seg) STFT magnitudes; ``V`` (n, k, n_freq) whitening; ``FW``
+        (n, k, n_seg) whitened data; ``W`` (n, k, k) FastICA unmixing of ``FW`` (``H^T``);
+        ``DM`` (n, k, n_freq) de-mixing; ``SI`` (n, k, n_seg) sources; ``valid`` (n,) bool;
+        ``n_iter`` (n,) FastICA iterations.  Degenerate cells have zero ``V``, ``W``, ``DM``,
+        ``SI``.
 
     Raises
     ------
@@ -450,7 +452,7 @@ def bss_from_histograms(counts: np.ndarray, *, nperseg: int = 32, noverlap: int 
     c = np.asarray(counts, dtype=np.float64)
     if c.ndim != 2:
         raise ValueError(f"counts must be 2-D (n_cells, bins), got shape {c.shape}")
-    n, bins = c.shape
+    bins = c.shape[1]
     k = n_sources
     _check_bss(bins, nperseg, noverlap, k, max_iter, tol)
     totals = c.sum(axis=1, keepdims=True)
@@ -479,14 +481,31 @@ def bss_from_histograms(counts: np.ndarray, *, nperseg: int = 32, noverlap: int 
     w = w * sign[..., None]
     si = dm @ f
     zero = ~valid | ~np.isfinite(w).all(axis=(1, 2)) | ~np.isfinite(si).all(axis=(1, 2))
-    v[zero] = 0.0
-    w[zero] = 0.0
-    dm[zero] = 0.0
-    si[zero] = 0.0
-    if return_parts:
-        return {"F": f, "V": v, "FW": fw, "W": w, "DM": dm, "SI": si, "valid": valid,
-                "n_iter": n_iter}
-    return np.concatenate([v.reshape(n, -1), dm.reshape(n, -1), si.reshape(n, -1)], axis=1)
+    for a in (v, fw, w, dm, si):
+        a[zero] = 0.0
+    return {"F": f, "V": v, "FW": fw, "W": w, "DM": dm, "SI": si, "valid": valid & ~zero,
+            "n_iter": n_iter}
+
+
+def bss_from_histograms(counts: np.ndarray, *, nperseg: int = 32, noverlap: int = 16,
+                        n_sources: int = 2, max_iter: int = 50,
+                        tol: float = 1e-4) -> np.ndarray:
+    """:func:`bss_features` from per-cell histogram counts ``(n_cells, bins)``.
+
+    Returns
+    -------
+    ndarray of float64, shape (n_cells, n_sources * (2 * n_freq + n_seg))
+
+    Raises
+    ------
+    ValueError
+        If ``counts`` is not 2-D or a parameter is out of range.
+    """
+    st = bss_stages(counts, nperseg=nperseg, noverlap=noverlap, n_sources=n_sources,
+                    max_iter=max_iter, tol=tol)
+    n = st["V"].shape[0]
+    return np.concatenate([st["V"].reshape(n, -1), st["DM"].reshape(n, -1),
+                           st["SI"].reshape(n, -1)], axis=1)
 
 
 def bss_features(frame: np.ndarray, *, cell_size: int = DEFAULT_CELL_SIZE, nperseg: int = 32,
@@ -547,10 +566,8 @@ def bss_features(frame: np.ndarray, *, cell_size: int = DEFAULT_CELL_SIZE, npers
            Cornell University, 2008.
     """
     counts = cell_histograms(frame, cell_size=cell_size)
-    out = bss_from_histograms(counts, nperseg=nperseg, noverlap=noverlap, n_sources=n_sources,
-                              max_iter=max_iter, tol=tol)
-    assert isinstance(out, np.ndarray)
-    return out
+    return bss_from_histograms(counts, nperseg=nperseg, noverlap=noverlap, n_sources=n_sources,
+                               max_iter=max_iter, tol=tol)
 
 
 def bss_names(*, nperseg: int = 32, noverlap: int = 16, n_sources: int = 2) -> list[str]:

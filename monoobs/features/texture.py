@@ -194,7 +194,7 @@ def _sigmas(sigma: float | Sequence[float]) -> np.ndarray:
 def texture_features(frame: np.ndarray, *, cell_size: int = DEFAULT_CELL_SIZE,
                      window: int = DEFAULT_WINDOW,
                      sigma: float | Sequence[float] = DEFAULT_SIGMA,
-                     stride: int = DEFAULT_STRIDE) -> np.ndarray:
+                     stride: int | None = None) -> np.ndarray:
     """Tuceryan's moment-based texture strength of every cell (paper section III.B.6).
 
     Parameters
@@ -208,9 +208,9 @@ def texture_features(frame: np.ndarray, *, cell_size: int = DEFAULT_CELL_SIZE,
         Slope of the ``tanh`` transducer, per grey level of moment deviation, one for all
         moments (Tuceryan) or one per moment in ``MOMENT_ORDERS`` order.  With the default
         0.05 a deviation of 20 grey levels maps to ``tanh(1) = 0.76``.
-    stride : int
+    stride : int, optional
         Sampling step of the moment images for the per-cell statistics (module docstring);
-        must divide ``cell_size``.
+        must divide ``cell_size``.  ``None``: 2 when ``cell_size`` is even, else 1.
 
     Returns
     -------
@@ -232,6 +232,8 @@ def texture_features(frame: np.ndarray, *, cell_size: int = DEFAULT_CELL_SIZE,
     f = np.asarray(frame)
     rows, cols = _check_frame(f, cell_size)
     _check_window(window)
+    if stride is None:
+        stride = DEFAULT_STRIDE if cell_size % DEFAULT_STRIDE == 0 else 1
     if stride < 1 or cell_size % stride:
         raise ValueError(f"stride must be a positive divisor of cell_size={cell_size}, "
                          f"got {stride}")

@@ -195,3 +195,10 @@ def test_bad_inputs_raise(texture):
         flow.flow_divergence_features(texture, texture, step=12)
     with pytest.raises(ValueError, match="multiples"):
         flow.flow_divergence_features(texture[:100], None)
+
+
+def test_other_cell_sizes_pick_a_dividing_step(texture):
+    assert flow.default_step(80) == 16 and flow.default_step(40) == 10
+    out = flow.flow_divergence_features(_zoom(texture, 1.03), texture, cell_size=40)
+    assert out.shape == (12 * 16, 7) and np.isfinite(out).all()
+    assert abs(np.median(out[:, 1]) - 0.06) < 0.01

@@ -147,7 +147,7 @@ def test_bss_shape_names_and_finiteness(frames):
 def test_bss_stft_is_scipy_stft(frames):
     f = next(iter(frames.values()))
     counts = hist.cell_histograms(f)
-    parts = hist.bss_from_histograms(counts, return_parts=True)
+    parts = hist.bss_stages(counts)
     for i in (0, 7, 20):
         _, _, z = scipy.signal.stft(counts[i] / counts[i].sum(), nperseg=32, noverlap=16)
         np.testing.assert_array_equal(parts["F"][i], np.abs(z))
@@ -157,7 +157,7 @@ def test_bss_whitening_matches_sklearn_pca(frames):
     from sklearn.decomposition import PCA
 
     f = next(iter(frames.values()))
-    parts = hist.bss_from_histograms(hist.cell_histograms(f), return_parts=True)
+    parts = hist.bss_stages(hist.cell_histograms(f))
     t = parts["F"].shape[-1]
     for i in range(0, parts["F"].shape[0], 5):
         pca = PCA(n_components=2, svd_solver="full").fit(parts["F"][i].T)
@@ -182,7 +182,7 @@ def test_bss_fastica_matches_sklearn_on_real_cells(frames):
     from sklearn.decomposition import FastICA
 
     f = list(frames.values())[1]
-    parts = hist.bss_from_histograms(hist.cell_histograms(f), return_parts=True)
+    parts = hist.bss_stages(hist.cell_histograms(f))
     checked = 0
     for i in range(parts["F"].shape[0]):
         if parts["n_iter"][i] >= 50:  # not converged within the cap: compare converged cells
@@ -225,7 +225,7 @@ def test_sym_decorrelation_closed_form_matches_eigh():
 
 def test_bss_ambiguities_are_fixed(frames):
     f = list(frames.values())[2]
-    parts = hist.bss_from_histograms(hist.cell_histograms(f), return_parts=True)
+    parts = hist.bss_stages(hist.cell_histograms(f))
     for key in ("V", "DM"):
         m = parts[key][parts["valid"]]
         idx = np.argmax(np.abs(m), axis=-1)

@@ -165,3 +165,10 @@ def test_names_and_errors():
         tex.texture_features(f, stride=3)
     with pytest.raises(ValueError, match="window"):
         tex.texture_features(f, window=8)
+
+
+def test_odd_cell_size_uses_every_pixel(frame):
+    crop = frame[:150, :225]
+    np.testing.assert_array_equal(tex.texture_features(crop, cell_size=75),
+                                  tex.texture_features(crop, cell_size=75, stride=1))
+    assert tex.texture_features(crop, cell_size=75).shape == (6, 12)
