@@ -1,0 +1,99 @@
+"""``monoobs synth OUT``: write a synthetic labelled video set (see ``docs/synth.md``)."""
+
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+from pathlib import Path
+
+from monoobs.cli import CLIError
+
+_SIZE = re.compile(r"^\s*(\d+)\s*[xX]\s*(\d+)\s*$")
+
+
+def _int(name: str, value: str, minimum: int) -> int:
+    try:
+        n = int(value)
+    except (TypeError, ValueError):
+        raise CLIError(f"--{name} must be an integer, got {value!r}") from None
+    if n < minimum:
+        raise CLIError(f"--{name} must be >= {minimum}, got {n}")
+    return n
+
+
+def parse_size(value: str) -> tuple[int, int]:
+    """``"640x480"`` -> ``(640, 480)``; ``CLIError`` otherwise."""
+    m = _SIZE.match(value or "")
+    if not m:
+        raise CLIError(f"--size must look like 640x480, got {value!r}")
+    return int(m.group(1)), int(m.group(2))
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "synth",
+        help="render a synthetic indoor video with exact wall/floor/ceiling/object labels",
+        description="Render a synthetic corridor or room video with exact labels into OUT: "
+                    "video.mp4, images/ + prev/ + masks/ for every K-th frame (the labelled-set "
+                    "layout read by features, train and evaluate) and manifest.json.",
+    )
+    p.add_argument("out", metavar="OUT", help="output folder (new, empty, or an earlier synth set)")
+    p.add_argument("--frames", default="250", metavar="N", help="number of video frames (default 250)")
+    p.add_argument("--seed", default="0", metavar="S", help="seed: scene, walk and noise (default 0)")
+    p.add_argument("--size", default="640x480", metavar="WxH", help="frame size (default 640x480)")
+    p.add_argument("--every", default="50", metavar="K",
+                   help="write images/masks for frames 0, K, 2K, ... (default 50)")
+    p.add_argument("--scene", default="corridor", metavar="corridor|room",
+                   help="scene kind (default corridor)")
+    p.add_argument("--fps", default="25", metavar="FPS", help="frame rate (default 25, as in the paper)")
+    p.add_argument("--all-masks", action="store_true", help="also write every frame's mask to all_masks/")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from monoobs.synth import SCENE_KINDS, generate, validate
+    from monoobs.synth.generate import _check_target
+
+    frames = _int("frames", args.frames, 1)
+    seed = _int("seed", args.seed, 0)
+    every = _int("every", args.every, 1)
+    size = parse_size(args.size)
+    try:
+        fps = float(args.fps)
+    except ValueError:
+        raise CLIError(f"--fps must be a number, got {args.fps!r}") from None
+    if args.scene not in SCENE_KINDS:
+        raise CLIError(f"--scene must be one of {', '.join(SCENE_KINDS)}, got {args.scene!r}")
+    try:
+        validate(frames, every, size, args.scene, fps)
+    except ValueError as exc:
+        raise CLIError(str(exc)) from None
+    out = Path(args.out)
+    try:
+        _check_target(out)
+    except FileExistsError as exc:
+        raise CLIError(str(exc)) from None
+
+    bar = None
+    if not args.quiet:
+        from tqdm import tqdm
+
+        bar = tqdm(total=frames, unit="frame", desc=f"synth {out.name}", file=sys.stderr)
+
+    def progress(done: int, total: int) -> None:
+        if bar is not None:
+            bar.update(done - bar.n)
+
+    try:
+        m = generate(out, frames=frames, seed=seed, size=size, every=every, scene=args.scene,
+                     fps=fps, all_masks=args.all_masks, progress=progress)
+    except FileExistsError as exc:
+        raise CLIError(str(exc)) from None
+    finally:
+        if bar is not None:
+            bar.close()
+    print(f"{out}: {m.frames} frames {size[0]}x{size[1]} at {m.fps:g} fps ({m.scene}, seed {m.seed}), "
+          f"{len(m.indices)} labelled frames in images/ + masks/")
+    return 0

@@ -1,0 +1,604 @@
+"""Vectorised ray casting of a :class:`~monoobs.synth.scene.Scene` into an RGB frame, an exact
+label mask and a depth map.
+
+Stages, each over all pixels at once (numpy) or over an obstacle's screen rectangle:
+
+1. *Rays*: one per pixel centre from the pinhole camera, in world coordinates (no BLAS, so the
+   arithmetic is the same on every machine).
+2. *Room*: the camera is inside the box, so each ray leaves it through the nearest of the six
+   planes (slab test); recesses replace the wall hit inside each opening's screen rectangle.
+3. *Obstacles*: axis-aligned boxes (slab test) and vertical cylinders (the quadratic plus the top
+   cap), each within the screen rectangle of its clipped bounding box; the nearest hit wins.
+4. *Labels*: every surface has a class (wall, floor, ceiling, object) so the mask is exact at
+   every pixel centre.  The depth is the camera-z distance of the hit.
+5. *Texture*: each surface owns an image in one texture atlas (albedo with the lighting baked
+   in: ceiling luminaires, an ambient term, darkened corners, contact shadows under obstacles) at
+   four mip levels; the hit's surface coordinates become atlas coordinates at the level that
+   matches the pixel's footprint, sampled bilinearly with ``cv2.remap``.
+6. *Camera*: specular spots of the luminaires on glossy floors, vignetting, a slight blur and
+   sensor noise (stronger in dim scenes).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from monoobs.labels import CEILING, FLOOR, OBJECT, WALL
+from monoobs.synth import textures
+from monoobs.synth.camera import HFOV_DEG, Intrinsics, Pose
+from monoobs.synth.scene import Box, Cylinder, Scene
+
+N_LEVELS = 4
+_PAD = 2
+_LIGHT_DENS = 12.0  # light-map samples per metre
+_NEAR = 0.02
+
+
+@dataclass
+class Surface:
+    """One textured planar (or cylindrical) patch with a class label.
+
+    Surface coordinates ``(u, v)`` in metres: on an x-facing plane ``(z, y)``, on a y-facing
+    plane ``(z, x)``, on a z-facing plane ``(x, y)``; on a cylinder's side ``(arc length, y)``.
+    """
+
+    label: int
+    axis: int  # 0, 1, 2 for planes facing x, y, z; 3 for a cylinder's side
+    const: float  # the plane's coordinate along ``axis`` (cylinder: unused)
+    u_lo: float
+    u_len: float
+    v_lo: float
+    v_len: float
+    normal_sign: float  # +1 / -1: the side of the plane that is lit and seen
+    material: str
+    tex_key: tuple[int, ...]
+    gloss: float = 0.0
+    kind: str = "room"  # room, recess, object
+    cyl: tuple[float, float, float] | None = None  # (x, z, radius) for a cylinder's side
+
+    def world(self, uu: np.ndarray, vv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """World points ``(..., 3)`` and normals ``(..., 3)`` of surface coordinates."""
+        p = np.zeros(uu.shape + (3,), np.float64)
+        n = np.zeros_like(p)
+        if self.axis == 3:
+            assert self.cyl is not None
+            cx, cz, r = self.cyl
+            a = uu / r
+            p[..., 0], p[..., 1], p[..., 2] = cx + r * np.cos(a), vv, cz + r * np.sin(a)
+            n[..., 0], n[..., 2] = np.cos(a), np.sin(a)
+            return p, n
+        ua, va = _UV_AXES[self.axis]
+        p[..., self.axis] = self.const
+        p[..., ua] = uu
+        p[..., va] = vv
+        n[..., self.axis] = self.normal_sign
+        return p, n
+
+
+#: (u axis, v axis) of a plane facing x, y, z
+_UV_AXES = {0: (2, 1), 1: (2, 0), 2: (0, 1)}
+
+
+def _box_faces(lo: tuple[float, float, float], hi: tuple[float, float, float], label: int,
+               material: str, key: tuple[int, ...], *, inward: bool, kind: str,
+               labels: tuple[int, ...] | None = None, gloss: float = 0.0) -> list[Surface]:
+    """The six faces of a box in sid order ``2 * axis + (hi side)``."""
+    out = []
+    for axis in range(3):
+        ua, va = _UV_AXES[axis]
+        for side in range(2):
+            const = hi[axis] if side else lo[axis]
+            sign = (-1.0 if side else 1.0) if inward else (1.0 if side else -1.0)
+            lab = labels[2 * axis + side] if labels else label
+            out.append(Surface(lab, axis, const, lo[ua], hi[ua] - lo[ua], lo[va], hi[va] - lo[va],
+                               sign, material, key, gloss if (axis == 1 and side == 0) else 0.0, kind))
+    return out
+
+
+_ROOM_LABELS = (WALL, WALL, FLOOR, CEILING, WALL, WALL)
+
+
+class SceneModel:
+    """A scene compiled for rendering: surfaces, obstacle arrays and the lit texture atlas."""
+
+    def __init__(self, scene: Scene) -> None:
+        self.scene = scene
+        lo, hi = scene.bounds
+        gloss = textures.GLOSS.get(scene.floor_material, 0.0)
+        mats = (scene.wall_material, scene.wall_material, scene.floor_material,
+                scene.ceiling_material, scene.wall_material, scene.wall_material)
+        self.surfaces: list[Surface] = []
+        for i, s in enumerate(_box_faces(lo, hi, WALL, "", (0,), inward=True, kind="room",
+                                         labels=_ROOM_LABELS, gloss=gloss)):
+            s.material, s.tex_key = mats[i], (0, i)
+            self.surfaces.append(s)
+        # recesses: 6 faces each (the face towards the corridor is open and never hit)
+        self.recesses: list[tuple[int, tuple[float, ...], tuple[float, ...], int]] = []
+        for k, o in enumerate(scene.openings):
+            if o.side == "left":
+                rlo, rhi, open_side = (-o.depth, 0.0, o.z0), (0.0, o.top, o.z1), 1
+            else:
+                rlo, rhi, open_side = (scene.width, 0.0, o.z0), (scene.width + o.depth, o.top, o.z1), 0
+            base = len(self.surfaces)
+            faces = _box_faces(rlo, rhi, WALL, scene.wall_material, (1, k), inward=True,
+                               kind="recess", labels=_ROOM_LABELS, gloss=gloss)
+            for i, f in enumerate(faces):
+                f.material = mats[i]
+                f.tex_key = (1, k, i)
+            self.surfaces += faces
+            self.recesses.append((base, rlo, rhi, open_side))
+        # obstacles
+        self.parts: list[tuple[int, Box | Cylinder]] = []
+        mat_ids = {m: i for i, m in enumerate(sorted(textures.MATERIALS))}
+        for p in scene.obstacles:
+            base = len(self.surfaces)
+            key = (2, p.group, mat_ids.get(p.material, 0))
+            if isinstance(p, Cylinder):
+                circ = 2 * math.pi * p.radius
+                self.surfaces.append(Surface(OBJECT, 3, 0.0, 0.0, circ, p.y0, p.y1 - p.y0, 1.0,
+                                             p.material, key, kind="object", cyl=(p.x, p.z, p.radius)))
+                for side, y in ((0, p.y0), (1, p.y1)):
+                    self.surfaces.append(Surface(OBJECT, 1, y, p.z - p.radius, 2 * p.radius,
+                                                 p.x - p.radius, 2 * p.radius, 1.0 if side else -1.0,
+                                                 p.material, key, kind="object"))
+            else:
+                self.surfaces += _box_faces(p.lo, p.hi, OBJECT, p.material, key, inward=False,
+                                            kind="object")
+            self.parts.append((base, p))
+        self.labels = np.array([s.label for s in self.surfaces], np.uint8)
+        self._build_atlas()
+
+    # -- textures and lighting ------------------------------------------------------------
+    def _texture(self, s: Surface, h: int, w: int, cache: dict) -> np.ndarray:
+        scene = self.scene
+        dens = scene.texel_density
+        key = s.tex_key
+        if s.kind == "object":
+            # one texture per (obstacle, material), cut per face: an object's faces match
+            big = cache.get(key)
+            if big is None or big.shape[0] < h or big.shape[1] < w:
+                p_ext = max(h, w, 8)
+                rng = np.random.Generator(np.random.PCG64([scene.seed, *key]))
+                big = textures.make_texture(s.material, rng, max(h, p_ext), max(w, p_ext), dens)
+                cache[key] = big
+            return big[:h, :w].copy()
+        rng = np.random.Generator(np.random.PCG64([scene.seed, *key]))
+        tex = textures.make_texture(s.material, rng, h, w, dens)
+        if s.kind == "room" and s.label == WALL:
+            self._paint_wall(tex, s, rng)
+        return tex
+
+    def _paint_wall(self, tex: np.ndarray, s: Surface, rng: np.random.Generator) -> None:
+        scene = self.scene
+        dens = scene.texel_density
+        side = {(0, 0): "left", (0, 1): "right", (2, 0): "back", (2, 1): "front"}[
+            (s.axis, int(s.const > 0))]
+        textures.paint_skirting(tex, rng, int(round(0.1 * dens)) if rng.random() < 0.7 else 0)
+        for it in scene.wall_items:
+            if it.side != side:
+                continue
+            box = (int((it.u0 - s.u_lo) * dens), int((it.u1 - s.u_lo) * dens),
+                   int((it.v0 - s.v_lo) * dens), int((it.v1 - s.v_lo) * dens))
+            if it.kind == "door":
+                textures.paint_door(tex, rng, *box, dens)
+            else:
+                textures.paint_picture(tex, rng, *box, dens)
+
+    def _irradiance(self, s: Surface, h: int, w: int) -> np.ndarray:
+        """Light reaching the surface, ``(h, w)`` on a coarse grid (ambient + luminaires)."""
+        scene = self.scene
+        uu = s.u_lo + (np.arange(w) + 0.5) / w * s.u_len
+        vv = s.v_lo + (np.arange(h) + 0.5) / h * s.v_len
+        U, V = np.meshgrid(uu, vv)
+        p, n = s.world(U, V)
+        e = np.zeros((h, w), np.float64)
+        for li in scene.lights:
+            d = np.array([li.x, li.y - 0.02, li.z]) - p
+            r2 = np.maximum(np.einsum("...k,...k->...", d, d), 0.05)
+            cos_i = np.maximum(np.einsum("...k,...k->...", d, n), 0.0)
+            cos_e = np.maximum(d[..., 1], 0.0)
+            e += li.power * cos_i * cos_e / (r2 * r2)
+        amb = scene.ambient * (0.75 if s.label == CEILING else 1.0)
+        if s.kind == "recess":
+            amb *= 0.7
+            e *= 0.6
+        out = amb + e
+        if s.kind in ("room", "recess") and s.axis != 3:
+            # darker towards the edges of each face (corners collect less light)
+            du = np.minimum(U - s.u_lo, s.u_lo + s.u_len - U)
+            dv = np.minimum(V - s.v_lo, s.v_lo + s.v_len - V)
+            out *= 1.0 - 0.22 * np.exp(-np.minimum(du, dv) / 0.3)
+        if s.label == FLOOR:
+            out *= 1.0 - self._contact_shadow(p)
+        return out.astype(np.float32)
+
+    def _contact_shadow(self, p: np.ndarray) -> np.ndarray:
+        occ = np.zeros(p.shape[:-1], np.float64)
+        for _, part in self.parts:
+            lo, hi = part.lo, part.hi
+            soft = 0.06 + 0.25 * lo[1]
+            strength = 0.55 * math.exp(-lo[1] / 0.6)
+            dx = np.maximum(np.maximum(lo[0] - p[..., 0], p[..., 0] - hi[0]), 0.0)
+            dz = np.maximum(np.maximum(lo[2] - p[..., 2], p[..., 2] - hi[2]), 0.0)
+            occ = np.maximum(occ, strength * np.exp(-(dx * dx + dz * dz) / (2 * soft * soft)))
+        return occ
+
+    def _shade(self, s: Surface, albedo: np.ndarray) -> np.ndarray:
+        h, w = albedo.shape[:2]
+        lh = max(int(math.ceil(s.v_len * _LIGHT_DENS)), 2)
+        lw = max(int(math.ceil(s.u_len * _LIGHT_DENS)), 2)
+        if s.axis == 3:
+            lw = max(lw, 16)
+        e = self._irradiance(s, lh, lw)
+        e = cv2.resize(e, (w, h), interpolation=cv2.INTER_LINEAR)
+        level = self.scene.light_level
+        shade = level * np.clip(e, 0.0, 2.5) ** 0.55
+        return np.clip(albedo * shade[..., None] * 255.0, 0, 255)
+
+    def _paint_lights(self, tex: np.ndarray, s: Surface) -> None:
+        dens = self.scene.texel_density
+        for li in self.scene.lights:
+            sx, sz = li.size
+            u0, u1 = (li.z - sz / 2 - s.u_lo) * dens, (li.z + sz / 2 - s.u_lo) * dens
+            v0, v1 = (li.x - sx / 2 - s.v_lo) * dens, (li.x + sx / 2 - s.v_lo) * dens
+            iu0, iu1, iv0, iv1 = (int(max(a, 0)) for a in (u0, u1, v0, v1))
+            if iu1 > iu0 and iv1 > iv0:
+                glow = 235.0 + 20.0 * min(self.scene.light_level, 1.0)
+                tex[iv0:iv1, iu0:iu1] = glow
+                rim = max(int(0.02 * dens), 1)
+                tex[iv0:iv0 + rim, iu0:iu1] = 150.0
+                tex[max(iv1 - rim, 0):iv1, iu0:iu1] = 150.0
+
+    def _build_atlas(self) -> None:
+        dens = self.scene.texel_density
+        cache: dict = {}
+        levels: list[list[np.ndarray]] = []
+        for s in self.surfaces:
+            h = max(int(math.ceil(s.v_len * dens)), 2)
+            w = max(int(math.ceil(s.u_len * dens)), 2)
+            if max(h, w) > 30000:
+                raise ValueError("scene too large for the texture atlas (30,000 texels a side)")
+            tex = self._shade(s, self._texture(s, h, w, cache))
+            if s.kind == "room" and s.label == CEILING:
+                self._paint_lights(tex, s)
+            img = tex.astype(np.uint8)
+            pyr = [img]
+            for _ in range(N_LEVELS - 1):
+                prev = pyr[-1]
+                pyr.append(cv2.pyrDown(prev) if min(prev.shape[:2]) >= 2 else prev)
+            levels.append(pyr)
+        # shelf packing of every (surface, level) block, padded by replication
+        blocks = [(si, li, lv) for si, pyr in enumerate(levels) for li, lv in enumerate(pyr)]
+        width = max(4096, max(b[2].shape[1] for b in blocks) + 2 * _PAD)
+        order = sorted(range(len(blocks)), key=lambda i: (-blocks[i][2].shape[0], i))
+        pos: dict[int, tuple[int, int]] = {}
+        x = y = shelf_h = 0
+        for i in order:
+            bh, bw = blocks[i][2].shape[0] + 2 * _PAD, blocks[i][2].shape[1] + 2 * _PAD
+            if x + bw > width:
+                x, y, shelf_h = 0, y + shelf_h, 0
+            pos[i] = (x, y)
+            x += bw
+            shelf_h = max(shelf_h, bh)
+        height = y + shelf_h
+        if height > 32000:
+            raise ValueError("scene too large for the texture atlas")
+        atlas = np.zeros((height, width, 3), np.uint8)
+        n = len(self.surfaces)
+        kx = np.zeros((n, N_LEVELS), np.float32)
+        ky = np.zeros_like(kx)
+        bx = np.zeros_like(kx)
+        by = np.zeros_like(kx)
+        for i, (si, li, lv) in enumerate(blocks):
+            x0, y0 = pos[i]
+            padded = cv2.copyMakeBorder(lv, _PAD, _PAD, _PAD, _PAD, cv2.BORDER_REPLICATE)
+            atlas[y0:y0 + padded.shape[0], x0:x0 + padded.shape[1]] = padded
+            s = self.surfaces[si]
+            kx[si, li] = lv.shape[1] / max(s.u_len, 1e-6)
+            ky[si, li] = lv.shape[0] / max(s.v_len, 1e-6)
+            bx[si, li] = x0 + _PAD - 0.5 - s.u_lo * kx[si, li]
+            by[si, li] = y0 + _PAD - 0.5 - s.v_lo * ky[si, li]
+        self.atlas = atlas
+        self.kx, self.ky = kx.ravel(), ky.ravel()
+        self.bx, self.by = bx.ravel(), by.ravel()
+
+
+def compile_scene(scene: Scene) -> SceneModel:
+    """The scene's compiled model (built once per scene object, then cached on it)."""
+    model = scene._cache.get("model")
+    if model is None:
+        model = SceneModel(scene)
+        scene._cache["model"] = model
+    return model
+
+
+class Renderer:
+    """Render frames of one scene at one size; keeps the per-size buffers between frames.
+
+    Parameters
+    ----------
+    scene : Scene
+    size : (width, height)
+    hfov_deg : float
+        Horizontal field of view.
+    noise : bool
+        Add sensor noise, blur and vignetting (off gives the clean shaded image).
+    """
+
+    def __init__(self, scene: Scene, size: tuple[int, int] = (640, 480), *,
+                 hfov_deg: float = HFOV_DEG, noise: bool = True) -> None:
+        w, h = int(size[0]), int(size[1])
+        if w < 2 or h < 2:
+            raise ValueError(f"frame size must be at least 2x2, got {w}x{h}")
+        self.scene = scene
+        self.model = compile_scene(scene)
+        self.K = Intrinsics.from_fov((w, h), hfov_deg)
+        self.size = (w, h)
+        self.noise = noise
+        f = self.K.f
+        cols = (np.arange(w, dtype=np.float64) + 0.5 - self.K.cx) / f
+        rows = (np.arange(h, dtype=np.float64) + 0.5 - self.K.cy) / f
+        self.X = np.broadcast_to(cols[None, :], (h, w)).astype(np.float32)
+        self.Y = np.broadcast_to(rows[:, None], (h, w)).astype(np.float32)
+        d2 = self.X.astype(np.float64) ** 2 + self.Y.astype(np.float64) ** 2 + 1.0
+        # texels per pixel at level 0 is t * G / sqrt(|d . n|)
+        self.G = (d2 ** 1.25 / f * scene.texel_density).astype(np.float32)
+        yy, xx = np.mgrid[0:h, 0:w]
+        rr = ((xx + 0.5 - w / 2) ** 2 + (yy + 0.5 - h / 2) ** 2) / ((w / 2) ** 2 + (h / 2) ** 2)
+        self.vignette = np.repeat((1.0 - 0.28 * rr).astype(np.float32)[..., None], 3, axis=2)
+        rng = np.random.Generator(np.random.PCG64([scene.seed, 77, w, h]))
+        sigma = 1.8 + 4.0 * max(0.0, 1.0 - scene.light_level)
+        mono = rng.standard_normal((3, h + 16, w + 16, 1), dtype=np.float32)
+        chroma = rng.standard_normal((3, h + 16, w + 16, 3), dtype=np.float32)
+        self.noise_bank = np.rint(sigma * (0.8 * mono + 0.45 * chroma)).astype(np.int16)
+
+    # -- geometry -----------------------------------------------------------------------------
+    def geometry(self, pose: Pose) -> dict[str, np.ndarray]:
+        """Per-pixel nearest hit: ``t`` (camera depth), ``sid``, ``u``, ``v``, ``dn``."""
+        scene = self.scene
+        right, down, fw = pose.basis()
+        X, Y = self.X, self.Y
+        d = [cv2.addWeighted(X, float(right[k]), Y, float(down[k]), float(fw[k])) for k in range(3)]
+        o = [float(v) for v in pose.position]
+        hi = (scene.width, scene.height, scene.length)
+        with np.errstate(divide="ignore"):
+            inv = [np.float32(1.0) / c for c in d]
+        # inside the box one plane of each pair is ahead (t > 0) and the other behind (t < 0)
+        ts = [np.maximum(inv[k] * np.float32(hi[k] - o[k]), inv[k] * np.float32(-o[k])) for k in range(3)]
+        g = self._nearest_face(ts, d, o, 0)
+        for base, rlo, rhi, open_side in self.model.recesses:
+            self._recess(g, d, inv, o, pose, base, rlo, rhi, open_side)
+        self._obstacles(g, d, inv, o, pose)
+        return g
+
+    @staticmethod
+    def _nearest_face(ts: list[np.ndarray], d: list[np.ndarray], o: list[float],
+                      base: int) -> dict[str, np.ndarray]:
+        """Given exit distances along each axis, the exit face's t, sid, u, v and ``|d . n|``."""
+        tx, ty, tz = ts
+        tyz = np.minimum(ty, tz)
+        t = np.minimum(tx, tyz)
+        isx = tx <= tyz
+        isy = ty <= tz
+        on_y = isy & ~isx
+        on_z = ~(isy | isx)
+        dx, dy, dz = d
+        dsel = np.where(isx, dx, np.where(isy, dy, dz))
+        ax2 = np.where(isx, 0, np.where(isy, 2, 4)).astype(np.int32)
+        sid = ax2 + (dsel > 0) + base
+        px, py, pz = (np.float32(o[k]) + t * d[k] for k in range(3))
+        u = np.where(on_z, px, pz)
+        v = np.where(on_y, px, py)
+        return {"t": t, "sid": sid, "u": u, "v": v, "dn": np.abs(dsel)}
+
+    def _rect(self, pose: Pose, lo: np.ndarray, hi: np.ndarray) -> tuple[int, int, int, int] | None:
+        """Pixel rectangle ``(r0, r1, c0, c1)`` covering a box (clipped at the near plane)."""
+        corners = np.array([[lo[0] if i & 1 == 0 else hi[0], lo[1] if i & 2 == 0 else hi[1],
+                             lo[2] if i & 4 == 0 else hi[2]] for i in range(8)])
+        return self._rect_points(pose, corners, _BOX_EDGES)
+
+    def _rect_points(self, pose: Pose, corners: np.ndarray, edges: np.ndarray) -> tuple[int, int, int, int] | None:
+        right, down, fw = pose.basis()
+        q = corners - np.asarray(pose.position)
+        cam = np.stack([q @ right, q @ down, q @ fw], -1)
+        z = cam[:, 2]
+        if np.all(z > _NEAR):
+            pts = cam
+        else:
+            a, b = cam[edges[:, 0]], cam[edges[:, 1]]
+            za, zb = a[:, 2], b[:, 2]
+            keep_a, keep_b = a[za > _NEAR], b[zb > _NEAR]
+            cross = (za > _NEAR) != (zb > _NEAR)
+            s = (_NEAR - za[cross]) / (zb[cross] - za[cross])
+            clip = a[cross] + s[:, None] * (b[cross] - a[cross])
+            pts = np.concatenate([keep_a, keep_b, clip])
+            if len(pts) == 0:
+                return None
+        K = self.K
+        uu = K.cx + K.f * pts[:, 0] / pts[:, 2]
+        vv = K.cy + K.f * pts[:, 1] / pts[:, 2]
+        w, h = self.size
+        c0, c1 = max(int(math.floor(uu.min())) - 1, 0), min(int(math.ceil(uu.max())) + 1, w)
+        r0, r1 = max(int(math.floor(vv.min())) - 1, 0), min(int(math.ceil(vv.max())) + 1, h)
+        if c1 <= c0 or r1 <= r0:
+            return None
+        return r0, r1, c0, c1
+
+    @staticmethod
+    def _merge(g: dict[str, np.ndarray], sl: tuple[slice, slice], hit: np.ndarray,
+               vals: dict[str, np.ndarray]) -> None:
+        for k, v in vals.items():
+            np.copyto(g[k][sl], v, where=hit, casting="unsafe")
+
+    def _recess(self, g, d, inv, o, pose, base, rlo, rhi, open_side) -> None:
+        # the opening: the face of the recess box that lies in the room's wall plane
+        x_wall = rhi[0] if open_side == 1 else rlo[0]
+        lo = np.array([x_wall, rlo[1], rlo[2]])
+        hi = np.array([x_wall, rhi[1], rhi[2]])
+        rect = self._rect(pose, lo, hi)
+        if rect is None:
+            return
+        r0, r1, c0, c1 = rect
+        sl = (slice(r0, r1), slice(c0, c1))
+        wall_sid = 0 if open_side == 1 else 1
+        sub = {k: g[k][sl] for k in ("sid", "u", "v")}
+        inside = (sub["sid"] == wall_sid) & (sub["u"] > rlo[2]) & (sub["u"] < rhi[2]) & (sub["v"] < rhi[1])
+        if not inside.any():
+            return
+        ii = [c[sl] for c in inv]
+        ts = [np.maximum(ii[k] * np.float32(rhi[k] - o[k]), ii[k] * np.float32(rlo[k] - o[k]))
+              for k in range(3)]
+        self._merge(g, sl, inside, self._nearest_face(ts, [c[sl] for c in d], o, base))
+
+    def _obstacles(self, g, d, inv, o, pose) -> None:
+        for base, part in self.model.parts:
+            lo, hi = np.asarray(part.lo, np.float64), np.asarray(part.hi, np.float64)
+            rect = self._rect(pose, lo, hi)
+            if rect is None:
+                continue
+            r0, r1, c0, c1 = rect
+            sl = (slice(r0, r1), slice(c0, c1))
+            if isinstance(part, Cylinder):
+                self._cylinder(g, sl, [c[sl] for c in d], [c[sl] for c in inv], o, base, part)
+            else:
+                self._box(g, sl, [c[sl] for c in d], [c[sl] for c in inv], o, base, lo, hi)
+
+    def _box(self, g, sl, dd, ii, o, base, lo, hi) -> None:
+        with np.errstate(invalid="ignore"):
+            near, far = [], []
+            for k in range(3):
+                a = np.float32(lo[k] - o[k]) * ii[k]
+                b = np.float32(hi[k] - o[k]) * ii[k]
+                near.append(np.minimum(a, b))
+                far.append(np.maximum(a, b))
+            tn = np.maximum(np.maximum(near[0], near[1]), near[2])
+            tf = np.minimum(np.minimum(far[0], far[1]), far[2])
+            hit = (tn <= tf) & (tn > _NEAR) & (tn < g["t"][sl])
+        if not hit.any():
+            return
+        isx = (near[0] >= near[1]) & (near[0] >= near[2])
+        isy = near[1] >= near[2]
+        dsel = np.where(isx, dd[0], np.where(isy, dd[1], dd[2]))
+        # the face seen is the low one when the ray travels towards +axis
+        sid = np.where(isx, 0, np.where(isy, 2, 4)).astype(np.int32) + (dsel < 0) + base
+        px, py, pz = (np.float32(o[k]) + tn * dd[k] for k in range(3))
+        u = np.where(~(isx | isy), px, pz)
+        v = np.where(isy & ~isx, px, py)
+        self._merge(g, sl, hit, {"t": tn, "sid": sid, "u": u, "v": v, "dn": np.abs(dsel)})
+
+    def _cylinder(self, g, sl, dd, ii, o, base, c: Cylinder) -> None:
+        ox, oz = o[0] - c.x, o[2] - c.z
+        dx, dy, dz = dd
+        a = dx * dx + dz * dz
+        b = 2.0 * (np.float32(ox) * dx + np.float32(oz) * dz)
+        cc = np.float32(ox * ox + oz * oz - c.radius * c.radius)
+        disc = b * b - 4.0 * a * cc
+        with np.errstate(invalid="ignore", divide="ignore"):
+            ts = (-b - np.sqrt(disc)) / (2.0 * a)
+            y = o[1] + ts * dy
+            side = (disc > 0) & (ts > _NEAR) & (y >= c.y0) & (y <= c.y1)
+            # the top cap (seen from above) and the bottom cap (seen from below)
+            cap_y = np.where(dy < 0, np.float32(c.y1), np.float32(c.y0))
+            tc = (cap_y - np.float32(o[1])) * ii[1]
+            px, pz = ox + tc * dx, oz + tc * dz
+            cap = (tc > _NEAR) & (px * px + pz * pz <= c.radius * c.radius) & ~side
+        hit_side = side & (ts < g["t"][sl])
+        hit_cap = cap & (tc < g["t"][sl])
+        hit = hit_side | hit_cap
+        if not hit.any():
+            return
+        t = np.where(hit_side, ts, tc)
+        sx, sz = ox + t * dx, oz + t * dz
+        ang = np.arctan2(sz, sx)
+        ang = np.where(ang < 0, ang + np.float32(2 * math.pi), ang)
+        u_side = ang * np.float32(c.radius)
+        u = np.where(hit_side, u_side, sz + np.float32(c.z))
+        v = np.where(hit_side, o[1] + t * dy, sx + np.float32(c.x))
+        sid = np.where(hit_side, base, base + 1 + (dy < 0)).astype(np.int32)
+        dn_side = np.abs(sx * dx + sz * dz) / np.float32(c.radius)
+        dn = np.where(hit_side, dn_side, np.abs(dy))
+        self._merge(g, sl, hit, {"t": t, "sid": sid, "u": u, "v": v, "dn": dn})
+
+    # -- shading ------------------------------------------------------------------------------
+    def render(self, pose: Pose, *, frame_index: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(rgb uint8 (H, W, 3), mask uint8 (H, W), depth float32 (H, W))`` for ``pose``.
+
+        ``frame_index`` (>= -1) picks the sensor noise, so a frame is a pure function of its
+        inputs.
+        """
+        if frame_index < -1:
+            raise ValueError(f"frame_index must be >= -1, got {frame_index}")
+        g = self.geometry(pose)
+        m = self.model
+        sid = g["sid"]
+        mask = np.take(m.labels, sid)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            fp = g["t"] * self.G / np.sqrt(np.maximum(g["dn"], np.float32(1e-4)))
+        lvl = (fp > 1.5).astype(np.int32)
+        lvl += fp > 3.0
+        lvl += fp > 6.0
+        idx = sid * N_LEVELS + lvl
+        mapx = g["u"] * np.take(m.kx, idx) + np.take(m.bx, idx)
+        mapy = g["v"] * np.take(m.ky, idx) + np.take(m.by, idx)
+        img = cv2.remap(m.atlas, mapx, mapy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        self._specular(img, mask, pose)
+        if self.noise:
+            img = cv2.GaussianBlur(img, (3, 3), 0.65)
+            img = cv2.multiply(img, self.vignette, dtype=cv2.CV_8U)
+            rng = np.random.Generator(np.random.PCG64([self.scene.seed, 78, frame_index + 1]))
+            bank, oy, ox = (int(v) for v in rng.integers(0, (len(self.noise_bank), 16, 16)))
+            h, w = mask.shape
+            img = cv2.add(img, self.noise_bank[bank, oy:oy + h, ox:ox + w], dtype=cv2.CV_8U)
+        return img, mask, g["t"]
+
+    def _specular(self, img: np.ndarray, mask: np.ndarray, pose: Pose) -> None:
+        """Add the luminaires' mirror images on a glossy floor as soft spots."""
+        scene = self.scene
+        gloss = textures.GLOSS.get(scene.floor_material, 0.0)
+        if gloss <= 0 or not scene.lights:
+            return
+        K = self.K
+        pts = np.array([[li.x, -li.y, li.z] for li in scene.lights])
+        uv, z = K.project(pose, pts)
+        h, w = mask.shape
+        for li, (uc, vc), zc in zip(scene.lights, uv, z, strict=True):
+            if zc < 0.3:
+                continue
+            dist = float(np.linalg.norm(np.array([li.x, -li.y, li.z]) - np.asarray(pose.position)))
+            su = K.f * (0.035 + 0.4 * max(li.size) / dist)
+            sv = 2.2 * su
+            r0, r1 = max(int(vc - 3 * sv), 0), min(int(vc + 3 * sv) + 1, h)
+            c0, c1 = max(int(uc - 3 * su), 0), min(int(uc + 3 * su) + 1, w)
+            if r1 <= r0 or c1 <= c0:
+                continue
+            yy = (np.arange(r0, r1, dtype=np.float32) + 0.5 - vc) / sv
+            xx = (np.arange(c0, c1, dtype=np.float32) + 0.5 - uc) / su
+            blob = np.exp(-0.5 * (yy[:, None] ** 2 + xx[None, :] ** 2))
+            amp = 90.0 * gloss * min(scene.light_level, 1.0) * min(li.power / 8.0, 1.5)
+            blob = blob * amp * (mask[r0:r1, c0:c1] == FLOOR)
+            sub = img[r0:r1, c0:c1]
+            sub[...] = np.clip(sub + blob[..., None], 0, 255).astype(np.uint8)
+
+
+_BOX_EDGES = np.array([(a, b) for a in range(8) for b in range(8)
+                       if a < b and bin(a ^ b).count("1") == 1])
+
+
+def render(scene: Scene, camera_pose: Pose, size: tuple[int, int] = (640, 480), *,
+           frame_index: int = 0, hfov_deg: float = HFOV_DEG,
+           noise: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Render one frame: ``(rgb uint8 (H, W, 3), mask uint8 (H, W), depth float32 (H, W))``.
+
+    ``mask`` holds 0 wall, 1 floor, 2 ceiling, 3 object at every pixel centre; ``depth`` is the
+    hit's distance along the optical axis in metres.  Renderers are cached on the scene per size.
+    """
+    key = ("renderer", int(size[0]), int(size[1]), float(hfov_deg), bool(noise))
+    r = scene._cache.get(key)
+    if r is None:
+        r = Renderer(scene, size, hfov_deg=hfov_deg, noise=noise)
+        scene._cache[key] = r
+    return r.render(camera_pose, frame_index=frame_index)
