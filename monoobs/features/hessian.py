@@ -1,0 +1,259 @@
+"""Hessian family (4): determinant and eigenvalues of the Hessian, summarised per cell.
+
+Paper [1]_, section III.B item 4: the Hessian ``H = [[Lxx, Lxy], [Lxy, Lyy]]`` of second
+derivatives "encodes shape information"; its determinant finds blobs and its eigenvalues tell
+tubular, blob and planar structure apart (Frangi et al. [2]_); for a wall they "represent a
+planar surface" (both near 0).
+
+The Hessian
+-----------
+Computed once on the whole frame, as :func:`skimage.feature.hessian_matrix` with
+``use_gaussian_derivatives=False, mode="reflect", order="rc"``: Gaussian smoothing with
+``sigma`` (scipy's kernel, truncated at 4 sigma, reflected border ``dcba|abcd``), then
+``numpy.gradient`` twice (central differences, one-sided on the frame border).  The Gaussian is
+:func:`cv2.sepFilter2D` in float32, the differences numpy slices: about ten times faster than
+scipy, equal to skimage to float32 rounding.
+
+Per pixel (skimage's conventions, eigenvalues in decreasing order)::
+
+    det = Hrr * Hcc - Hrc**2
+    l1, l2 = (Hrr + Hcc) / 2 +- sqrt(Hrc**2 + ((Hrr - Hcc) / 2)**2)      (l1 >= l2)
+    abs_major, abs_minor = max(|l1|, |l2|), min(|l1|, |l2|)
+
+``det`` is the exact determinant (``l1 * l2``), not skimage's box-filter approximation
+``hessian_matrix_det``.  ``abs_major`` / ``abs_minor`` order the eigenvalues by magnitude as
+Frangi does: both small is planar (a wall), one large a ridge or edge (tubular), both large a
+blob or corner.
+
+Per cell: the mean and the (population) standard deviation of each of the five maps, 10 columns,
+in intensity units per pixel squared (``det``: squared).  They are left raw; scaling is the
+classifier's business.
+
+References
+----------
+.. [1] Kumar, A. and Mansur, S., "Monocular obstacle detection",
+       ``../shared/paper/monocular-obstacle-detection.txt``, section III.B, item 4.
+.. [2] Frangi, A. F. et al., "Multiscale vessel enhancement filtering", MICCAI 1998,
+       :DOI:`10.1007/BFb0056195`.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import cv2
+import numpy as np
+
+from monoobs.grid import DEFAULT_CELL_SIZE
+
+__all__ = ["hessian_elements", "hessian_features", "hessian_names"]
+
+_MAPS = ("det", "l1", "l2", "abs_major", "abs_minor")
+_STATS = ("mean", "std")
+_TRUNCATE = 4.0  # skimage.filters.gaussian's default
+_CHUNK_PIXELS = 65536  # pixels per band of work: temporaries stay in cache
+
+
+def _check_frame(frame: np.ndarray, cell_size: int) -> np.ndarray:
+    """The frame as a 2-D ``float32`` array, or ``ValueError`` naming what was expected."""
+    frame = np.asarray(frame)
+    if frame.ndim != 2:
+        raise ValueError(f"frame must be 2-D grayscale, got shape {frame.shape}")
+    if cell_size <= 0:
+        raise ValueError(f"cell_size must be positive, got {cell_size}")
+    h, w = frame.shape
+    if h == 0 or w == 0 or h % cell_size or w % cell_size:
+        raise ValueError(
+            f"frame is {w}x{h}: height and width must be positive multiples of "
+            f"cell_size={cell_size} (crop with monoobs.grid.crop_to_grid)"
+        )
+    frame = frame.astype(np.float32, copy=False)
+    if not np.isfinite(frame).all():
+        raise ValueError("frame holds NaN or infinite values")
+    return frame
+
+
+def _check_sigma(sigma: float) -> float:
+    sigma = float(sigma)
+    if not np.isfinite(sigma) or sigma <= 0:
+        raise ValueError(f"sigma must be a positive number, got {sigma!r}")
+    return sigma
+
+
+@lru_cache(maxsize=8)
+def _gaussian_kernel(sigma: float) -> np.ndarray:
+    """scipy.ndimage's sampled Gaussian (radius ``int(4 sigma + 0.5)``), as float32."""
+    radius = int(_TRUNCATE * sigma + 0.5)
+    x = np.arange(-radius, radius + 1)
+    phi = np.exp(-0.5 / (sigma * sigma) * x**2)
+    phi /= phi.sum()
+    k = phi.astype(np.float32)
+    k.setflags(write=False)
+    return k
+
+
+def _gradient(a: np.ndarray, axis: int) -> np.ndarray:
+    """``numpy.gradient(a, axis=axis)`` for a 2-D float32 array (at least 2 long on ``axis``)."""
+    out = np.empty_like(a)
+    if axis == 0:
+        np.subtract(a[2:], a[:-2], out=out[1:-1])
+        out[1:-1] *= 0.5
+        np.subtract(a[1], a[0], out=out[0])
+        np.subtract(a[-1], a[-2], out=out[-1])
+    else:
+        np.subtract(a[:, 2:], a[:, :-2], out=out[:, 1:-1])
+        out[:, 1:-1] *= 0.5
+        np.subtract(a[:, 1], a[:, 0], out=out[:, 0])
+        np.subtract(a[:, -1], a[:, -2], out=out[:, -1])
+    return out
+
+
+def _smooth(frame: np.ndarray, sigma: float) -> np.ndarray:
+    k = _gaussian_kernel(sigma)
+    return cv2.sepFilter2D(frame, cv2.CV_32F, k, k, borderType=cv2.BORDER_REFLECT)
+
+
+def _band_elements(smooth: np.ndarray, y0: int, y1: int):
+    """``Hrr, Hrc, Hcc`` on rows ``y0:y1`` of the frame, from the smoothed frame.
+
+    ``numpy.gradient`` twice needs two more rows on each side; the one-sided differences it
+    takes on the edge of that slab are only wrong where the slab edge is not the frame's, two
+    rows outside the band, and are never used.
+    """
+    a, b = max(0, y0 - 2), min(smooth.shape[0], y1 + 2)
+    slab = smooth[a:b]
+    g_row = _gradient(slab, 0)
+    band = slice(y0 - a, y1 - a)
+    h_rr = _gradient(g_row, 0)[band]
+    h_rc = _gradient(g_row[band], 1)
+    h_cc = _gradient(_gradient(slab[band], 1), 1)
+    return h_rr, h_rc, h_cc
+
+
+def hessian_elements(frame: np.ndarray, *,
+                     sigma: float = 2.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The Hessian of the Gaussian-smoothed frame: ``Hrr, Hrc, Hcc`` per pixel.
+
+    Equals ``skimage.feature.hessian_matrix(frame, sigma=sigma, mode="reflect", order="rc",
+    use_gaussian_derivatives=False)`` to float32 rounding.
+
+    Parameters
+    ----------
+    frame : ndarray, shape (H, W)
+        Grayscale frame, at least 3 x 3, converted to ``float32``.
+    sigma : float
+        Standard deviation of the Gaussian, in pixels.
+
+    Returns
+    -------
+    Hrr, Hrc, Hcc : ndarray of float32, shape (H, W)
+        Second derivatives along rows, rows-columns and columns.
+
+    Raises
+    ------
+    ValueError
+        If the frame is not 2-D, smaller than 3 x 3 or not finite, or ``sigma`` is not
+        positive.
+    """
+    sigma = _check_sigma(sigma)
+    frame = np.asarray(frame)
+    if frame.ndim != 2 or min(frame.shape) < 3:
+        raise ValueError(f"frame must be 2-D grayscale, at least 3x3, got shape {frame.shape}")
+    frame = _check_frame(frame, 1)
+    smooth = _smooth(frame, sigma)
+    g_row = _gradient(smooth, 0)
+    g_col = _gradient(smooth, 1)
+    return _gradient(g_row, 0), _gradient(g_row, 1), _gradient(g_col, 1)
+
+
+def _cell_means(a: np.ndarray, rows: int, cols: int) -> np.ndarray:
+    """Per-cell mean of a float32 map as ``(rows, cols)`` float32 (exact box means)."""
+    return cv2.resize(a, (cols, rows), interpolation=cv2.INTER_AREA)
+
+
+def hessian_features(frame: np.ndarray, *, cell_size: int = DEFAULT_CELL_SIZE,
+                     sigma: float = 2.0) -> np.ndarray:
+    """Mean and standard deviation, per cell, of the Hessian's determinant and eigenvalues.
+
+    Parameters
+    ----------
+    frame : ndarray, shape (H, W)
+        Grayscale ``float32`` frame, 0..255; ``H`` and ``W`` multiples of ``cell_size``.
+    cell_size : int
+        Side of a grid cell.
+    sigma : float
+        Scale of the Hessian (:func:`hessian_elements`), in pixels.
+
+    Returns
+    -------
+    ndarray of float64, shape (n_cells, 10)
+        Columns as :func:`hessian_names`: for ``det``, ``l1``, ``l2``, ``abs_major``,
+        ``abs_minor`` in turn, the mean then the standard deviation over the cell's pixels.
+
+    Raises
+    ------
+    ValueError
+        For a frame that is not 2-D, not a multiple of ``cell_size`` or not finite, and for a
+        ``sigma`` that is not positive.
+
+    References
+    ----------
+    .. [1] Frangi, A. F. et al., "Multiscale vessel enhancement filtering", MICCAI 1998,
+           :DOI:`10.1007/BFb0056195`.
+    """
+    frame = _check_frame(frame, cell_size)
+    sigma = _check_sigma(sigma)
+    if min(frame.shape) < 3:
+        raise ValueError(f"frame must be at least 3x3, got shape {frame.shape}")
+    smooth = _smooth(frame, sigma)
+    h, w = frame.shape
+    rows, cols = h // cell_size, w // cell_size
+    out = np.empty((rows, cols, 2 * len(_MAPS)))
+    step = max(1, _CHUNK_PIXELS // (cell_size * w))  # cell rows per band
+    for r0 in range(0, rows, step):  # bands of whole cell rows, each vectorised
+        r1 = min(rows, r0 + step)
+        h_rr, h_rc, h_cc = _band_elements(smooth, r0 * cell_size, r1 * cell_size)
+        out[r0:r1] = _band_stats(h_rr, h_rc, h_cc, r1 - r0, cols, cell_size)
+    return out.reshape(rows * cols, 2 * len(_MAPS))
+
+
+def _band_stats(h_rr: np.ndarray, h_rc: np.ndarray, h_cc: np.ndarray, rows: int, cols: int,
+                cell_size: int) -> np.ndarray:
+    """``(rows, cols, 10)`` statistics of one band of cells (the inputs are overwritten)."""
+    # Per-pixel determinant and eigenvalues (skimage's closed form for 2 x 2), the five maps
+    # stacked on top of each other so that each later step is one call.
+    bh, w = h_rr.shape
+    maps = np.empty((len(_MAPS), bh, w), np.float32)
+    det, l1, l2, abs_major, abs_minor = maps
+    np.multiply(h_rr, h_cc, out=det)
+    half_trace = np.add(h_rr, h_cc, out=h_cc)
+    half_trace *= 0.5
+    diff = np.subtract(h_rr, half_trace, out=h_rr)  # (Hrr - Hcc) / 2
+    np.square(h_rc, out=h_rc)
+    det -= h_rc
+    root = np.square(diff, out=diff)
+    root += h_rc
+    np.sqrt(root, out=root)
+    np.add(half_trace, root, out=l1)
+    np.subtract(half_trace, root, out=l2)
+    abs_t = np.abs(half_trace, out=half_trace)
+    np.add(abs_t, root, out=abs_major)
+    np.abs(np.subtract(abs_t, root, out=abs_minor), out=abs_minor)
+
+    # Per cell: mean, then std about that mean (two passes: float32 stays accurate).
+    flat = maps.reshape(len(_MAPS) * bh, w)
+    mean = _cell_means(flat, len(_MAPS) * rows, cols)
+    dev = maps.reshape(len(_MAPS) * rows, cell_size, cols, cell_size)
+    dev -= mean.reshape(len(_MAPS) * rows, 1, cols, 1)
+    np.square(dev, out=dev)
+    std = np.sqrt(_cell_means(flat, len(_MAPS) * rows, cols))
+    out = np.empty((rows, cols, len(_MAPS), 2))
+    out[..., 0] = mean.reshape(len(_MAPS), rows, cols).transpose(1, 2, 0)
+    out[..., 1] = std.reshape(len(_MAPS), rows, cols).transpose(1, 2, 0)
+    return out.reshape(rows, cols, 2 * len(_MAPS))
+
+
+def hessian_names(*, cell_size: int = DEFAULT_CELL_SIZE, sigma: float = 2.0) -> list[str]:
+    """Column names of :func:`hessian_features`: ``hessian_det_mean``, ``hessian_det_std``..."""
+    _check_sigma(sigma)
+    return [f"hessian_{m}_{s}" for m in _MAPS for s in _STATS]
