@@ -136,14 +136,17 @@ def test_cylinder_and_recess_labels():
     row_cap = int(240 + f * 0.7 / 2.0)
     assert mask[row_cap, 320] == OBJECT
     assert depth[row_cap, 320] == pytest.approx(2.0, rel=1e-2)
-    # the recess: through the opening the back wall is at x = -1 (labelled wall, deeper than 2 m)
-    k = Renderer(scene, SIZE).K
-    uv, _ = k.project(Pose(CAM), np.array([[-0.3, 1.0, 3.0], [-0.5, 2.2 - 1e-3, 2.5]]))
-    c, r = (int(v) for v in uv[0])
-    assert mask[r, c] == WALL
-    assert depth[r, c] > 1.9
-    ref_floor = k.project(Pose(CAM), np.array([[-0.5, 0.0, 3.4]]))[0][0]
-    assert mask[int(ref_floor[1]), int(ref_floor[0])] == FLOOR
+    # the recess, seen turning 50 degrees left: through the opening, its back wall (x = -1) and
+    # its floor are the first things hit, labelled wall and floor, at their own depths
+    pose = Pose(CAM, yaw=-math.radians(50))
+    _, mask, depth = render(scene, pose, SIZE)
+    k = Intrinsics.from_fov(SIZE)
+    pts = np.array([[-1.0, 1.0, 2.5], [-0.5, 0.0, 3.0]])
+    uv, z = k.project(pose, pts)
+    for (c, r), zz, label in zip(uv, z, (WALL, FLOOR), strict=True):
+        assert 0 <= c < 640 and 0 <= r < 480
+        assert mask[int(r), int(c)] == label
+        assert depth[int(r), int(c)] == pytest.approx(zz, rel=0.02)
 
 
 def test_same_seed_same_bytes_different_seed_different_layout():
