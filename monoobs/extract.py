@@ -114,22 +114,19 @@ def _family_functions() -> dict[str, Callable[..., np.ndarray]]:
     }
 
 
-def _family_names() -> dict[str, Callable[[int], list[str]]]:
-    """Family name -> ``names(width)`` for the non-PCA families."""
+def _family_names(cell_size: int) -> dict[str, Callable[[], list[str]]]:
+    """Family name -> column names, for the non-PCA families."""
     from monoobs.features import flow, gradient, hessian, histogram, moments, texture
 
-    def fixed(fn: Callable[[], list[str]]) -> Callable[[int], list[str]]:
-        return lambda k: list(fn())
-
     return {
-        "hog": fixed(gradient.hog_names),
-        "hessian": fixed(hessian.hessian_names),
-        "moments": fixed(moments.moment_names),
-        "texture": fixed(texture.texture_names),
-        "flow": fixed(flow.flow_divergence_names),
-        "entropy": fixed(histogram.entropy_names),
-        "bss": fixed(histogram.bss_names),
-        "brightness": lambda k: ["brightness_mean", "brightness_std"],
+        "hog": lambda: gradient.hog_names(cell_size=cell_size),
+        "hessian": lambda: hessian.hessian_names(cell_size=cell_size),
+        "moments": lambda: moments.moment_names(cell_size=cell_size),
+        "texture": lambda: texture.texture_names(),
+        "flow": lambda: flow.flow_divergence_names(),
+        "entropy": lambda: histogram.entropy_names(),
+        "bss": lambda: histogram.bss_names(),
+        "brightness": lambda: ["brightness_mean", "brightness_std"],
     }
 
 
@@ -258,20 +255,21 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
             if fam in PCA_FAMILIES:
                 k = int(min(self.n_components, block.shape[0], block.shape[1]))
                 pca = PCA(n_components=k, svd_solver="full", random_state=self.random_state)
-                pca.fit(block)
+                with np.errstate(invalid="ignore", divide="ignore"):
+                    pca.fit(block)  # a constant block (flat frames) has no variance ratio
                 _fix_pca_signs(pca)
                 self.pca_[fam] = pca
                 widths[fam] = k
             else:
                 widths[fam] = block.shape[1]
         names: list[str] = []
-        name_fns = _family_names()
+        name_fns = _family_names(int(self.cell_size))
         for fam in families:
             if fam in PCA_FAMILIES:
                 names += [f"{fam}_{i:02d}" if fam == "hist_pca" else f"{fam}_pca_{i:02d}"
                           for i in range(widths[fam])]
             else:
-                fam_names = name_fns[fam](widths[fam])
+                fam_names = name_fns[fam]()
                 if len(fam_names) != widths[fam]:
                     raise RuntimeError(f"{fam}: {len(fam_names)} names for {widths[fam]} columns")
                 names += fam_names
