@@ -707,8 +707,9 @@ def benchmark_decision(*, n_cells: int = 48, n_train: int = 3800, n_features: in
     Returns
     -------
     dict
-        ``n_support`` (merged), ``sklearn_ms`` (all per-class ``SVC.decision_function`` calls
-        plus the scaling), ``fast_ms``, ``speedup``, ``max_abs_diff``, and the same for float32
+        ``n_support`` (merged), ``sklearn_ms`` (median of all per-class
+        ``SVC.decision_function`` calls plus the scaling), ``fast_ms`` (median), their minima
+        ``*_min_ms``, ``speedup`` (of the medians), ``max_abs_diff``, and the same for float32
         (``float32_max_abs_diff``) to show why float64 is kept.
     """
     rng = np.random.default_rng(seed)
@@ -721,16 +722,16 @@ def benchmark_decision(*, n_cells: int = 48, n_train: int = 3800, n_features: in
         xs = clf.scaler_.transform(Xt)
         return np.stack([e.decision_function(xs) for e in clf.estimators_], axis=1)
 
-    def best(fn):
+    def timed(fn):
         fn()
         times = []
         for _ in range(repeats):
             t0 = time.perf_counter()
             fn()
             times.append(time.perf_counter() - t0)
-        return 1e3 * float(np.median(times))
+        return 1e3 * float(np.median(times)), 1e3 * float(np.min(times))
 
-    t_ref, t_fast = best(ref), best(lambda: clf.decision_function(Xt))
+    (t_ref, t_ref_min), (t_fast, t_fast_min) = timed(ref), timed(lambda: clf.decision_function(Xt))
     exact = ref()
     xs32 = clf.scaler_.transform(Xt).astype(np.float32)
     k32 = kernel_matrix(xs32, clf.support_vectors_.astype(np.float32), kernel=kernel,
@@ -740,6 +741,7 @@ def benchmark_decision(*, n_cells: int = 48, n_train: int = 3800, n_features: in
             "n_support": int(len(clf.support_vectors_)),
             "n_support_per_model": [int(e.n_support_.sum()) for e in clf.estimators_],
             "sklearn_ms": t_ref, "fast_ms": t_fast, "speedup": t_ref / t_fast,
+            "sklearn_min_ms": t_ref_min, "fast_min_ms": t_fast_min,
             "max_abs_diff": float(np.abs(clf.decision_function(Xt) - exact).max()),
             "float32_max_abs_diff": float(np.abs(d32 - exact).max())}
 
