@@ -399,10 +399,11 @@ def _fastica(x: np.ndarray, *, max_iter: int, tol: float,
     return w, n_iter
 
 
+@lru_cache(maxsize=32)
 def _bss_shapes(bins: int, nperseg: int, noverlap: int) -> tuple[int, int]:
     """``(n_freq, n_seg)`` of the STFT scipy.signal.stft gives a length-``bins`` signal."""
     _, _, z = scipy.signal.stft(np.zeros(bins), nperseg=nperseg, noverlap=noverlap)
-    return z.shape
+    return int(z.shape[0]), int(z.shape[1])
 
 
 def _check_bss(bins: int, nperseg: int, noverlap: int, n_sources: int, max_iter: int,
