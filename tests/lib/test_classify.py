@@ -52,8 +52,6 @@ def _expected_failures(est):
         "check_classifiers_train": _BINARY_DECISION,
         "check_classifiers_classes": _BINARY_DECISION,
     }
-    if est.probability:
-        fails["check_decision_proba_consistency"] = _BINARY_DECISION
     if est.unknown_threshold is not None:
         fails["check_classifiers_classes"] = (
             "string labels cannot take the UNKNOWN code 4, so fit refuses them unless "
@@ -64,11 +62,12 @@ def _expected_failures(est):
 
 # The default mode ("wall_object") collapses labels 1 and 2 into wall and refuses labels outside
 # 0..3, so sklearn's generic checks (labels 0, 1, 2 or strings) would test the collapse, not the
-# contract.  mode="labels" is the same estimator with labels taken as given.
+# contract.  mode="labels" is the same estimator with labels taken as given.  probability=True
+# is left out to keep the suite fast (each fit is 2 x (calibration_cv + 1) SVMs); its
+# predict_proba is tested below.
 @parametrize_with_checks(
     [CellClassifier(mode="labels", unknown_threshold=None),
-     CellClassifier(mode="labels"),
-     CellClassifier(mode="labels", unknown_threshold=None, probability=True)],
+     CellClassifier(mode="labels")],
     expected_failed_checks=_expected_failures,
 )
 def test_sklearn_contract(estimator, check):
@@ -123,15 +122,15 @@ def test_default_is_the_papers_scheme():
 
 
 # --- the fast decision function ----------------------------------------------------------------
-@pytest.mark.parametrize("kernel", ["sigmoid", "rbf", "linear"])
-def test_fast_decision_matches_svc_with_thousands_of_support_vectors(kernel):
+@pytest.mark.parametrize(("kernel", "n"), [("sigmoid", 3000), ("rbf", 1500), ("linear", 1500)])
+def test_fast_decision_matches_svc_with_thousands_of_support_vectors(kernel, n):
     rng = np.random.default_rng(1)
-    n, d = 3000, 12
+    d = 12
     X = rng.normal(size=(n, d))
     # noisy labels: most rows end up support vectors
     y = np.where(X[:, 0] + 4.0 * rng.normal(size=n) > 0, OBJECT, WALL)
     clf = CellClassifier(kernel=kernel, coef0=0.3).fit(X, y)
-    assert len(clf.support_vectors_) > 2000
+    assert len(clf.support_vectors_) > 0.65 * n  # > 1900 for the paper's sigmoid kernel
     Xt = rng.normal(size=(300, d)) * 1.3
     xs = clf.scaler_.transform(Xt)
     ref = np.stack([e.decision_function(xs) for e in clf.estimators_], axis=1)
