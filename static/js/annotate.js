@@ -125,6 +125,8 @@ export class SaveQueue {
     this.attempt = 0;
     this.timer = null;
     this.seq = 0;
+    this.problem = null;
+    this.beforeRetry = null;
     this.drainWaiters = [];
   }
 
@@ -139,18 +141,26 @@ export class SaveQueue {
   }
 
   kick() {
-    if (this.busy || this.paused || !this.items.length) {
-      this.report();
+    if (this.busy || this.paused || this.timer || !this.items.length) {
+      this.report(); // a retry that is scheduled waits; retryNow() cuts the wait
       return;
     }
-    if (this.timer) return; // a retry is scheduled; retryNow() cuts the wait
     this.send();
   }
 
-  retryNow() {
+  /** Try the head of the queue now (the Retry buttons, the browser coming back online). */
+  async retryNow() {
     if (this.timer) {
       clearTimeout(this.timer);
       this.timer = null;
+    }
+    if (this.paused && this.beforeRetry) {
+      // After logging in again (in another tab) the session has a new CSRF token.
+      try {
+        await this.beforeRetry();
+      } catch {
+        /* the retry itself will report what is wrong */
+      }
     }
     this.paused = false;
     this.kick();
@@ -181,12 +191,14 @@ export class SaveQueue {
           this.timer = null;
           this.kick();
         }, delay);
-        this.onState("retrying", { pending: this.items.length, attempt: this.attempt, delay, message: err.message });
+        this.problem = { attempt: this.attempt, delay, message: err.message };
+        this.onState("retrying", { ...this.problem, pending: this.items.length });
         return;
       }
       if (status === 401 || status === 403) {
         this.paused = true;
-        this.onState("error", { pending: this.items.length, message: err.message, status, retry: true });
+        this.problem = { message: err.message, status, retry: true };
+        this.onState("error", { ...this.problem, pending: this.items.length });
         return;
       }
       // The server refused this write as invalid: retrying cannot help.
@@ -198,9 +210,12 @@ export class SaveQueue {
   }
 
   report() {
-    if (this.timer) return; // "retrying" stays on screen until the next attempt starts
-    if (this.paused) return;
-    if (this.busy) {
+    // "retrying" and "error" stay on screen until the next attempt starts, with a fresh count
+    if (this.timer) {
+      this.onState("retrying", { ...this.problem, pending: this.items.length });
+    } else if (this.paused) {
+      this.onState("error", { ...this.problem, pending: this.items.length, quiet: true });
+    } else if (this.busy) {
       this.onState("saving", { pending: this.items.length });
     } else if (!this.items.length) {
       this.onState("saved", { pending: 0 });
@@ -266,6 +281,7 @@ class AnnotatePage {
       onSaved: (data, drained) => this.saved(data, drained),
       onRejected: (err) => this.rejected(err),
     });
+    this.queue.beforeRetry = () => this.refreshCsrf();
   }
 
   // ------------------------------------------------------------------ setup
@@ -624,6 +640,19 @@ class AnnotatePage {
 
   // ------------------------------------------------------------------ saving
 
+  /** Read the session's current CSRF token from a fresh copy of this page. */
+  async refreshCsrf() {
+    const resp = await fetch(window.location.href, { credentials: "same-origin", cache: "no-store" });
+    if (!resp.ok) return;
+    const html = await resp.text();
+    const doc = new DOMParser().parseFromString(html, "text/html");
+    const token = doc.querySelector('meta[name="csrf-token"]')?.content;
+    if (token) {
+      this.csrf = token;
+      this.queue.csrf = token;
+    }
+  }
+
   hasUnsaved() {
     return this.queue.pending > 0 || Boolean(this.stroke && this.stroke.changes.size);
   }
@@ -687,7 +716,7 @@ class AnnotatePage {
     el.textContent = text;
     el.title = text;
     this.els.saveRetry.hidden = state !== "retrying"; // the error banner has its own button
-    if (state === "error" && info.retry) {
+    if (state === "error" && info.retry && !info.quiet) {
       this.showError(
         `Your changes are not saved: ${info.message}.` +
           (info.status === 401 ? " Your session may have expired: log in again in another tab, then press Retry." : " Press Retry to try again."),
@@ -787,7 +816,10 @@ class AnnotatePage {
       const t = e.target;
       if (t && (t.isContentEditable || /^(INPUT|TEXTAREA|SELECT)$/.test(t.tagName))) return;
       if (e.altKey || e.metaKey) return;
-      const key = e.key.length === 1 ? e.key.toLowerCase() : e.key;
+      let key = e.key.length === 1 ? e.key.toLowerCase() : e.key;
+      // Digits by position too, for layouts where they need Shift (AZERTY).
+      const digit = /^(?:Digit|Numpad)(\d)$/.exec(e.code || "");
+      if (digit && !/^\d$/.test(key)) key = digit[1];
       if (e.ctrlKey) {
         // Ctrl+Z / Ctrl+Shift+Z / Ctrl+Y, as in other editors.
         if (key === "z") this.handled(e, () => (e.shiftKey ? this.redo() : this.undo()));
@@ -868,4 +900,4 @@ function boot() {
   page.start();
 }
 
-boot();
+if (typeof document !== "undefined") boot();

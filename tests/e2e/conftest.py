@@ -45,33 +45,59 @@ def _source_frames(data_dir: Path, out: Path) -> Path:
     return out
 
 
-@pytest.fixture(scope="session")
-def site(data_dir, tmp_path_factory, chromium) -> Iterator[Site]:
-    from tests.live_server import add_user, cli, create_token, start_live_server, stop
+def _seed(data: Path, source: Path) -> tuple[dict[str, Account], list[FrameInfo], int]:
+    """Accounts, the blind project and its video, written before the server starts.
 
-    root = tmp_path_factory.mktemp("e2e")
-    data = root / "data"
-    url, server = start_live_server(data)
+    In-process through the backend's services: the same calls as ``monoobs user add`` /
+    ``project create`` / ``add-video`` / ``add-member``, without a Python start-up each
+    (``tests.live_server.add_user`` costs seconds per call on a loaded machine).
+    """
+    from app.config import Settings
+    from app.db import make_engine, make_session_factory
+    from app.migrate import upgrade
+    from app.services import projects as project_svc
+    from app.services import users as user_svc
+    from app.services import videos as video_svc
+
+    settings = Settings(data_dir=data, database_url=None)  # what `monoobs serve --data` uses
+    settings.ensure_dirs()
+    upgrade(settings)
+    engine = make_engine(settings)
+    session = make_session_factory(engine)()
     try:
         accounts = {}
         for name in ("alice", "bob"):
             password = f"{name}-e2e-password"
-            add_user(data, name, "annotator", password)
-            accounts[name] = Account(name, password, create_token(data, name))
-        cli(["project", "create", "e2e", "--every", "1", "--overlap", "2"], data)  # blind
-        cli(["project", "add-video", "e2e", str(_source_frames(data_dir, root / "source")),
-             "--every", "1"], data)
-        cli(["project", "add-member", "e2e", *accounts], data)
-        s = Site(url=url, alice=accounts["alice"], bob=accounts["bob"], frames=[])
-        with s.api(s.alice) as api:
+            user = user_svc.create_user(session, name, "annotator", password)
+            accounts[name] = Account(name, password, user_svc.create_token(session, user, "e2e"))
+        project = project_svc.create_project(session, "e2e", every=1, overlap=2, blind=True)
+        video = video_svc.ingest_folder(session, settings, project, source,
+                                        display_name="bedroom", kind="images", every=1)
+        for name in accounts:
+            project_svc.add_member(session, project, user_svc.require_by_name(session, name))
+        frames = [FrameInfo(f.id, f.index, f.rows, f.cols, f.width, f.height, f"/annotate/{f.id}")
+                  for f in video_svc.video_frames(session, video)]
+        return accounts, frames, project.cell_size
+    finally:
+        session.close()
+        engine.dispose()
+
+
+@pytest.fixture(scope="session")
+def site(data_dir, tmp_path_factory, chromium) -> Iterator[Site]:
+    from tests.live_server import start_live_server, stop
+
+    root = tmp_path_factory.mktemp("e2e")
+    data = root / "data"
+    accounts, frames, cell_size = _seed(data, _source_frames(data_dir, root / "source"))
+    assert len(frames) == N_FRAMES and all(f.rows * f.cols > 16 for f in frames), frames
+    url, server = start_live_server(data)
+    try:
+        s = Site(url=url, alice=accounts["alice"], bob=accounts["bob"], frames=frames,
+                 cell_size=cell_size)
+        with s.api(s.alice) as api:  # the server sees the same project
             (project,) = api.get("/api/projects").raise_for_status().json()
-            assert project["blind"], project
-            s.cell_size = project["cell_size"]
-            (video,) = api.get(f"/api/projects/{project['id']}/videos").raise_for_status().json()
-            frames = api.get(f"/api/videos/{video['id']}/frames").raise_for_status().json()
-        s.frames = [FrameInfo(f["id"], f["index"], f["rows"], f["cols"], f["width"],
-                              f["height"], f["annotate_url"]) for f in frames]
-        assert len(s.frames) == N_FRAMES and all(f.rows * f.cols > 16 for f in s.frames), frames
+            assert project["blind"] and project["cell_size"] == cell_size, project
         for acc in accounts.values():
             s.storage[acc.name] = _log_in(chromium, url, acc)
         yield s

@@ -356,3 +356,26 @@ def test_touch_drag_paints(alice_touch):
     ann.expect_cells({(1, c): "object" for c in range(4)})
     ann.wait_saved()
     assert ann.api_cells() == {(1, c): "object" for c in range(4)}
+
+
+def test_after_logging_in_again_retry_saves_with_the_new_csrf_token(alice, site):
+    ann = alice.open(0)
+    # log out and in again in another tab: the session, and its CSRF token, are new
+    other = ann.page.context.new_page()
+    other.goto("/")
+    other.get_by_test_id("logout").click()
+    other.wait_for_url(re.compile(r"/login"))
+    other.fill("input[name=username]", site.alice.name)
+    other.fill("input[name=password]", site.alice.password)
+    other.locator("form button[type=submit]").first.click()
+    other.wait_for_url(lambda u: "/login" not in u)
+    other.close()
+    ann.key("4")
+    ann.click(2, 3)
+    expect(ann.state).to_have_attribute("data-state", "error")
+    expect(ann.page.get_by_test_id("error")).to_be_visible()
+    ann.click(2, 4)  # still queued behind the refused one, and counted
+    expect(ann.state).to_have_attribute("data-pending", "2")
+    ann.page.get_by_test_id("error-retry").click()
+    ann.wait_saved()
+    assert ann.api_cells() == {(2, 3): "object", (2, 4): "object"}
