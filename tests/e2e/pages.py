@@ -60,6 +60,14 @@ class Site:
             assert r.status_code == 200, r.text
 
 
+_RECORD_STATES = """() => {
+  const el = document.querySelector('[data-testid="save-state"]');
+  window.__saveStates = [[el.dataset.state, el.textContent]];
+  new MutationObserver(() => window.__saveStates.push([el.dataset.state, el.textContent]))
+    .observe(el, {attributes: true, childList: true, characterData: true, subtree: true});
+}"""
+
+
 class HeldPuts:
     """Intercept label PUTs and keep them pending until the test lets them go."""
 
@@ -112,6 +120,25 @@ class Annotator:
         expect(self.page.get_by_test_id("annotate")).to_have_attribute("data-ready", "true")
         fid = self.page.get_by_test_id("annotate").get_attribute("data-frame-id")
         self.frame = next(f for f in self.site.frames if str(f.id) == fid)
+        self.page.evaluate(_RECORD_STATES)
+
+    def states(self) -> list[tuple[str, str]]:
+        """Every ``(data-state, text)`` the save indicator has shown since the page was ready.
+
+        Recorded in the page, so a state that lasts a few hundred milliseconds (one backoff
+        step) cannot slip between two polls of the test.
+        """
+        return [tuple(x) for x in self.page.evaluate("window.__saveStates || []")]
+
+    def wait_for_state(self, state: str, timeout: float = 10.0) -> str:
+        """Wait until the indicator has been in ``state``; returns its text at that time."""
+        end = time.monotonic() + timeout
+        while True:
+            for st, text in self.states():
+                if st == state:
+                    return text
+            assert time.monotonic() < end, f"save-state never became {state!r}: {self.states()}"
+            self.page.wait_for_timeout(25)
 
     # -- input
     def cell(self, r: int, c: int):

@@ -168,6 +168,7 @@ def test_save_state_shows_saving_then_saved(alice):
     ann.click(1, 1)
     held.wait_for(1)
     expect(ann.state).to_have_attribute("data-state", "saving")
+    expect(ann.state).to_have_attribute("data-pending", "1")
     ann.drag((2, 0), (2, 1))  # queued behind the first
     expect(ann.state).to_have_attribute("data-pending", "2")
     expect(ann.state).to_contain_text("Saving")
@@ -175,6 +176,9 @@ def test_save_state_shows_saving_then_saved(alice):
     ann.wait_saved()
     assert ann.api_cells() == {(1, 1): "floor", (2, 0): "floor", (2, 1): "floor"}
     expect(ann.state).to_have_text(re.compile("saved", re.I))
+    states = [st for st, _ in ann.states()]
+    assert states[0] == "saved" and states[-1] == "saved" and "saving" in states
+    assert "retrying" not in states and "error" not in states
 
 
 def test_a_dropped_put_is_retried_in_order_without_loss(alice):
@@ -182,9 +186,9 @@ def test_a_dropped_put_is_retried_in_order_without_loss(alice):
     puts: list[dict] = []
     aborted = []
 
-    def flaky(route: Route) -> None:
+    def flaky(route: Route) -> None:  # the first stroke's first two attempts are dropped
         puts.append(route.request.post_data_json)
-        if not aborted:
+        if len(aborted) < 2:
             aborted.append(True)
             route.abort("connectionreset")
         else:
@@ -194,8 +198,7 @@ def test_a_dropped_put_is_retried_in_order_without_loss(alice):
                    else r.continue_())
     ann.key("1")
     ann.click(0, 0)
-    expect(ann.state).to_have_attribute("data-state", "retrying")
-    expect(ann.state).to_contain_text("Unsaved")
+    assert "Unsaved: 1 change" in ann.wait_for_state("retrying")
     # strokes made while the first one fails wait behind it; the last word on (0, 0) is object
     ann.key("4")
     ann.click(0, 0)
@@ -203,7 +206,10 @@ def test_a_dropped_put_is_retried_in_order_without_loss(alice):
     ann.wait_saved()
     assert ann.api_cells() == {(0, 0): "object", (0, 1): "object"}
     sent = [[(c["row"], c["col"], c["label"]) for c in b["cells"]] for b in puts]
-    assert sent == [[(0, 0, "wall")], [(0, 0, "wall")], [(0, 0, "object")], [(0, 1, "object")]]
+    assert sent == [[(0, 0, "wall")]] * 3 + [[(0, 0, "object")], [(0, 1, "object")]]
+    states = [st for st, _ in ann.states()]
+    assert states.index("retrying") < states.index("saving", states.index("retrying"))
+    assert states[-1] == "saved"
 
 
 def test_a_slow_put_then_a_server_error_still_saves(alice):
@@ -215,8 +221,7 @@ def test_a_slow_put_then_a_server_error_still_saves(alice):
     # the slow request finally fails with a 503; the page retries it
     held.routes.pop(0).fulfill(status=503, content_type="application/json",
                                body='{"type": "unavailable", "detail": "database is busy"}')
-    expect(ann.state).to_have_attribute("data-state", "retrying")
-    expect(ann.state).to_contain_text("database is busy")
+    assert "database is busy" in ann.wait_for_state("retrying")
     held.wait_for(1)
     held.release_all()
     ann.wait_saved()
@@ -237,7 +242,10 @@ def test_leaving_with_unsaved_changes_warns(alice):
 
     ann.page.on("dialog", on_dialog)
     ann.page.close(run_before_unload=True)
-    ann.page.wait_for_timeout(300)
+    for _ in range(100):
+        if dialogs:
+            break
+        ann.page.wait_for_timeout(50)
     assert dialogs == ["beforeunload"]
     assert not ann.page.is_closed()
     held.release_all()
