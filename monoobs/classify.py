@@ -399,12 +399,6 @@ class CellClassifier(ClassifierMixin, BaseEstimator):
         return vote(self.decision_function(X), self.classes_,
                     unknown_threshold=self.unknown_threshold)
 
-    def _has_proba(self) -> bool:
-        check_is_fitted(self)
-        if self.calibration_ is None:
-            raise AttributeError("predict_proba is available only with probability=True")
-        return True
-
     @available_if(lambda self: self.probability)
     def predict_proba(self, X) -> np.ndarray:
         """Calibrated class probabilities, ``(n_cells, n_classes)``, rows summing to 1.
@@ -412,9 +406,12 @@ class CellClassifier(ClassifierMixin, BaseEstimator):
         Each model's Platt probability ``expit(a_k d_k + b_k)`` is normalised over the classes
         (the one-vs-rest normalisation of ``OneVsRestClassifier``).
         """
-        self._has_proba()
+        check_is_fitted(self)
+        cal = self.calibration_
+        if cal is None:  # fitted with probability=False, then set_params(probability=True)
+            raise AttributeError("predict_proba needs a model fitted with probability=True")
         d = self.decision_function(X)
-        p = expit(d * self.calibration_[:, 0] + self.calibration_[:, 1])
+        p = expit(d * cal[:, 0] + cal[:, 1])
         s = p.sum(axis=1, keepdims=True)
         return np.divide(p, s, out=np.full_like(p, 1.0 / p.shape[1]), where=s > 0)
 
@@ -735,7 +732,7 @@ def benchmark_decision(*, n_cells: int = 48, n_train: int = 3800, n_features: in
     exact = ref()
     xs32 = clf.scaler_.transform(Xt).astype(np.float32)
     k32 = kernel_matrix(xs32, clf.support_vectors_.astype(np.float32), kernel=kernel,
-                        gamma=np.float32(clf.gamma_), coef0=np.float32(clf.coef0))
+                        gamma=float(clf.gamma_), coef0=float(clf.coef0))
     d32 = k32 @ clf.dual_coef_.astype(np.float32) + clf.intercept_.astype(np.float32)
     return {"n_cells": n_cells, "n_features": n_features, "kernel": kernel,
             "n_support": int(len(clf.support_vectors_)),

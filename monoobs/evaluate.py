@@ -160,7 +160,7 @@ class Evaluation:
         if not evaluations:
             raise ValueError("pool needs at least one evaluation")
         labels = {e.majority_label for e in evaluations}
-        return cls(confusion_4=sum(e.confusion_4 for e in evaluations),
+        return cls(confusion_4=np.sum([e.confusion_4 for e in evaluations], axis=0),
                    per_frame=[r for e in evaluations for r in e.per_frame],
                    majority_label=labels.pop() if len(labels) == 1 else None,
                    every=evaluations[0].every)
@@ -306,10 +306,13 @@ def table_markdown(table: Mapping[str, Any], *, metric: str = "misclassification
     unit = "%" if pct else f" {metric}"
     lines = ["| Dataset | Base% | Majority% | " + " | ".join(f"{e}{unit}" for e in exps) + " |",
              "|---|---:|---:|" + "---:|" * len(exps)]
-    rows = list(table["rows"]) + ([table["pooled"]] if pooled and table.get("pooled") else [])
+    pooled_row = table.get("pooled")
+    rows: list[Mapping[str, Any]] = list(table["rows"])
+    if pooled and pooled_row:
+        rows.append(pooled_row)
     for r in rows:
         cells = [_fmt(r["results"][e][metric], pct) if e in r["results"] else "-" for e in exps]
-        name = f"**{r['dataset']}**" if r is table.get("pooled") else r["dataset"]
+        name = f"**{r['dataset']}**" if r is pooled_row else r["dataset"]
         lines.append(f"| {name} | {_fmt(r['paper_baseline_pct'], True)} | "
                      f"{_fmt(r['majority_baseline_pct'], True)} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"

@@ -87,7 +87,8 @@ def overlay_frame(frame_rgb: np.ndarray, labels: np.ndarray, *, cell_size: int =
     on = np.zeros(256, dtype=bool)
     for code, rgb in colours.items():
         lut[code], on[code] = rgb, True
-    codes = np.clip(labels.astype(np.int64), 0, 255)
+    codes = labels.astype(np.int64)
+    codes = np.where((codes >= 0) & (codes <= 255), codes, 255)  # other values: untouched
     pix = np.repeat(np.repeat(codes, cell_size, axis=0), cell_size, axis=1)
 
     out = frame.copy()

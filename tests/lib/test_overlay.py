@@ -104,3 +104,10 @@ def test_contact_sheet_layout():
 def test_contact_sheet_resizes_to_thumb_width():
     sheet = contact_sheet([np.zeros((100, 200), np.uint8)], cols=1, thumb_width=50, pad=0)
     assert sheet.shape == (25, 50, 3)
+
+
+def test_codes_outside_the_label_set_are_left_untouched(frame):
+    labels = np.array([[-1, 7, 300, WALL]])
+    out = overlay_frame(frame, labels, cell_size=10)
+    np.testing.assert_array_equal(out[:10, :30], frame[:10, :30])
+    np.testing.assert_array_equal(out[5, 35], blend(frame[0, 0], (255, 255, 255)))
