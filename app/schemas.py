@@ -20,6 +20,12 @@ class Problem(BaseModel):
     detail: str
 
 
+#: the error responses every API router documents (FastAPI's own 422 schema is replaced)
+PROBLEMS: dict[int | str, dict] = {code: {"model": Problem, "description": text} for code, text in (
+    (400, "malformed request"), (401, "not logged in / bad token"), (403, "not allowed"),
+    (404, "not found (or not visible to the caller)"), (422, "invalid input"))}
+
+
 class UserOut(BaseModel):
     model_config = ConfigDict(from_attributes=True)
     id: int

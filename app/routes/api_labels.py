@@ -11,6 +11,7 @@ from app.errors import Forbidden
 from app.models import User
 from app.routes.common import Id
 from app.schemas import (
+    PROBLEMS,
     BatchIn,
     BatchOut,
     Cell,
@@ -19,15 +20,12 @@ from app.schemas import (
     LabelsOut,
     LabelsSaved,
     Name,
-    Problem,
 )
 from app.services import labels as label_svc
 from app.services import videos as video_svc
 from monoobs.labels import LABEL_NAMES
 
-router = APIRouter(prefix="/api", tags=["labels"],
-                   responses={401: {"model": Problem}, 403: {"model": Problem},
-                              404: {"model": Problem}, 422: {"model": Problem}})
+router = APIRouter(prefix="/api", tags=["labels"], responses=PROBLEMS)
 
 
 @router.get("/frames/{frame_id}/labels", response_model=LabelsOut)

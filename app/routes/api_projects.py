@@ -11,6 +11,7 @@ from app.deps import AdminDep, CurrentUserDep, SessionDep, SettingsDep
 from app.errors import Forbidden, Invalid
 from app.routes.common import Id, video_out
 from app.schemas import (
+    PROBLEMS,
     MemberAdd,
     Name,
     Problem,
@@ -28,9 +29,7 @@ from app.services import users as user_svc
 from app.services import videos as video_svc
 from app.uploads import UPLOAD_OPENAPI, receive_upload
 
-router = APIRouter(prefix="/api/projects", tags=["projects"],
-                   responses={401: {"model": Problem}, 403: {"model": Problem},
-                              404: {"model": Problem}})
+router = APIRouter(prefix="/api/projects", tags=["projects"], responses=PROBLEMS)
 
 
 def _detail(session, project, user) -> ProjectDetail:

@@ -6,11 +6,10 @@ from fastapi import APIRouter
 
 from app.deps import AdminDep, CurrentUserDep, SessionDep
 from app.errors import Forbidden
-from app.schemas import Problem, TokenCreate, TokenOut, UserCreate, UserOut
+from app.schemas import PROBLEMS, Problem, TokenCreate, TokenOut, UserCreate, UserOut
 from app.services import users as user_svc
 
-router = APIRouter(prefix="/api", tags=["users"],
-                   responses={401: {"model": Problem}, 403: {"model": Problem}})
+router = APIRouter(prefix="/api", tags=["users"], responses=PROBLEMS)
 
 
 @router.get("/me", response_model=UserOut)

@@ -7,11 +7,10 @@ from fastapi.responses import FileResponse
 
 from app.deps import CurrentUserDep, SessionDep, SettingsDep
 from app.routes.common import Id, assigned_ids, frame_out, video_out
-from app.schemas import FrameOut, Problem, VideoOut
+from app.schemas import PROBLEMS, FrameOut, VideoOut
 from app.services import videos as video_svc
 
-router = APIRouter(prefix="/api", tags=["videos"],
-                   responses={401: {"model": Problem}, 404: {"model": Problem}})
+router = APIRouter(prefix="/api", tags=["videos"], responses=PROBLEMS)
 
 
 @router.get("/videos/{video_id}", response_model=VideoOut)

@@ -95,10 +95,9 @@ def create_token(session: Session, user: User, name: str = "") -> str:
 
 
 def user_for_token(session: Session, token: str) -> User | None:
+    """The active user holding ``token`` (one indexed query on the token's hash)."""
     if not token or len(token) > 200:
         return None
-    row = session.scalar(select(ApiToken).where(ApiToken.token_hash == hash_token(token)))
-    if row is None:
-        return None
-    user = session.get(User, row.user_id)
-    return user if user is not None and user.is_active else None
+    return session.scalar(select(User).join(ApiToken, ApiToken.user_id == User.id)
+                          .where(ApiToken.token_hash == hash_token(token),
+                                 User.is_active.is_(True)))

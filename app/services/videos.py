@@ -16,7 +16,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 from sqlalchemy import select
-from sqlalchemy.orm import Session
+from sqlalchemy.orm import Session, contains_eager
 
 from app.config import Settings
 from app.db import write_transaction
@@ -221,7 +221,10 @@ def get_video(session: Session, user: User, video_id: int) -> Video:
 
 
 def get_frame(session: Session, user: User, frame_id: int) -> Frame:
-    frame = session.get(Frame, frame_id)
+    """The frame with its video and project loaded (one query), if ``user`` may see it."""
+    frame = session.scalar(select(Frame).join(Frame.video).join(Video.project)
+                           .options(contains_eager(Frame.video).contains_eager(Video.project))
+                           .where(Frame.id == frame_id))
     if frame is None or not project_svc.can_see(session, user, frame.video.project):
         raise NotFound(f"frame {frame_id} not found")
     return frame
