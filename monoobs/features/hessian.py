@@ -10,9 +10,9 @@ The Hessian
 Computed once on the whole frame, as :func:`skimage.feature.hessian_matrix` with
 ``use_gaussian_derivatives=False, mode="reflect", order="rc"``: Gaussian smoothing with
 ``sigma`` (scipy's kernel, truncated at 4 sigma, reflected border ``dcba|abcd``), then
-``numpy.gradient`` twice (central differences, one-sided on the frame border).  The Gaussian is
-:func:`cv2.sepFilter2D` in float32, the differences numpy slices: about ten times faster than
-scipy, equal to skimage to float32 rounding.
+``numpy.gradient`` twice (central differences, one-sided on the frame border).  Both are
+:func:`cv2.sepFilter2D` in float32 (the border rows / columns of ``numpy.gradient`` fixed up
+exactly): about ten times faster than scipy, equal to skimage to float32 rounding.
 
 Per pixel (skimage's conventions, eigenvalues in decreasing order)::
 
@@ -26,7 +26,8 @@ Frangi does: both small is planar (a wall), one large a ridge or edge (tubular),
 blob or corner.
 
 Per cell: the mean and the (population) standard deviation of each of the five maps, 10 columns,
-in intensity units per pixel squared (``det``: squared).  They are left raw; scaling is the
+in intensity units per pixel squared (``det``: squared); sums in float32 over 80-pixel row
+segments, combined in float64.  They are left raw; scaling is the
 classifier's business.
 
 References
@@ -113,20 +114,46 @@ def _smooth(frame: np.ndarray, sigma: float) -> np.ndarray:
     return cv2.sepFilter2D(frame, cv2.CV_32F, k, k, borderType=cv2.BORDER_REFLECT)
 
 
-def _band_elements(smooth: np.ndarray, y0: int, y1: int):
-    """``Hrr, Hrc, Hcc`` on rows ``y0:y1`` of the frame, from the smoothed frame.
+_D1 = np.array([-0.5, 0.0, 0.5], np.float32)  # correlation kernel of (a[i+1] - a[i-1]) / 2
+_D2 = np.array([0.25, 0.0, -0.5, 0.0, 0.25], np.float32)  # the same applied twice
+_ONE = np.ones(1, np.float32)
 
-    ``numpy.gradient`` twice needs two more rows on each side; the one-sided differences it
-    takes on the edge of that slab are only wrong where the slab edge is not the frame's, two
-    rows outside the band, and are never used.
+
+def _elements(smooth: np.ndarray, y0: int = 0,
+              y1: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rows ``y0:y1`` of ``numpy.gradient`` twice of the smoothed frame: ``Hrr, Hrc, Hcc``.
+
+    Inside, the composed central differences are single :func:`cv2.sepFilter2D` calls on the
+    band plus two rows of halo each side; the two rows / columns next to the frame border,
+    where ``numpy.gradient`` is one-sided, are recomputed from four-row (four-column) slabs
+    whose own far edge is never used.
     """
-    a, b = max(0, y0 - 2), min(smooth.shape[0], y1 + 2)
+    h, w = smooth.shape
+    y1 = h if y1 is None else y1
+    if h < 4 or w < 4:
+        g_row, g_col = _gradient(smooth, 0), _gradient(smooth, 1)
+        return _gradient(g_row, 0)[y0:y1], _gradient(g_row, 1)[y0:y1], _gradient(g_col, 1)[y0:y1]
+    a, b = max(0, y0 - 2), min(h, y1 + 2)
     slab = smooth[a:b]
-    g_row = _gradient(slab, 0)
     band = slice(y0 - a, y1 - a)
-    h_rr = _gradient(g_row, 0)[band]
-    h_rc = _gradient(g_row[band], 1)
-    h_cc = _gradient(_gradient(slab[band], 1), 1)
+    border = cv2.BORDER_REFLECT  # results on the slab's edge are overwritten or unused
+    h_rr = cv2.sepFilter2D(slab, cv2.CV_32F, _ONE, _D2, borderType=border)[band]
+    h_cc = cv2.sepFilter2D(slab, cv2.CV_32F, _D2, _ONE, borderType=border)[band]
+    h_rc = cv2.sepFilter2D(slab, cv2.CV_32F, _D1, _D1, borderType=border)[band]
+    if y0 == 0:
+        h_rr[:2] = _gradient(_gradient(smooth[:4], 0), 0)[:2]
+        h_rc[0] = _gradient(smooth[1:2] - smooth[0:1], 1)[0]
+    if y1 == h:
+        h_rr[-2:] = _gradient(_gradient(smooth[-4:], 0), 0)[-2:]
+        h_rc[-1] = _gradient(smooth[-1:] - smooth[-2:-1], 1)[0]
+    h_cc[:, :2] = _gradient(_gradient(slab[band, :4], 1), 1)[:, :2]
+    h_cc[:, -2:] = _gradient(_gradient(slab[band, -4:], 1), 1)[:, -2:]
+    # Hrc on the first / last column: one-sided difference of the row derivative there
+    lo, hi = (1 if y0 == 0 else 0), (h_rc.shape[0] - 1 if y1 == h else h_rc.shape[0])
+    rows = slice(y0 - a + lo, y0 - a + hi)
+    up, down = slice(rows.start - 1, rows.stop - 1), slice(rows.start + 1, rows.stop + 1)
+    for c, (c1, c0) in ((0, (1, 0)), (-1, (-1, -2))):  # column c = c1 - c0 of g_row
+        h_rc[lo:hi, c] = ((slab[down, c1] - slab[up, c1]) - (slab[down, c0] - slab[up, c0])) * 0.5
     return h_rr, h_rc, h_cc
 
 
@@ -160,15 +187,7 @@ def hessian_elements(frame: np.ndarray, *,
     if frame.ndim != 2 or min(frame.shape) < 3:
         raise ValueError(f"frame must be 2-D grayscale, at least 3x3, got shape {frame.shape}")
     frame = _check_frame(frame, 1)
-    smooth = _smooth(frame, sigma)
-    g_row = _gradient(smooth, 0)
-    g_col = _gradient(smooth, 1)
-    return _gradient(g_row, 0), _gradient(g_row, 1), _gradient(g_col, 1)
-
-
-def _cell_means(a: np.ndarray, rows: int, cols: int) -> np.ndarray:
-    """Per-cell mean of a float32 map as ``(rows, cols)`` float32 (exact box means)."""
-    return cv2.resize(a, (cols, rows), interpolation=cv2.INTER_AREA)
+    return _elements(_smooth(frame, sigma))
 
 
 def hessian_features(frame: np.ndarray, *, cell_size: int = DEFAULT_CELL_SIZE,
@@ -212,8 +231,8 @@ def hessian_features(frame: np.ndarray, *, cell_size: int = DEFAULT_CELL_SIZE,
     step = max(1, _CHUNK_PIXELS // (cell_size * w))  # cell rows per band
     for r0 in range(0, rows, step):  # bands of whole cell rows, each vectorised
         r1 = min(rows, r0 + step)
-        h_rr, h_rc, h_cc = _band_elements(smooth, r0 * cell_size, r1 * cell_size)
-        out[r0:r1] = _band_stats(h_rr, h_rc, h_cc, r1 - r0, cols, cell_size)
+        elements = _elements(smooth, r0 * cell_size, r1 * cell_size)
+        out[r0:r1] = _band_stats(*elements, r1 - r0, cols, cell_size)
     return out.reshape(rows * cols, 2 * len(_MAPS))
 
 
@@ -240,17 +259,27 @@ def _band_stats(h_rr: np.ndarray, h_rc: np.ndarray, h_cc: np.ndarray, rows: int,
     np.add(abs_t, root, out=abs_major)
     np.abs(np.subtract(abs_t, root, out=abs_minor), out=abs_minor)
 
-    # Per cell: mean, then std about that mean (two passes: float32 stays accurate).
-    flat = maps.reshape(len(_MAPS) * bh, w)
-    mean = _cell_means(flat, len(_MAPS) * rows, cols)
-    dev = maps.reshape(len(_MAPS) * rows, cell_size, cols, cell_size)
-    dev -= mean.reshape(len(_MAPS) * rows, 1, cols, 1)
-    np.square(dev, out=dev)
-    std = np.sqrt(_cell_means(flat, len(_MAPS) * rows, cols))
+    # Per cell: sum and sum of squares of each 80-pixel row segment (float32 BLAS matrix-vector
+    # product and einsum: no temporaries), then over the segments of a cell in float64.
+    seg = maps.reshape(-1, cell_size)
+    s1 = (seg @ _ones(cell_size)).astype(np.float64)
+    s2 = np.einsum("ij,ij->i", seg, seg).astype(np.float64)
+    shape = (len(_MAPS), rows, cell_size, cols)
+    n = float(cell_size * cell_size)
+    mean = s1.reshape(shape).sum(axis=2) / n
+    var = s2.reshape(shape).sum(axis=2) / n - mean * mean
+    std = np.sqrt(np.maximum(var, 0.0))
     out = np.empty((rows, cols, len(_MAPS), 2))
-    out[..., 0] = mean.reshape(len(_MAPS), rows, cols).transpose(1, 2, 0)
-    out[..., 1] = std.reshape(len(_MAPS), rows, cols).transpose(1, 2, 0)
+    out[..., 0] = mean.transpose(1, 2, 0)
+    out[..., 1] = std.transpose(1, 2, 0)
     return out.reshape(rows, cols, 2 * len(_MAPS))
+
+
+@lru_cache(maxsize=8)
+def _ones(n: int) -> np.ndarray:
+    v = np.ones(n, np.float32)
+    v.setflags(write=False)
+    return v
 
 
 def hessian_names(*, cell_size: int = DEFAULT_CELL_SIZE, sigma: float = 2.0) -> list[str]:
