@@ -38,6 +38,7 @@ References
 
 from __future__ import annotations
 
+import math
 from functools import lru_cache
 
 import cv2
@@ -150,31 +151,40 @@ def _orientation_histograms(g_row: np.ndarray, g_col: np.ndarray, slot: np.ndarr
     return out
 
 
+_D1 = np.array([-0.5, 0.0, 0.5], np.float32)  # correlation kernel of (a[i+1] - a[i-1]) / 2
+_ONE = np.ones(1, np.float32)
+
+
 def _gradient_rows(frame: np.ndarray, y0: int, y1: int) -> tuple[np.ndarray, np.ndarray]:
-    """Rows ``y0:y1`` of ``numpy.gradient(frame)`` along rows and columns, in float32."""
+    """Rows ``y0:y1`` of ``numpy.gradient(frame)`` along rows and columns, in float32.
+
+    Central differences by :func:`cv2.sepFilter2D` (on the band plus one row of halo), the
+    one-sided differences on the frame border written over them.
+    """
     h, w = frame.shape
     band = frame[y0:y1]
-    g_row = np.empty_like(band)
-    g_col = np.empty_like(band)
-    if h > 1:
-        lo, hi = max(y0, 1), min(y1, h - 1)  # rows with both neighbours
-        if hi > lo:
-            np.subtract(frame[lo + 1 : hi + 1], frame[lo - 1 : hi - 1], out=g_row[lo - y0 : hi - y0])
-            g_row[lo - y0 : hi - y0] *= 0.5
-        if y0 == 0:
-            g_row[0] = frame[1] - frame[0]
-        if y1 == h:
-            g_row[-1] = frame[-1] - frame[-2]
-    else:
-        g_row[:] = 0
-    if w > 1:
-        np.subtract(band[:, 2:], band[:, :-2], out=g_col[:, 1:-1])
-        g_col[:, 1:-1] *= 0.5
-        g_col[:, 0] = band[:, 1] - band[:, 0]
-        g_col[:, -1] = band[:, -1] - band[:, -2]
-    else:
-        g_col[:] = 0
+    if h < 3 or w < 3:
+        return _gradient_rows_small(frame, y0, y1)
+    a, b = max(0, y0 - 1), min(h, y1 + 1)
+    border = cv2.BORDER_REFLECT  # results on the slab's edge are overwritten or unused
+    g_row = cv2.sepFilter2D(frame[a:b], cv2.CV_32F, _ONE, _D1, borderType=border)
+    g_row = g_row[y0 - a : y1 - a]
+    if y0 == 0:
+        np.subtract(frame[1], frame[0], out=g_row[0])
+    if y1 == h:
+        np.subtract(frame[-1], frame[-2], out=g_row[-1])
+    g_col = cv2.sepFilter2D(band, cv2.CV_32F, _D1, _ONE, borderType=border)
+    np.subtract(band[:, 1], band[:, 0], out=g_col[:, 0])
+    np.subtract(band[:, -1], band[:, -2], out=g_col[:, -1])
     return g_row, g_col
+
+
+def _gradient_rows_small(frame: np.ndarray, y0: int, y1: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_gradient_rows` for frames less than 3 pixels high or wide (0 on a 1-pixel axis)."""
+    h, w = frame.shape
+    g_row = np.gradient(frame, axis=0)[y0:y1] if h > 1 else np.zeros_like(frame[y0:y1])
+    g_col = np.gradient(frame[y0:y1], axis=1) if w > 1 else np.zeros_like(frame[y0:y1])
+    return np.ascontiguousarray(g_row, dtype=np.float32), g_col.astype(np.float32, copy=False)
 
 
 def _bands(h: int, w: int, cell_size: int):
@@ -183,18 +193,29 @@ def _bands(h: int, w: int, cell_size: int):
     return [(y0, min(y0 + step, h)) for y0 in range(0, h, step)]
 
 
-def _pool_cells(values: np.ndarray, cell_size: int, pool: int) -> np.ndarray:
-    """Block means of a float32 per-pixel map: ``(n_cells, pool * pool)``, cells row-major.
+def _box_means(values: np.ndarray, size: int) -> np.ndarray:
+    """Means of ``values`` over ``size x size`` squares (both sides multiples of ``size``).
 
     :func:`cv2.resize` with ``INTER_AREA`` by an integer factor is the exact box mean (summed in
     float32: relative error below 1e-6), ten times faster than a numpy reshape-sum.
     """
+    if size == 1:
+        return values
     h, w = values.shape
-    rows, cols = h // cell_size, w // cell_size
-    means = cv2.resize(values, (cols * pool, rows * pool), interpolation=cv2.INTER_AREA)
+    return cv2.resize(values, (w // size, h // size), interpolation=cv2.INTER_AREA)
+
+
+def _cell_rows(means: np.ndarray, pool: int) -> np.ndarray:
+    """A ``(rows * pool, cols * pool)`` map of block means as ``(n_cells, pool**2)`` float64."""
+    rows, cols = means.shape[0] // pool, means.shape[1] // pool
     # (rows, pool, cols, pool) -> (rows, cols, pool, pool)
     means = means.reshape(rows, pool, cols, pool).transpose(0, 2, 1, 3)
     return means.reshape(rows * cols, pool * pool).astype(np.float64)
+
+
+def _pool_cells(values: np.ndarray, cell_size: int, pool: int) -> np.ndarray:
+    """Block means of a float32 per-pixel map: ``(n_cells, pool * pool)``, cells row-major."""
+    return _cell_rows(_box_means(values, cell_size // pool), pool)
 
 
 # --------------------------------------------------------------------------------------------
@@ -506,6 +527,8 @@ def ehog_descriptors(frame: np.ndarray, *, cell_size: int = DEFAULT_CELL_SIZE, p
 
     h, w = frame.shape
     tc = w // p
+    bs = cell_size // pool
+    q = math.gcd(bs, p)
     out = []
     for y0, y1 in _bands(h, w, cell_size):  # bands of whole cell rows, each vectorised
         tr = (y1 - y0) // p
@@ -516,11 +539,15 @@ def ehog_descriptors(frame: np.ndarray, *, cell_size: int = DEFAULT_CELL_SIZE, p
         # orientation histogram of every p x p tile, in one bincount
         slots = _tile_slots(y1 - y0, w, p, orientations)
         hmax = _orientation_histograms(g_row, g_col, slots, tr * tc, orientations).max(axis=1)
-        # e1 over the tile's largest bin per pixel; a tile without gradient gives 0
+        # e1 over its tile's largest bin; a tile without gradient gives 0.  The divisor is
+        # constant on a tile, so divide the means over squares of q = gcd(block, tile) pixels
+        # (blocks and tiles are both unions of such squares), then average them into blocks.
         denom = np.full(tr * tc, np.inf, dtype=np.float32)
         np.divide(hmax, p * p, out=denom, where=hmax > 0, casting="unsafe")
-        e1.reshape(tr, p, tc, p)[:] /= denom.reshape(tr, 1, tc, 1)
-        out.append(_pool_cells(e1, cell_size, pool))
+        means = _box_means(e1, q)
+        k = p // q
+        means.reshape(tr, k, tc, k)[:] /= denom.reshape(tr, 1, tc, 1)
+        out.append(_cell_rows(_box_means(means, bs // q), pool))
     return np.concatenate(out)
 
 
