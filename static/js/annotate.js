@@ -397,28 +397,36 @@ class AnnotatePage {
   // ------------------------------------------------------------------ loading
 
   async load() {
+    clearTimeout(this.loadTimer);
     this.showState("loading", {});
     try {
       const data = await fetchJson(this.cfg.api_labels_url);
+      this.applyServerCells((data && data.cells) || []);
+      this.completeAtLoad = this.cells.every((v) => v !== null);
+      this.updateProgressLocally();
+      this.ready = true;
+      this.root.dataset.ready = "true";
+      this.hideError();
       if (data && data.rows !== undefined && (data.rows !== this.rows || data.cols !== this.cols)) {
         this.showError(
           `The server's grid is ${data.rows}x${data.cols} cells but this page drew ` +
             `${this.rows}x${this.cols}; labels outside the page grid are not shown.`,
         );
       }
-      this.cells.fill(null);
-      this.applyServerCells((data && data.cells) || []);
-      this.completeAtLoad = this.cells.every((v) => v !== null);
-      this.updateProgressLocally();
-      this.ready = true;
       if (!this.writable) {
         this.showNotice("Read-only: you may look at this frame but not label it.", { sticky: true });
       }
-      this.root.dataset.ready = "true";
-      this.hideError();
       this.showState("saved", { pending: 0 });
     } catch (err) {
-      this.showError(`Could not load this frame's labels: ${err.message}`, { retry: true, login: err.status === 401 });
+      // Painting waits for the labels: a stroke on an unknown state could undo someone's work.
+      let message = `Could not load this frame's labels: ${err.message}.`;
+      if (isTransient(err.status)) {
+        this.loadAttempt = (this.loadAttempt || 0) + 1;
+        const delay = Math.min(RETRY_BASE_MS * 2 ** (this.loadAttempt - 1), RETRY_MAX_MS);
+        this.loadTimer = setTimeout(() => this.load(), delay);
+        message += ` Trying again in ${Math.max(1, Math.round(delay / 1000))} s.`;
+      }
+      this.showError(message, { retry: true, login: err.status === 401 });
       this.showState("error", { message: "labels not loaded" });
     }
   }

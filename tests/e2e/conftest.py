@@ -120,8 +120,8 @@ def _log_in(browser, url: str, acc: Account) -> dict:
 
 
 @pytest.fixture
-def new_context(chromium, site) -> Iterator[Callable]:
-    """``new_context(user_name or None, **options)``: a fresh browser context (closed after)."""
+def make_context(chromium, site) -> Iterator[Callable]:
+    """``make_context(user_name or None, **options)``: a fresh browser context (closed after)."""
     made = []
 
     def make(who: str | None, **options):
@@ -136,10 +136,10 @@ def new_context(chromium, site) -> Iterator[Callable]:
         ctx.close()
 
 
-def _annotator(site: Site, new_context, acc: Account, **options) -> Annotator:
+def _annotator(site: Site, make_context, acc: Account, **options) -> Annotator:
     for f in site.frames:
         site.clear(acc, f)
-    page = new_context(acc.name, **options).new_page()
+    page = make_context(acc.name, **options).new_page()
     errors: list[str] = []
     page.on("pageerror", lambda e: errors.append(str(e)))
     ann = Annotator(page, site, acc)
@@ -158,21 +158,21 @@ class _User:
 
 
 @pytest.fixture
-def alice(site, new_context) -> Iterator[_User]:
-    ann = _annotator(site, new_context, site.alice)
+def alice(site, make_context) -> Iterator[_User]:
+    ann = _annotator(site, make_context, site.alice)
     yield _User(ann)
     assert not ann.page_errors, f"JavaScript errors on the page: {ann.page_errors}"
 
 
 @pytest.fixture
-def bob(site, new_context) -> Iterator[_User]:
-    ann = _annotator(site, new_context, site.bob)
+def bob(site, make_context) -> Iterator[_User]:
+    ann = _annotator(site, make_context, site.bob)
     yield _User(ann)
     assert not ann.page_errors, f"JavaScript errors on the page: {ann.page_errors}"
 
 
 @pytest.fixture
-def alice_touch(site, new_context) -> Iterator[_User]:
-    ann = _annotator(site, new_context, site.alice, has_touch=True)
+def alice_touch(site, make_context) -> Iterator[_User]:
+    ann = _annotator(site, make_context, site.alice, has_touch=True)
     yield _User(ann)
     assert not ann.page_errors, f"JavaScript errors on the page: {ann.page_errors}"

@@ -12,8 +12,8 @@ from tests.e2e.pages import Annotator
 pytestmark = pytest.mark.e2e
 
 
-def test_login_page_then_open_an_unlabelled_frame(site, new_context):
-    ctx = new_context(None)  # no stored session: go through the login form
+def test_login_page_then_open_an_unlabelled_frame(site, make_context):
+    ctx = make_context(None)  # no stored session: go through the login form
     page = ctx.new_page()
     page.goto(site.frames[0].annotate_url)
     expect(page).to_have_url(re.compile(r"/login"))
@@ -387,3 +387,48 @@ def test_after_logging_in_again_retry_saves_with_the_new_csrf_token(alice, site)
     ann.page.get_by_test_id("error-retry").click()
     ann.wait_saved()
     assert ann.api_cells() == {(2, 3): "object", (2, 4): "object"}
+
+
+def test_labels_that_fail_to_load_are_fetched_again(alice, site):
+    ann = alice.ann
+    calls = []
+
+    def first_fails(route: Route) -> None:
+        calls.append(route.request.method)
+        if len(calls) == 1:
+            route.fulfill(status=503, content_type="application/json",
+                          body='{"type": "unavailable", "detail": "starting up"}')
+        else:
+            route.continue_()
+
+    with site.api(site.alice) as api:  # one label, so "loaded" is visible in the DOM
+        api.put(site.frames[0].labels_url,
+                json={"cells": [{"row": 0, "col": 0, "label": "ceiling"}]}).raise_for_status()
+    ann.page.route("**/api/frames/*/labels", lambda r: first_fails(r)
+                   if r.request.method == "GET" else r.continue_())
+    ann.page.goto(site.frames[0].annotate_url)
+    expect(ann.page.get_by_test_id("error-message")).to_contain_text("starting up")
+    expect(ann.page.get_by_test_id("annotate")).to_have_attribute("data-ready", "false")
+    ann.wait_ready()  # fetched again by itself
+    expect(ann.page.get_by_test_id("error")).to_be_hidden()
+    ann.expect_cells({(0, 0): "ceiling"})
+    assert calls == ["GET", "GET"]
+
+
+def test_right_button_erases_and_ctrl_z_undoes(alice):
+    ann = alice.open(0)
+    ann.key("1")
+    ann.drag((0, 0), (0, 4))
+    m = ann.page.mouse
+    m.move(*ann.centre(0, 1))
+    m.down(button="right")
+    m.move(*ann.centre(0, 2), steps=4)
+    m.up(button="right")
+    ann.expect_cells({(0, 0): "wall", (0, 3): "wall", (0, 4): "wall"})
+    expect(ann.page.get_by_test_id("annotate")).to_have_attribute("data-current", "wall")
+    ann.key("Control+z")
+    ann.expect_cells({(0, c): "wall" for c in range(5)})
+    ann.key("Control+Shift+z")
+    ann.expect_cells({(0, 0): "wall", (0, 3): "wall", (0, 4): "wall"})
+    ann.wait_saved()
+    assert ann.api_cells() == {(0, 0): "wall", (0, 3): "wall", (0, 4): "wall"}
