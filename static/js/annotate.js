@@ -747,6 +747,8 @@ class AnnotatePage {
     }
     this.errorKind = retry ? "save" : "info";
     this.els.errorRetry.hidden = !retry;
+    // "Your changes are not saved" stays until they are: it cannot be waved away.
+    this.els.errorDismiss.hidden = retry;
     this.els.error.hidden = false;
   }
 

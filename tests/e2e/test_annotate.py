@@ -270,6 +270,7 @@ def test_api_errors_are_shown(alice):
     expect(error).to_be_visible()
     expect(ann.page.get_by_test_id("error-message")).to_contain_text("403")
     expect(ann.page.get_by_test_id("error-message")).to_contain_text(re.compile("csrf", re.I))
+    expect(ann.page.get_by_test_id("error-dismiss")).to_be_hidden()  # unsaved work: no waving away
     # nothing is lost: once the cause is gone, Retry saves the stroke
     ann.page.unroute("**/api/frames/*/labels")
     ann.page.get_by_test_id("error-retry").click()
@@ -286,6 +287,10 @@ def test_api_errors_are_shown(alice):
     expect(ann.page.get_by_test_id("error-message")).to_contain_text("cell (9, 9) is outside the grid")
     ann.expect_cells({(4, 0): "floor"})
     ann.page.unroute("**/api/frames/*/labels")
+    ann.wait_saved()
+    ann.page.get_by_test_id("error-dismiss").click()
+    expect(error).to_be_hidden()
+    assert ann.api_cells() == {(4, 0): "floor"}
 
 
 def test_blind_mode_hides_the_first_annotators_labels(alice, bob):
