@@ -248,11 +248,8 @@ def _band_stats(h_rr: np.ndarray, h_rc: np.ndarray, h_cc: np.ndarray, rows: int,
     half_trace = np.add(h_rr, h_cc, out=h_cc)
     half_trace *= 0.5
     diff = np.subtract(h_rr, half_trace, out=h_rr)  # (Hrr - Hcc) / 2
-    np.square(h_rc, out=h_rc)
-    det -= h_rc
-    root = np.square(diff, out=diff)
-    root += h_rc
-    np.sqrt(root, out=root)
+    root = cv2.magnitude(h_rc, diff, diff)  # sqrt(Hrc^2 + ((Hrr - Hcc) / 2)^2), in place
+    det -= np.square(h_rc, out=h_rc)
     np.add(half_trace, root, out=l1)
     np.subtract(half_trace, root, out=l2)
     abs_t = np.abs(half_trace, out=half_trace)
