@@ -81,8 +81,12 @@ def _env(env: dict[str, str] | None) -> dict[str, str]:
 
 def start_live_server(data_dir: str | os.PathLike[str], *, demo: bool = False,
                       env: dict[str, str] | None = None, port: int | None = None,
-                      timeout: float = 120.0) -> tuple[str, LiveServer]:
-    """Start the server and wait until it answers; returns ``(base_url, handle)``."""
+                      timeout: float = 300.0, demo_frames: int | None = None,
+                      ) -> tuple[str, LiveServer]:
+    """Start the server and wait until it answers; returns ``(base_url, handle)``.
+
+    ``demo_frames`` shortens the demo's synthetic video (default 250 frames, sampled every 50).
+    """
     data_dir = Path(data_dir)
     data_dir.mkdir(parents=True, exist_ok=True)
     port = port or free_port()
@@ -91,6 +95,8 @@ def start_live_server(data_dir: str | os.PathLike[str], *, demo: bool = False,
            "--data", str(data_dir), "--log-level", "warning"]
     if demo:
         cmd.append("--demo")
+        if demo_frames:
+            cmd += ["--demo-frames", str(demo_frames)]
     log = open(log_path, "wb")  # noqa: SIM115 - owned by the process handle
     proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=_env(env), cwd=REPO)
     log.close()

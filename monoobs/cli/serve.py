@@ -33,6 +33,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--demo", action="store_true",
                    help="create a demo project from a synthetic video and an admin account "
                         "(its password is printed once)")
+    p.add_argument("--demo-frames", type=int, default=250, help=argparse.SUPPRESS)
     p.add_argument("--log-level", default="info")
     _data_arg(p)
     p.set_defaults(func=run_serve)
@@ -336,7 +337,7 @@ def run_serve(args: argparse.Namespace) -> int:
         engine = make_engine(settings)
         session = make_session_factory(engine)()
         try:
-            password = _run_service(create_demo, settings, session)
+            password = _run_service(create_demo, settings, session, frames=args.demo_frames)
         finally:
             session.close()
             engine.dispose()

@@ -1,0 +1,106 @@
+"""A live server: the OpenAPI spec fuzzed by schemathesis (bounded; no 5xx), and the demo."""
+
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import httpx
+import pytest
+
+from tests.live_server import start_live_server, stop
+
+SCHEMATHESIS = Path(sys.executable).with_name("schemathesis")
+
+
+def _seed(data: Path, video: Path) -> dict[str, str]:
+    """Admin, annotator, project p1 with ``video``; in-process through the services (fast)."""
+    from app.config import Settings
+    from app.db import make_engine, make_session_factory
+    from app.migrate import upgrade
+    from app.services import projects, users, videos
+
+    settings = Settings(data_dir=data)
+    upgrade(settings)
+    engine = make_engine(settings)
+    with make_session_factory(engine)() as s:
+        admin = users.create_user(s, "admin", "admin", "admin-password")
+        ann = users.create_user(s, "ann", "annotator", "ann-password")
+        p = projects.create_project(s, "p1", every=10)
+        videos.ingest_folder(s, settings, p, video, display_name="clip.mp4")
+        projects.add_member(s, p, ann)
+        tokens = {"admin": users.create_token(s, admin), "ann": users.create_token(s, ann)}
+    engine.dispose()
+    return tokens
+
+
+@pytest.fixture(scope="module")
+def seeded_server(tmp_path_factory, small_video):
+    """A live server with an admin, an annotator, and project p1 holding the small video."""
+    data = tmp_path_factory.mktemp("live") / "data"
+    tokens = _seed(data, small_video)
+    url, server = start_live_server(data)
+    try:
+        yield url, server, tokens
+    finally:
+        stop(server)
+
+
+def test_seeded_server_answers(seeded_server):
+    url, _server, tokens = seeded_server
+    H = {"Authorization": f"Bearer {tokens['ann']}"}
+    projects = httpx.get(url + "/api/projects", headers=H).json()
+    assert [p["name"] for p in projects] == ["p1"]
+    assert httpx.get(url + "/docs").status_code == 200
+    assert httpx.get(url + "/openapi.json").json()["info"]["title"] == "monoobs"
+
+
+@pytest.mark.slow
+def test_openapi_fuzzing_finds_no_server_errors(seeded_server, tmp_path):
+    """schemathesis (examples, coverage, fuzzing, stateful) for a bounded time, as admin."""
+    assert SCHEMATHESIS.exists() or shutil.which("schemathesis"), "schemathesis is not installed"
+    url, server, tokens = seeded_server
+    cmd = [str(SCHEMATHESIS) if SCHEMATHESIS.exists() else "schemathesis", "run",
+           url + "/openapi.json", "-H", f"Authorization: Bearer {tokens['admin']}",
+           "--checks", "not_a_server_error", "--max-examples", "15", "--max-time", "40",
+           "--seed", "0", "--generation-database", "none", "--no-color",
+           "--request-timeout", "30", "--workers", "2"]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=240, cwd=tmp_path)
+    tail = r.stdout[-4000:] + r.stderr[-2000:]
+    assert r.returncode == 0, tail
+    assert re.search(r"\d+ generated, \d+ passed", r.stdout) or "passed" in r.stdout, tail
+    assert "Traceback" not in server.log(), server.log()[-4000:]
+
+
+@pytest.mark.slow
+def test_serve_demo_creates_project_admin_and_labels(tmp_path):
+    url, server = start_live_server(tmp_path / "demo", demo=True, demo_frames=60)
+    try:
+        assert server.admin_password, server.log()
+        c = httpx.Client(base_url=url)
+        page = c.get("/login")
+        token = re.search(r'name="csrf_token" value="([^"]+)"', page.text).group(1)
+        r = c.post("/login", data={"username": "admin", "password": server.admin_password,
+                                   "csrf_token": token}, follow_redirects=False)
+        assert r.status_code == 303
+        projects = c.get("/api/projects").json()
+        assert [p["name"] for p in projects] == ["demo"]
+        detail = c.get(f"/api/projects/{projects[0]['id']}").json()
+        video = detail["videos"][0]
+        assert (video["frame_count"], video["width"], video["height"]) == (60, 640, 480)
+        frames = c.get(f"/api/videos/{video['id']}/frames").json()
+        assert [f["index"] for f in frames] == [0, 50]
+        labels = c.get(f"/api/frames/{frames[0]['id']}/labels?annotator=synth").json()
+        assert len(labels["cells"]) > 0
+        assert c.get(f"/annotate/{frames[0]['id']}").status_code == 200
+    finally:
+        stop(server)
+    # a second start keeps the project and does not print a password again
+    url, server = start_live_server(tmp_path / "demo", demo=True, demo_frames=60)
+    try:
+        assert server.admin_password is None and "exists already" in server.log()
+    finally:
+        stop(server)
