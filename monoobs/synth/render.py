@@ -150,6 +150,8 @@ class SceneModel:
                                             kind="object")
             self.parts.append((base, p))
         self.labels = np.array([s.label for s in self.surfaces], np.uint8)
+        self.part_corners = np.array([_corners(p.lo, p.hi) for _, p in self.parts], np.float64).reshape(-1, 8, 3)
+        self.level_labels = np.repeat(self.labels, N_LEVELS)
         self._build_atlas()
 
     # -- textures and lighting ------------------------------------------------------------
@@ -202,7 +204,8 @@ class SceneModel:
             cos_i = np.maximum(np.einsum("...k,...k->...", d, n), 0.0)
             cos_e = np.maximum(d[..., 1], 0.0)
             e += li.power * cos_i * cos_e / (r2 * r2)
-        amb = scene.ambient * (0.75 if s.label == CEILING else 1.0)
+        # the ceiling sees no luminaire directly, only light bounced off the floor and walls
+        amb = scene.ambient * (1.35 if s.label == CEILING else 1.0)
         if s.kind == "recess":
             amb *= 0.7
             e *= 0.6
@@ -345,8 +348,8 @@ class Renderer:
         self.X = np.broadcast_to(cols[None, :], (h, w)).astype(np.float32)
         self.Y = np.broadcast_to(rows[:, None], (h, w)).astype(np.float32)
         d2 = self.X.astype(np.float64) ** 2 + self.Y.astype(np.float64) ** 2 + 1.0
-        # texels per pixel at level 0 is t * G / sqrt(|d . n|)
-        self.G = (d2 ** 1.25 / f * scene.texel_density).astype(np.float32)
+        # texels per pixel at level 0 is t * G / sqrt(|d . n|); G2 = G ** 2
+        self.G2 = ((d2 ** 1.25 / f * scene.texel_density) ** 2).astype(np.float32)
         yy, xx = np.mgrid[0:h, 0:w]
         rr = ((xx + 0.5 - w / 2) ** 2 + (yy + 0.5 - h / 2) ** 2) / ((w / 2) ** 2 + (h / 2) ** 2)
         self.vignette = np.repeat((1.0 - 0.28 * rr).astype(np.float32)[..., None], 3, axis=2)
@@ -362,7 +365,12 @@ class Renderer:
         scene = self.scene
         right, down, fw = pose.basis()
         X, Y = self.X, self.Y
-        d = [cv2.addWeighted(X, float(right[k]), Y, float(down[k]), float(fw[k])) for k in range(3)]
+        d = []
+        for k in range(3):
+            dk = X * np.float32(right[k])
+            dk += Y * np.float32(down[k])
+            dk += np.float32(fw[k])
+            d.append(dk)
         o = [float(v) for v in pose.position]
         hi = (scene.width, scene.height, scene.length)
         with np.errstate(divide="ignore"):
@@ -388,8 +396,13 @@ class Renderer:
         on_z = ~(isy | isx)
         dx, dy, dz = d
         dsel = np.where(isx, dx, np.where(isy, dy, dz))
-        ax2 = np.where(isx, 0, np.where(isy, 2, 4)).astype(np.int32)
-        sid = ax2 + (dsel > 0) + base
+        # sid = base + 2 * axis + (exit through the high side), built in uint8
+        code = on_y.view(np.uint8) << 1
+        code |= on_z.view(np.uint8) << 2
+        code |= (dsel > 0).view(np.uint8)
+        sid = code.astype(np.int32)
+        if base:
+            sid += base
         px, py, pz = (np.float32(o[k]) + t * d[k] for k in range(3))
         u = np.where(on_z, px, pz)
         v = np.where(on_y, px, py)
@@ -397,9 +410,7 @@ class Renderer:
 
     def _rect(self, pose: Pose, lo: np.ndarray, hi: np.ndarray) -> tuple[int, int, int, int] | None:
         """Pixel rectangle ``(r0, r1, c0, c1)`` covering a box (clipped at the near plane)."""
-        corners = np.array([[lo[0] if i & 1 == 0 else hi[0], lo[1] if i & 2 == 0 else hi[1],
-                             lo[2] if i & 4 == 0 else hi[2]] for i in range(8)])
-        return self._rect_points(pose, corners, _BOX_EDGES)
+        return self._rect_points(pose, np.array(_corners(lo, hi)), _BOX_EDGES)
 
     def _rect_points(self, pose: Pose, corners: np.ndarray, edges: np.ndarray) -> tuple[int, int, int, int] | None:
         right, down, fw = pose.basis()
@@ -454,10 +465,40 @@ class Renderer:
               for k in range(3)]
         self._merge(g, sl, inside, self._nearest_face(ts, [c[sl] for c in d], o, base))
 
+    def _part_rects(self, pose: Pose) -> list[tuple[int, int, int, int] | None]:
+        """Screen rectangles of all obstacle parts at once (``None``: not in view)."""
+        corners = self.model.part_corners
+        if len(corners) == 0:
+            return []
+        right, down, fw = pose.basis()
+        q = corners - np.asarray(pose.position)
+        cam = np.stack([q @ right, q @ down, q @ fw], -1)
+        z = cam[..., 2]
+        front = (z > _NEAR).all(axis=1)
+        behind = (z <= _NEAR).all(axis=1)
+        K = self.K
+        w, h = self.size
+        with np.errstate(divide="ignore", invalid="ignore"):
+            uu = K.cx + K.f * cam[..., 0] / z
+            vv = K.cy + K.f * cam[..., 1] / z
+        c0 = np.maximum(np.floor(uu.min(axis=1)) - 1, 0)
+        c1 = np.minimum(np.ceil(uu.max(axis=1)) + 1, w)
+        r0 = np.maximum(np.floor(vv.min(axis=1)) - 1, 0)
+        r1 = np.minimum(np.ceil(vv.max(axis=1)) + 1, h)
+        out: list[tuple[int, int, int, int] | None] = []
+        for i in range(len(corners)):
+            if behind[i]:
+                out.append(None)
+            elif front[i]:
+                ok = c1[i] > c0[i] and r1[i] > r0[i]
+                out.append((int(r0[i]), int(r1[i]), int(c0[i]), int(c1[i])) if ok else None)
+            else:
+                out.append(self._rect_points(pose, corners[i], _BOX_EDGES))
+        return out
+
     def _obstacles(self, g, d, inv, o, pose) -> None:
-        for base, part in self.model.parts:
+        for (base, part), rect in zip(self.model.parts, self._part_rects(pose), strict=True):
             lo, hi = np.asarray(part.lo, np.float64), np.asarray(part.hi, np.float64)
-            rect = self._rect(pose, lo, hi)
             if rect is None:
                 continue
             r0, r1, c0, c1 = rect
@@ -534,16 +575,23 @@ class Renderer:
             raise ValueError(f"frame_index must be >= -1, got {frame_index}")
         g = self.geometry(pose)
         m = self.model
-        sid = g["sid"]
-        mask = np.take(m.labels, sid)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            fp = g["t"] * self.G / np.sqrt(np.maximum(g["dn"], np.float32(1e-4)))
-        lvl = (fp > 1.5).astype(np.int32)
-        lvl += fp > 3.0
-        lvl += fp > 6.0
-        idx = sid * N_LEVELS + lvl
-        mapx = g["u"] * np.take(m.kx, idx) + np.take(m.bx, idx)
-        mapy = g["v"] * np.take(m.ky, idx) + np.take(m.by, idx)
+        # mip level from the pixel's footprint in texels: t * G / sqrt(|d . n|), compared squared
+        t = g["t"]
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            fp2 = t * t
+            fp2 *= self.G2
+            fp2 /= g["dn"]
+        lvl = (fp2 > 2.25).view(np.uint8)
+        lvl += (fp2 > 9.0).view(np.uint8)
+        lvl += (fp2 > 36.0).view(np.uint8)
+        idx = g["sid"].astype(np.intp)
+        idx *= N_LEVELS
+        idx += lvl
+        mask = np.take(m.level_labels, idx)
+        mapx = g["u"] * np.take(m.kx, idx)
+        mapx += np.take(m.bx, idx)
+        mapy = g["v"] * np.take(m.ky, idx)
+        mapy += np.take(m.by, idx)
         img = cv2.remap(m.atlas, mapx, mapy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         self._specular(img, mask, pose)
         if self.noise:
@@ -569,19 +617,26 @@ class Renderer:
             if zc < 0.3:
                 continue
             dist = float(np.linalg.norm(np.array([li.x, -li.y, li.z]) - np.asarray(pose.position)))
-            su = K.f * (0.035 + 0.4 * max(li.size) / dist)
-            sv = 2.2 * su
-            r0, r1 = max(int(vc - 3 * sv), 0), min(int(vc + 3 * sv) + 1, h)
-            c0, c1 = max(int(uc - 3 * su), 0), min(int(uc + 3 * su) + 1, w)
+            # a blurred, foreshortened mirror image of the luminaire (separable Gaussian)
+            su = K.f * (0.015 + 0.25 * li.size[0] / dist)
+            sv = K.f * (0.03 + 0.25 * li.size[1] / dist)
+            r0, r1 = max(int(vc - 2.5 * sv), 0), min(int(vc + 2.5 * sv) + 1, h)
+            c0, c1 = max(int(uc - 2.5 * su), 0), min(int(uc + 2.5 * su) + 1, w)
             if r1 <= r0 or c1 <= c0:
                 continue
-            yy = (np.arange(r0, r1, dtype=np.float32) + 0.5 - vc) / sv
-            xx = (np.arange(c0, c1, dtype=np.float32) + 0.5 - uc) / su
-            blob = np.exp(-0.5 * (yy[:, None] ** 2 + xx[None, :] ** 2))
-            amp = 90.0 * gloss * min(scene.light_level, 1.0) * min(li.power / 8.0, 1.5)
-            blob = blob * amp * (mask[r0:r1, c0:c1] == FLOOR)
+            amp = 55.0 * gloss * min(scene.light_level, 1.0) * min(li.power / 8.0, 1.5)
+            gy = amp * np.exp(-0.5 * ((np.arange(r0, r1, dtype=np.float32) + 0.5 - vc) / sv) ** 2)
+            gx = np.exp(-0.5 * ((np.arange(c0, c1, dtype=np.float32) + 0.5 - uc) / su) ** 2)
+            blob = np.outer(gy, gx)
+            blob *= mask[r0:r1, c0:c1] == FLOOR
             sub = img[r0:r1, c0:c1]
-            sub[...] = np.clip(sub + blob[..., None], 0, 255).astype(np.uint8)
+            cv2.add(sub, cv2.merge([blob.astype(np.uint8)] * 3), dst=sub)
+
+
+def _corners(lo, hi) -> list[list[float]]:
+    """The 8 corners of a box; corner ``i`` takes ``hi`` on axis ``k`` when bit ``k`` of ``i`` is set."""
+    return [[float(hi[0] if i & 1 else lo[0]), float(hi[1] if i & 2 else lo[1]),
+             float(hi[2] if i & 4 else lo[2])] for i in range(8)]
 
 
 _BOX_EDGES = np.array([(a, b) for a in range(8) for b in range(8)
