@@ -78,6 +78,7 @@ __all__ = [
 ]
 
 KERNELS = ("sigmoid", "rbf", "linear")
+_BLOCK_ELEMENTS = 1 << 22
 MODES = ("wall_object", "four", "labels")
 
 
@@ -385,14 +386,21 @@ class CellClassifier(ClassifierMixin, BaseEstimator):
         """Per-class decision values, ``(n_cells, n_classes)``, by one kernel product.
 
         Equal to ``[e.decision_function(scaler_.transform(X)) for e in estimators_]`` stacked
-        as columns, to floating-point rounding.
+        as columns, to floating-point rounding.  Large inputs go through in row blocks so the
+        kernel matrix never exceeds about 4M entries (32 MB).
         """
         check_is_fitted(self)
         X = validate_data(self, X, dtype=np.float64, reset=False)
         Xs = self.scaler_.transform(X)
-        K = kernel_matrix(Xs, self.support_vectors_, kernel=self.kernel, gamma=self.gamma_,
-                          coef0=float(self.coef0), Y_sq_norms=self._sv_sq_norms)
-        return K @ self.dual_coef_ + self.intercept_
+        out = np.empty((len(Xs), len(self.classes_)))
+        # rows in blocks so the kernel matrix stays near _BLOCK_ELEMENTS floats (32 MB)
+        step = max(1, _BLOCK_ELEMENTS // max(1, len(self.support_vectors_)))
+        for i in range(0, len(Xs), step):
+            K = kernel_matrix(Xs[i:i + step], self.support_vectors_, kernel=self.kernel,
+                              gamma=self.gamma_, coef0=float(self.coef0),
+                              Y_sq_norms=self._sv_sq_norms)
+            out[i:i + step] = K @ self.dual_coef_ + self.intercept_
+        return out
 
     def predict(self, X) -> np.ndarray:
         """Label per cell by the max vote; ``UNKNOWN`` (4) where no model claims the cell."""

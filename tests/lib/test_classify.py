@@ -392,3 +392,14 @@ def test_clone_is_unfitted():
     clf = CellClassifier(kernel="linear", C=3.0).fit(X, y)
     c2 = clone(clf)
     assert c2.C == 3.0 and not hasattr(c2, "estimators_")
+
+
+def test_decision_in_row_blocks_equals_one_block(monkeypatch):
+    X, y = blobs(400, sep=1.0)
+    clf = CellClassifier(kernel="rbf").fit(X, y)
+    whole = clf.decision_function(X)
+    n_sv = len(clf.support_vectors_)
+    monkeypatch.setattr(classify, "_BLOCK_ELEMENTS", 7 * n_sv)  # blocks of 7 rows
+    blocked = clf.decision_function(X)
+    np.testing.assert_allclose(blocked, whole, rtol=0, atol=1e-12)
+    assert blocked.shape == (400, 2)
