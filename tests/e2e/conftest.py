@@ -27,7 +27,9 @@ N_FRAMES = 3
 @pytest.fixture(scope="session")
 def chromium():
     require(CHROMIUM.exists(), "install chromium: apt-get install -y chromium")
-    from playwright.sync_api import sync_playwright
+    from playwright.sync_api import expect, sync_playwright
+
+    expect.set_options(timeout=10_000)  # the default 5 s is tight on a loaded CI machine
 
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS,
