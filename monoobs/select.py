@@ -97,12 +97,17 @@ def _labelled(X, y):
 def _quantise(X: np.ndarray, n_bins: int) -> np.ndarray:
     """Equal-frequency bin index of every value, per column."""
     edges = np.quantile(X, np.linspace(0, 1, n_bins + 1)[1:-1], axis=0)  # (n_bins-1, p)
-    return (X[:, None, :] > edges[None]).sum(axis=1)
+    out = np.empty(X.shape, dtype=np.int64)
+    for j in range(X.shape[1]):  # per column, not per cell: bin = number of edges below x
+        out[:, j] = np.searchsorted(edges[:, j], X[:, j], side="left")
+    return out
 
 
 def _binned_mi(a: np.ndarray, B: np.ndarray, n_bins: int) -> np.ndarray:
     """Plug-in MI (nats) between one binned column ``a`` (n,) and each column of ``B`` (n, m)."""
     n, m = B.shape
+    if m > 64:  # bound the (n, m) code array
+        return np.concatenate([_binned_mi(a, B[:, i:i + 64], n_bins) for i in range(0, m, 64)])
     codes = (a[:, None] * n_bins + B) + (np.arange(m) * n_bins * n_bins)[None, :]
     joint = np.bincount(codes.ravel(), minlength=m * n_bins * n_bins).reshape(m, n_bins, n_bins) / n
     pa = joint.sum(axis=2, keepdims=True)

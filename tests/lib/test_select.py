@@ -141,3 +141,20 @@ def test_cost_table_calls_fit_score_with_growing_prefixes():
     rows = cost_accuracy_table(["a", "b", "c"], {"a": 1, "b": 2, "c": 3}, fake)
     assert calls == [["a"], ["a", "b"], ["a", "b", "c"]]
     assert [r["pareto"] for r in rows] == [True, False, True]
+
+
+def test_binned_mi_matches_sklearn_and_chunks():
+    from sklearn.metrics import mutual_info_score
+
+    from monoobs.select import _binned_mi, _quantise
+
+    rng = np.random.default_rng(5)
+    X = rng.normal(size=(800, 150))
+    X[:, 7] = X[:, 0] + 0.3 * rng.normal(size=800)
+    B = _quantise(X, 10)
+    assert B.min() == 0 and B.max() == 9
+    np.testing.assert_array_equal(np.bincount(B[:, 3]), np.full(10, 80))  # equal frequency
+    mi = _binned_mi(B[:, 0], B, 10)  # 150 columns: three chunks
+    ref = [mutual_info_score(B[:, 0], B[:, j]) for j in range(150)]
+    np.testing.assert_allclose(mi, ref, atol=1e-12)
+    assert mi[0] == pytest.approx(np.log(10)) and mi[7] > 0.5 > mi[1]
