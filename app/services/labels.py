@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from sqlalchemy import delete, select, tuple_
+from sqlalchemy import delete, func, select, tuple_
 from sqlalchemy.dialects import postgresql, sqlite
 from sqlalchemy.orm import Session
 
@@ -69,7 +69,10 @@ def _apply(session: Session, frame: Frame, annotator: User, changed_by: User,
          .where(Label.frame_id == frame.id, Label.annotator_id == annotator.id,
                 tuple_(Label.row, Label.col).in_(keys)))
     if session.get_bind().dialect.name == "postgresql":
-        q = q.with_for_update()
+        # one writer per (frame, annotator) at a time, so "old" in the history is exact even
+        # when the same annotator saves the same cell from two tabs at once (SQLite: the
+        # process-wide write lock does the same)
+        session.execute(select(func.pg_advisory_xact_lock(frame.id, annotator.id)))
     old = {(r, c): v for r, c, v in session.execute(q)}
     now = utcnow()
     upserts, clears, history = [], [], []
