@@ -78,13 +78,15 @@ def annotate(frame_id: Id, request: Request, session: SessionDep, user: PageUser
     prev, nxt = video_svc.neighbours(session, frame)
     context = {
         "frame": {"id": frame.id, "index": frame.index, "video_id": frame.video_id,
-                  "image_url": f"/api/frames/{frame.id}/image"},
+                  "image_url": f"/api/frames/{frame.id}/image",
+                  "assigned": frame.id in assigned_ids(session, user, [frame.id])},
         "grid": {"rows": frame.rows, "cols": frame.cols, "cell_size": project.cell_size,
                  "width": frame.width, "height": frame.height},
         "labels": project_svc.label_set_info(project),
         "prev_url": f"/annotate/{prev.id}" if prev else None,
         "next_url": f"/annotate/{nxt.id}" if nxt else None,
         "api_labels_url": f"/api/frames/{frame.id}/labels",
+        "prev_labels_url": f"/api/frames/{prev.id}/labels" if prev else None,
         "progress": project_svc.progress(session, project, user),
         "project": {"id": project.id, "name": project.name, "blind": project.blind},
         "can_write": label_svc.can_write(session, user, project),
