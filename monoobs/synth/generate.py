@@ -92,6 +92,14 @@ def is_synth_set(path: str | os.PathLike[str]) -> bool:
     return True
 
 
+def texel_density_for(size: tuple[int, int]) -> float:
+    """Texture texels per metre for a frame size: 128 at 640 px wide, in proportion, 32..192.
+
+    Small frames need no fine texture (and build their scene 16x faster at 160 px).
+    """
+    return float(min(max(round(128 * int(size[0]) / 640), 32), 192))
+
+
 def sample_indices(frames: int, every: int) -> list[int]:
     """The sampled frame indices ``0, every, 2*every, ... < frames``."""
     return list(range(0, frames, every))
@@ -200,6 +208,7 @@ def _render_set(root: Path, frames: int, seed: int, size: tuple[int, int], every
     for sub in ("images", "prev", "masks") + (("all_masks",) if all_masks else ()):
         (root / sub).mkdir()
     scene = make_scene(seed, kind)
+    scene.texel_density = texel_density_for(size)
     renderer = Renderer(scene, size)
     poses = camera_path(scene, frames + 1, fps, seed, start=-1)  # poses[i + 1] is frame i
     indices = sample_indices(frames, every)

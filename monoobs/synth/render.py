@@ -237,10 +237,11 @@ class SceneModel:
         if s.axis == 3:
             lw = max(lw, 16)
         e = self._irradiance(s, lh, lw)
-        e = cv2.resize(e, (w, h), interpolation=cv2.INTER_LINEAR)
-        level = self.scene.light_level
-        shade = level * np.clip(e, 0.0, 2.5) ** 0.55
-        return np.clip(albedo * shade[..., None] * 255.0, 0, 255)
+        shade = (255.0 * self.scene.light_level) * np.clip(e, 0.0, 2.5) ** 0.55
+        shade = cv2.resize(shade.astype(np.float32), (w, h), interpolation=cv2.INTER_LINEAR)
+        out = albedo * shade[..., None]
+        np.clip(out, 0.0, 255.0, out=out)
+        return out
 
     def _paint_lights(self, tex: np.ndarray, s: Surface) -> None:
         dens = self.scene.texel_density
@@ -345,8 +346,9 @@ class Renderer:
         f = self.K.f
         cols = (np.arange(w, dtype=np.float64) + 0.5 - self.K.cx) / f
         rows = (np.arange(h, dtype=np.float64) + 0.5 - self.K.cy) / f
-        self.X = np.broadcast_to(cols[None, :], (h, w)).astype(np.float32)
-        self.Y = np.broadcast_to(rows[:, None], (h, w)).astype(np.float32)
+        # C order throughout: astype() of a broadcast view may come out in Fortran order
+        self.X = np.ascontiguousarray(np.broadcast_to(cols[None, :], (h, w)), dtype=np.float32)
+        self.Y = np.ascontiguousarray(np.broadcast_to(rows[:, None], (h, w)), dtype=np.float32)
         d2 = self.X.astype(np.float64) ** 2 + self.Y.astype(np.float64) ** 2 + 1.0
         # texels per pixel at level 0 is t * G / sqrt(|d . n|); G2 = G ** 2
         self.G2 = ((d2 ** 1.25 / f * scene.texel_density) ** 2).astype(np.float32)

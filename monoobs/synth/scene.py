@@ -292,7 +292,7 @@ def _lights_row(rng: np.random.Generator, x: float, height: float, length: float
     return [Light(x, height, start + i * spacing, size, power) for i in range(n)]
 
 
-def make_scene(seed: int, kind: str = "corridor") -> Scene:
+def make_scene(seed: int, kind: str = "corridor", *, texel_density: float = 128.0) -> Scene:
     """A random corridor or room for ``seed`` (deterministic: ``numpy`` PCG64 only).
 
     Parameters
@@ -300,6 +300,8 @@ def make_scene(seed: int, kind: str = "corridor") -> Scene:
     seed : int
         Any non-negative integer; the same seed gives the same scene on any machine.
     kind : {"corridor", "room"}
+    texel_density : float
+        Texture texels per metre (128 suits 640x480 frames; see ``generate.texel_density_for``).
 
     Raises
     ------
@@ -311,9 +313,9 @@ def make_scene(seed: int, kind: str = "corridor") -> Scene:
     if int(seed) < 0:
         raise ValueError(f"seed must be >= 0, got {seed}")
     rng = np.random.Generator(np.random.PCG64([int(seed), 1 if kind == "corridor" else 2]))
-    if kind == "corridor":
-        return _make_corridor(int(seed), rng)
-    return _make_room(int(seed), rng)
+    scene = _make_corridor(int(seed), rng) if kind == "corridor" else _make_room(int(seed), rng)
+    scene.texel_density = float(texel_density)
+    return scene
 
 
 def _materials(rng: np.random.Generator) -> tuple[str, str, str]:

@@ -60,7 +60,9 @@ def _colour(rng: np.random.Generator, lum: float, sat: float = 0.12) -> np.ndarr
 
 
 def _tint(gray: np.ndarray, rgb: np.ndarray) -> np.ndarray:
-    return np.clip(gray[..., None] * (rgb / max(float(rgb.mean()), 1e-3)), 0.0, 1.0).astype(np.float32)
+    out = gray.astype(np.float32, copy=False)[..., None] * (rgb / max(float(rgb.mean()), 1e-3)).astype(np.float32)
+    np.clip(out, 0.0, 1.0, out=out)
+    return out
 
 
 def _lum(rng: np.random.Generator, lo: float | None = None, hi: float | None = None) -> float:

@@ -150,7 +150,7 @@ def test_cylinder_and_recess_labels():
 
 
 def test_same_seed_same_bytes_different_seed_different_layout():
-    a, b, c = synth.make_scene(7, "corridor"), synth.make_scene(7, "corridor"), synth.make_scene(8, "corridor")
+    a, b, c = (synth.make_scene(s, "corridor", texel_density=32) for s in (7, 7, 8))
     assert a.describe() == b.describe()
     assert a.describe()["obstacles"] != c.describe()["obstacles"]
     pa = synth.camera_path(a, 30, 25.0, 7)
@@ -211,7 +211,7 @@ def test_object_and_wall_brightness_overlap():
     # over a few scenes the object pixels' brightness range overlaps the walls' widely
     wall_vals, obj_vals = [], []
     for seed, kind in ((0, "corridor"), (1, "room"), (2, "corridor")):
-        s = synth.make_scene(seed, kind)
+        s = synth.make_scene(seed, kind, texel_density=32)
         for p in synth.camera_path(s, 200, 25.0, seed)[::50]:
             rgb, mask, _ = render(s, p, (160, 120))
             g = rgb.mean(axis=2)
