@@ -303,7 +303,10 @@ class CellClassifier(ClassifierMixin, BaseEstimator):
         n_dropped = int((~keep).sum())
         X, y = X[keep], y[keep]
         if groups is not None:
-            groups = np.asarray(groups)[keep]
+            groups = np.asarray(groups)
+            if groups.shape != keep.shape:
+                raise ValueError(f"groups has {len(groups)} rows but X has {len(keep)}")
+            groups = groups[keep]
         self.classes_ = np.unique(y)
         if len(self.classes_) < 2:
             raise ValueError(

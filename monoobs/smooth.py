@@ -69,13 +69,11 @@ def _unary(scores: np.ndarray, kind: str, unknown_threshold: float | None) -> np
 
 def _as4d(scores: np.ndarray) -> tuple[np.ndarray, bool]:
     scores = np.asarray(scores)
-    if scores.ndim == 3:
-        return scores[None], True
-    if scores.ndim != 4:
+    if scores.ndim not in (3, 4):
         raise ValueError(f"scores must be (frames, rows, cols, n_classes) or (rows, cols, n_classes), got {scores.shape}")
     if scores.shape[-1] < 2:
         raise ValueError(f"scores need at least 2 classes, got {scores.shape[-1]}")
-    return scores, False
+    return (scores[None], True) if scores.ndim == 3 else (scores, False)
 
 
 def _neighbour_sums(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -306,7 +304,7 @@ def tune_weights(videos: Sequence[tuple[np.ndarray, np.ndarray]], classes: Seque
     scored = [r for r in table if r["misclassification_pct"] is not None]
     if not scored:
         raise ValueError("no labelled cells to tune on")
-    best = min(scored, key=lambda r: r["misclassification_pct"])
+    best = min(scored, key=lambda r: float(r["misclassification_pct"] or 0.0))
     return {"spatial": best["spatial"], "temporal": best["temporal"],
             "misclassification_pct": best["misclassification_pct"], "table": table}
 

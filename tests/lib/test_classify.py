@@ -88,6 +88,8 @@ def test_init_stores_params_only_and_fit_validates():
         CellClassifier(mode="three").fit(X, y)
     with pytest.raises(ValueError, match="not cell codes"):
         CellClassifier().fit(X, np.where(y == OBJECT, 7, 0))
+    with pytest.raises(ValueError, match="groups has 3 rows"):
+        CellClassifier().fit(X, y, groups=[0, 1, 2])
 
 
 def test_unlabelled_rows_dropped_and_floor_ceiling_collapse():

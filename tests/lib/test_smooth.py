@@ -157,6 +157,8 @@ def test_argument_errors():
         smooth_scores(np.zeros((2, 2)))
     with pytest.raises(ValueError, match="classes"):
         smooth_scores(s, classes=[0, 1, 3])
+    with pytest.raises(ValueError, match="at least 2 classes"):
+        smooth_scores(np.zeros((3, 3, 1)))
 
 
 def test_cells_grid_round_trip():
