@@ -44,8 +44,8 @@ import numpy as np
 
 from monoobs.labels import UNKNOWN
 
-__all__ = ["cells_to_grid", "exact_map", "grid_to_cells", "mrf_energy", "smooth_scores",
-           "tune_weights"]
+__all__ = ["cells_to_grid", "exact_map", "grid_to_cells", "mrf_energy", "smooth_cells",
+           "smooth_scores", "tune_weights"]
 
 METHODS = ("icm", "mean_field", "exact")
 
@@ -324,6 +324,11 @@ def cells_to_grid(values: np.ndarray, frames: np.ndarray, rows: np.ndarray, cols
     shape : (rows, cols), default the largest row / column + 1
     fill : value of grid positions no cell covers (0 scores are a neutral unary)
 
+    Raises
+    ------
+    ValueError
+        If two rows share a (frame, row, col) (e.g. two videos mixed) or fall outside ``shape``.
+
     Returns
     -------
     grid : ndarray, shape (n_frames, rows, cols) + values.shape[1:]
@@ -334,10 +339,16 @@ def cells_to_grid(values: np.ndarray, frames: np.ndarray, rows: np.ndarray, cols
     if not (len(values) == len(frames) == len(rows) == len(cols)):
         raise ValueError("values, frames, rows and cols must have the same length")
     frame_ids, fi = np.unique(frames, return_inverse=True)
+    fi = fi.ravel()
     nr, nc = shape if shape is not None else (int(rows.max()) + 1, int(cols.max()) + 1)
+    if (rows < 0).any() or (cols < 0).any() or (rows >= nr).any() or (cols >= nc).any():
+        raise ValueError(f"row / col outside the {nr}x{nc} grid")
+    flat = (fi * nr + rows) * nc + cols
+    if len(np.unique(flat)) != len(flat):
+        raise ValueError("two rows share one (frame, row, col): mixed videos? pass groups")
     dtype = np.result_type(values.dtype, np.min_scalar_type(fill) if np.isscalar(fill) else float)
     grid = np.full((len(frame_ids), nr, nc) + values.shape[1:], fill, dtype=dtype)
-    grid[fi.ravel(), rows, cols] = values
+    grid[fi, rows, cols] = values
     return grid, frame_ids
 
 
@@ -346,3 +357,42 @@ def grid_to_cells(grid: np.ndarray, frames: np.ndarray, rows: np.ndarray, cols: 
     """Gather per-cell rows back from a grid made by :func:`cells_to_grid`."""
     fi = np.searchsorted(frame_ids, np.asarray(frames, dtype=np.int64))
     return np.asarray(grid)[fi, np.asarray(rows), np.asarray(cols)]
+
+
+def smooth_cells(scores: np.ndarray, frames: np.ndarray, rows: np.ndarray, cols: np.ndarray, *,
+                 groups: np.ndarray | None = None, classes: Sequence[int] | None = None,
+                 **kwargs) -> np.ndarray:
+    """:func:`smooth_scores` on per-cell rows of any number of videos, one MRF per video.
+
+    Parameters
+    ----------
+    scores : ndarray, shape (n_cells, n_classes)
+        E.g. ``CellClassifier.decision_function(X)``.
+    frames, rows, cols : int arrays, shape (n_cells,)
+    groups : array, shape (n_cells,), optional
+        Video / set of each row; rows of different groups never interact (default: one video).
+    classes, **kwargs
+        Passed to :func:`smooth_scores` (``spatial``, ``temporal``, ``method``...).
+
+    Returns
+    -------
+    ndarray, shape (n_cells,): labels (codes when ``classes`` is given), in the input row order
+    """
+    scores = np.asarray(scores, dtype=np.float64)
+    if scores.ndim != 2:
+        raise ValueError(f"scores must be (n_cells, n_classes), got shape {scores.shape}")
+    frames, rows, cols = (np.asarray(a, dtype=np.int64) for a in (frames, rows, cols))
+    g = np.zeros(len(scores), dtype=np.int64) if groups is None else np.asarray(groups)
+    if not (len(scores) == len(frames) == len(rows) == len(cols) == len(g)):
+        raise ValueError("scores, frames, rows, cols and groups must have the same length")
+    out: np.ndarray | None = None
+    for name in np.unique(g):
+        idx = np.flatnonzero(g == name)
+        grid, ids = cells_to_grid(scores[idx], frames[idx], rows[idx], cols[idx])
+        lab = smooth_scores(grid, classes=classes, **kwargs)
+        vals = grid_to_cells(lab, frames[idx], rows[idx], cols[idx], ids)
+        if out is None:
+            out = np.empty(len(scores), dtype=vals.dtype)
+        out[idx] = vals
+    assert out is not None
+    return out

@@ -221,3 +221,28 @@ def test_tune_weights_picks_smoothing_that_helps_and_zero_when_it_hurts():
     assert (res0["spatial"], res0["temporal"]) == (0.0, 0.0) and res0["misclassification_pct"] == 0
     with pytest.raises(ValueError, match="at least one video"):
         tune_weights([], [WALL, OBJECT])
+
+
+def test_smooth_cells_one_mrf_per_video():
+    from monoobs.smooth import smooth_cells
+
+    # two videos of one frame, 1 x 3 cells; the middle cell leans object in both
+    frames = np.zeros(6, dtype=int)
+    rows = np.zeros(6, dtype=int)
+    cols = np.array([0, 1, 2, 0, 1, 2])
+    scores = np.array([[1, -1], [-0.1, 0.1], [1, -1],          # video a: walls around
+                       [-1, 1], [-0.1, 0.1], [-1, 1]], float)   # video b: objects around
+    groups = np.array(["a"] * 3 + ["b"] * 3)
+    order = np.array([4, 0, 5, 2, 1, 3])  # rows in any order
+    out = smooth_cells(scores[order], frames[order], rows[order], cols[order],
+                       groups=groups[order], classes=[WALL, OBJECT], spatial=0.5, temporal=0)
+    expect = np.array([WALL, WALL, WALL, OBJECT, OBJECT, OBJECT])[order]
+    np.testing.assert_array_equal(out, expect)
+    alone = smooth_cells(scores, frames, rows, cols, groups=groups, classes=[WALL, OBJECT],
+                         spatial=0, temporal=0)
+    np.testing.assert_array_equal(alone, [WALL, OBJECT, WALL, OBJECT, OBJECT, OBJECT])
+    # without groups the two videos collide on the same cells: refused, not overwritten
+    with pytest.raises(ValueError, match="share one"):
+        smooth_cells(scores, frames, rows, cols, classes=[WALL, OBJECT])
+    with pytest.raises(ValueError, match="same length"):
+        smooth_cells(scores, frames[:3], rows, cols)
