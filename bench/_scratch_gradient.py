@@ -20,20 +20,23 @@ IMG = "../shared/data/nyuv2-sample/images/nyuv2-sample.png"
 
 
 def timeit(fn, n=50, blocks=8):
-    """(best block median, overall median) in ms: the machine is shared, the best block is the
-    one least disturbed by other processes."""
+    """(best block median wall ms, median and 5th percentile thread-CPU ms).
+
+    The machine is shared: the best block is the one least disturbed by other processes, and
+    the thread's CPU time ignores the time it waited for a core.
+    """
     for _ in range(10):
         fn()
-    meds, allts = [], []
+    meds, cpu = [], []
     for _ in range(blocks):
         ts = []
         for _ in range(n):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.thread_time()
             fn()
             ts.append(time.perf_counter() - t0)
+            cpu.append(time.thread_time() - c0)
         meds.append(np.median(ts))
-        allts += ts
-    return min(meds) * 1e3, np.median(allts) * 1e3
+    return min(meds) * 1e3, np.median(cpu) * 1e3, np.percentile(cpu, 5) * 1e3
 
 
 def main():
@@ -58,8 +61,9 @@ def main():
     except ImportError:
         pass
     for name, fn in fams.items():
-        best, med = timeit(fn)
-        print(f"{name:8s} best-block median {best:6.2f} ms   overall median {med:6.2f} ms")
+        best, cpu, cpu5 = timeit(fn)
+        print(f"{name:8s} wall (best block median) {best:6.2f} ms   "
+              f"thread CPU median {cpu:6.2f} ms, 5th percentile {cpu5:6.2f} ms")
 
 
 if __name__ == "__main__":

@@ -40,6 +40,7 @@ References
 
 from __future__ import annotations
 
+import threading
 from functools import lru_cache
 
 import cv2
@@ -109,9 +110,32 @@ def _gradient(a: np.ndarray, axis: int) -> np.ndarray:
     return out
 
 
-def _smooth(frame: np.ndarray, sigma: float) -> np.ndarray:
+def _smooth(frame: np.ndarray, sigma: float, *, scratch: bool = False) -> np.ndarray:
     k = _gaussian_kernel(sigma)
-    return cv2.sepFilter2D(frame, cv2.CV_32F, k, k, borderType=cv2.BORDER_REFLECT)
+    out = _scratch("smooth", frame.shape) if scratch else None
+    return cv2.sepFilter2D(frame, cv2.CV_32F, k, k, out, borderType=cv2.BORDER_REFLECT)
+
+
+_LOCAL = threading.local()
+
+
+def _scratch(name: str, shape: tuple[int, ...]) -> np.ndarray:
+    """This thread's float32 scratch array ``name`` of ``shape``, reused from call to call.
+
+    Fresh multi-megabyte temporaries cost page faults on every frame (the allocator returns
+    them to the system); the hot path keeps a few per thread instead.  Never returned to a
+    caller.
+    """
+    cache = getattr(_LOCAL, "buffers", None)
+    if cache is None:
+        cache = _LOCAL.buffers = {}
+    key = (name, shape)
+    buf = cache.get(key)
+    if buf is None:
+        if len(cache) >= 32:  # many frame sizes in one thread: start again
+            cache.clear()
+        buf = cache[key] = np.empty(shape, np.float32)
+    return buf
 
 
 _D1 = np.array([-0.5, 0.0, 0.5], np.float32)  # correlation kernel of (a[i+1] - a[i-1]) / 2
@@ -119,14 +143,15 @@ _D2 = np.array([0.25, 0.0, -0.5, 0.0, 0.25], np.float32)  # the same applied twi
 _ONE = np.ones(1, np.float32)
 
 
-def _elements(smooth: np.ndarray, y0: int = 0,
-              y1: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _elements(smooth: np.ndarray, y0: int = 0, y1: int | None = None, *,
+              scratch: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Rows ``y0:y1`` of ``numpy.gradient`` twice of the smoothed frame: ``Hrr, Hrc, Hcc``.
 
     Inside, the composed central differences are single :func:`cv2.sepFilter2D` calls on the
     band plus two rows of halo each side; the two rows / columns next to the frame border,
     where ``numpy.gradient`` is one-sided, are recomputed from four-row (four-column) slabs
-    whose own far edge is never used.
+    whose own far edge is never used.  With ``scratch=True`` the results live in this
+    thread's scratch buffers (valid until the next call).
     """
     h, w = smooth.shape
     y1 = h if y1 is None else y1
@@ -137,9 +162,10 @@ def _elements(smooth: np.ndarray, y0: int = 0,
     slab = smooth[a:b]
     band = slice(y0 - a, y1 - a)
     border = cv2.BORDER_REFLECT  # results on the slab's edge are overwritten or unused
-    h_rr = cv2.sepFilter2D(slab, cv2.CV_32F, _ONE, _D2, borderType=border)[band]
-    h_cc = cv2.sepFilter2D(slab, cv2.CV_32F, _D2, _ONE, borderType=border)[band]
-    h_rc = cv2.sepFilter2D(slab, cv2.CV_32F, _D1, _D1, borderType=border)[band]
+    out = [_scratch(name, slab.shape) if scratch else None for name in ("rr", "cc", "rc")]
+    h_rr = cv2.sepFilter2D(slab, cv2.CV_32F, _ONE, _D2, out[0], borderType=border)[band]
+    h_cc = cv2.sepFilter2D(slab, cv2.CV_32F, _D2, _ONE, out[1], borderType=border)[band]
+    h_rc = cv2.sepFilter2D(slab, cv2.CV_32F, _D1, _D1, out[2], borderType=border)[band]
     if y0 == 0:
         h_rr[:2] = _gradient(_gradient(smooth[:4], 0), 0)[:2]
         h_rc[0] = _gradient(smooth[1:2] - smooth[0:1], 1)[0]
@@ -224,14 +250,14 @@ def hessian_features(frame: np.ndarray, *, cell_size: int = DEFAULT_CELL_SIZE,
     sigma = _check_sigma(sigma)
     if min(frame.shape) < 3:
         raise ValueError(f"frame must be at least 3x3, got shape {frame.shape}")
-    smooth = _smooth(frame, sigma)
+    smooth = _smooth(frame, sigma, scratch=True)
     h, w = frame.shape
     rows, cols = h // cell_size, w // cell_size
     out = np.empty((rows, cols, 2 * len(_MAPS)))
     step = max(1, _CHUNK_PIXELS // (cell_size * w))  # cell rows per band
     for r0 in range(0, rows, step):  # bands of whole cell rows, each vectorised
         r1 = min(rows, r0 + step)
-        elements = _elements(smooth, r0 * cell_size, r1 * cell_size)
+        elements = _elements(smooth, r0 * cell_size, r1 * cell_size, scratch=True)
         out[r0:r1] = _band_stats(*elements, r1 - r0, cols, cell_size)
     return out.reshape(rows * cols, 2 * len(_MAPS))
 
@@ -242,7 +268,7 @@ def _band_stats(h_rr: np.ndarray, h_rc: np.ndarray, h_cc: np.ndarray, rows: int,
     # Per-pixel determinant and eigenvalues (skimage's closed form for 2 x 2), the five maps
     # stacked on top of each other so that each later step is one call.
     bh, w = h_rr.shape
-    maps = np.empty((len(_MAPS), bh, w), np.float32)
+    maps = _scratch("maps", (len(_MAPS), bh, w))
     det, l1, l2, abs_major, abs_minor = maps
     np.multiply(h_rr, h_cc, out=det)
     half_trace = np.add(h_rr, h_cc, out=h_cc)
