@@ -173,3 +173,19 @@ def test_names():
     assert len(names) == len(set(names)) == 10
     assert names[:2] == ["hessian_det_mean", "hessian_det_std"]
     assert all(n.startswith("hessian_") for n in names)
+
+
+def test_threads_share_nothing_and_elements_are_not_scratch(frames):
+    from concurrent.futures import ThreadPoolExecutor
+
+    fs = list(frames.values())[:4]
+    want = [hess.hessian_features(f) for f in fs]
+    with ThreadPoolExecutor(4) as pool:
+        got = list(pool.map(hess.hessian_features, fs * 3))
+    for i, g in enumerate(got):
+        np.testing.assert_array_equal(g, want[i % len(fs)])
+    elements = hess.hessian_elements(fs[0])
+    before = [e.copy() for e in elements]
+    hess.hessian_features(fs[1])  # reuses the thread's scratch buffers
+    for e, b in zip(elements, before, strict=True):
+        np.testing.assert_array_equal(e, b)
