@@ -36,6 +36,7 @@ N_LEVELS = 4
 _PAD = 2
 _LIGHT_DENS = 12.0  # light-map samples per metre
 _NEAR = 0.02
+_BAND = 60  # image rows per band: a band's working arrays fit in a 2 MB L2 cache
 
 
 @dataclass
@@ -306,7 +307,8 @@ class SceneModel:
             ky[si, li] = lv.shape[0] / max(s.v_len, 1e-6)
             bx[si, li] = x0 + _PAD - 0.5 - s.u_lo * kx[si, li]
             by[si, li] = y0 + _PAD - 0.5 - s.v_lo * ky[si, li]
-        self.atlas = atlas
+        # RGBA: cv2.remap gathers 4-byte texels much faster than 3-byte ones
+        self.atlas = cv2.cvtColor(atlas, cv2.COLOR_RGB2RGBA)
         self.kx, self.ky = kx.ravel(), ky.ravel()
         self.bx, self.by = bx.ravel(), by.ravel()
 
@@ -362,27 +364,55 @@ class Renderer:
         self.noise_bank = np.rint(sigma * (0.8 * mono + 0.45 * chroma)).astype(np.int16)
 
     # -- geometry -----------------------------------------------------------------------------
+    def _setup(self, pose: Pose) -> tuple:
+        """Per-frame constants: the camera basis and position, and the screen rectangles."""
+        right, down, fw = pose.basis()
+        o = [float(v) for v in pose.position]
+        recess_rects = []
+        for _, rlo, rhi, open_side in self.model.recesses:
+            # the opening: the face of the recess box that lies in the room's wall plane
+            x_wall = rhi[0] if open_side == 1 else rlo[0]
+            recess_rects.append(self._rect(pose, np.array([x_wall, rlo[1], rlo[2]]),
+                                           np.array([x_wall, rhi[1], rhi[2]])))
+        return right, down, fw, o, recess_rects, self._part_rects(pose)
+
     def geometry(self, pose: Pose) -> dict[str, np.ndarray]:
         """Per-pixel nearest hit: ``t`` (camera depth), ``sid``, ``u``, ``v``, ``dn``."""
+        setup = self._setup(pose)
+        h = self.size[1]
+        bands = [self._band(setup, r0, min(r0 + _BAND, h)) for r0 in range(0, h, _BAND)]
+        return {k: np.concatenate([b[k] for b in bands]) for k in bands[0]}
+
+    def _band(self, setup: tuple, r0: int, r1: int) -> dict[str, np.ndarray]:
+        """:meth:`geometry` for image rows ``r0:r1`` (bands keep the work in the CPU cache)."""
+        right, down, fw, o, recess_rects, part_rects = setup
         scene = self.scene
-        right, down, fw = pose.basis()
-        X, Y = self.X, self.Y
+        X, Y = self.X[r0:r1], self.Y[r0:r1]
         d = []
         for k in range(3):
             dk = X * np.float32(right[k])
             dk += Y * np.float32(down[k])
             dk += np.float32(fw[k])
             d.append(dk)
-        o = [float(v) for v in pose.position]
         hi = (scene.width, scene.height, scene.length)
         with np.errstate(divide="ignore"):
             inv = [np.float32(1.0) / c for c in d]
         # inside the box one plane of each pair is ahead (t > 0) and the other behind (t < 0)
         ts = [np.maximum(inv[k] * np.float32(hi[k] - o[k]), inv[k] * np.float32(-o[k])) for k in range(3)]
         g = self._nearest_face(ts, d, o, 0)
-        for base, rlo, rhi, open_side in self.model.recesses:
-            self._recess(g, d, inv, o, pose, base, rlo, rhi, open_side)
-        self._obstacles(g, d, inv, o, pose)
+        for (base, rlo, rhi, open_side), rect in zip(self.model.recesses, recess_rects, strict=True):
+            sl = _band_slice(rect, r0, r1)
+            if sl is not None:
+                self._recess(g, sl, d, inv, o, base, rlo, rhi, open_side)
+        for (base, part), rect in zip(self.model.parts, part_rects, strict=True):
+            sl = _band_slice(rect, r0, r1)
+            if sl is None:
+                continue
+            dd, ii = [c[sl] for c in d], [c[sl] for c in inv]
+            if isinstance(part, Cylinder):
+                self._cylinder(g, sl, dd, ii, o, base, part)
+            else:
+                self._box(g, sl, dd, ii, o, base, part.lo, part.hi)
         return g
 
     @staticmethod
@@ -447,16 +477,7 @@ class Renderer:
         for k, v in vals.items():
             np.copyto(g[k][sl], v, where=hit, casting="unsafe")
 
-    def _recess(self, g, d, inv, o, pose, base, rlo, rhi, open_side) -> None:
-        # the opening: the face of the recess box that lies in the room's wall plane
-        x_wall = rhi[0] if open_side == 1 else rlo[0]
-        lo = np.array([x_wall, rlo[1], rlo[2]])
-        hi = np.array([x_wall, rhi[1], rhi[2]])
-        rect = self._rect(pose, lo, hi)
-        if rect is None:
-            return
-        r0, r1, c0, c1 = rect
-        sl = (slice(r0, r1), slice(c0, c1))
+    def _recess(self, g, sl, d, inv, o, base, rlo, rhi, open_side) -> None:
         wall_sid = 0 if open_side == 1 else 1
         sub = {k: g[k][sl] for k in ("sid", "u", "v")}
         inside = (sub["sid"] == wall_sid) & (sub["u"] > rlo[2]) & (sub["u"] < rhi[2]) & (sub["v"] < rhi[1])
@@ -497,18 +518,6 @@ class Renderer:
             else:
                 out.append(self._rect_points(pose, corners[i], _BOX_EDGES))
         return out
-
-    def _obstacles(self, g, d, inv, o, pose) -> None:
-        for (base, part), rect in zip(self.model.parts, self._part_rects(pose), strict=True):
-            lo, hi = np.asarray(part.lo, np.float64), np.asarray(part.hi, np.float64)
-            if rect is None:
-                continue
-            r0, r1, c0, c1 = rect
-            sl = (slice(r0, r1), slice(c0, c1))
-            if isinstance(part, Cylinder):
-                self._cylinder(g, sl, [c[sl] for c in d], [c[sl] for c in inv], o, base, part)
-            else:
-                self._box(g, sl, [c[sl] for c in d], [c[sl] for c in inv], o, base, lo, hi)
 
     def _box(self, g, sl, dd, ii, o, base, lo, hi) -> None:
         with np.errstate(invalid="ignore"):
@@ -575,35 +584,45 @@ class Renderer:
         """
         if frame_index < -1:
             raise ValueError(f"frame_index must be >= -1, got {frame_index}")
-        g = self.geometry(pose)
         m = self.model
-        # mip level from the pixel's footprint in texels: t * G / sqrt(|d . n|), compared squared
-        t = g["t"]
-        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            fp2 = t * t
-            fp2 *= self.G2
-            fp2 /= g["dn"]
-        lvl = (fp2 > 2.25).view(np.uint8)
-        lvl += (fp2 > 9.0).view(np.uint8)
-        lvl += (fp2 > 36.0).view(np.uint8)
-        idx = g["sid"].astype(np.intp)
-        idx *= N_LEVELS
-        idx += lvl
-        mask = np.take(m.level_labels, idx)
-        mapx = g["u"] * np.take(m.kx, idx)
-        mapx += np.take(m.bx, idx)
-        mapy = g["v"] * np.take(m.ky, idx)
-        mapy += np.take(m.by, idx)
+        w, h = self.size
+        setup = self._setup(pose)
+        mask = np.empty((h, w), np.uint8)
+        depth = np.empty((h, w), np.float32)
+        mapx = np.empty((h, w), np.float32)
+        mapy = np.empty((h, w), np.float32)
+        for r0 in range(0, h, _BAND):
+            r1 = min(r0 + _BAND, h)
+            g = self._band(setup, r0, r1)
+            # mip level from the pixel's footprint in texels, t * G / sqrt(|d . n|), squared
+            t = g["t"]
+            depth[r0:r1] = t
+            with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+                fp2 = t * t
+                fp2 *= self.G2[r0:r1]
+                fp2 /= g["dn"]
+            lvl = (fp2 > 2.25).view(np.uint8)
+            lvl += (fp2 > 9.0).view(np.uint8)
+            lvl += (fp2 > 36.0).view(np.uint8)
+            idx = g["sid"].astype(np.intp)
+            idx *= N_LEVELS
+            idx += lvl
+            np.take(m.level_labels, idx, out=mask[r0:r1])
+            mx, my = mapx[r0:r1], mapy[r0:r1]
+            np.multiply(g["u"], np.take(m.kx, idx), out=mx)
+            mx += np.take(m.bx, idx)
+            np.multiply(g["v"], np.take(m.ky, idx), out=my)
+            my += np.take(m.by, idx)
         img = cv2.remap(m.atlas, mapx, mapy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        img = cv2.cvtColor(img, cv2.COLOR_RGBA2RGB)
         self._specular(img, mask, pose)
         if self.noise:
             img = cv2.GaussianBlur(img, (3, 3), 0.65)
             img = cv2.multiply(img, self.vignette, dtype=cv2.CV_8U)
             rng = np.random.Generator(np.random.PCG64([self.scene.seed, 78, frame_index + 1]))
             bank, oy, ox = (int(v) for v in rng.integers(0, (len(self.noise_bank), 16, 16)))
-            h, w = mask.shape
             img = cv2.add(img, self.noise_bank[bank, oy:oy + h, ox:ox + w], dtype=cv2.CV_8U)
-        return img, mask, g["t"]
+        return img, mask, depth
 
     def _specular(self, img: np.ndarray, mask: np.ndarray, pose: Pose) -> None:
         """Add the luminaires' mirror images on a glossy floor as soft spots."""
@@ -639,6 +658,16 @@ def _corners(lo, hi) -> list[list[float]]:
     """The 8 corners of a box; corner ``i`` takes ``hi`` on axis ``k`` when bit ``k`` of ``i`` is set."""
     return [[float(hi[0] if i & 1 else lo[0]), float(hi[1] if i & 2 else lo[1]),
              float(hi[2] if i & 4 else lo[2])] for i in range(8)]
+
+
+def _band_slice(rect: tuple[int, int, int, int] | None, r0: int, r1: int) -> tuple[slice, slice] | None:
+    """The part of a screen rectangle inside image rows ``r0:r1``, as band-local slices."""
+    if rect is None:
+        return None
+    a, b = max(rect[0], r0), min(rect[1], r1)
+    if b <= a:
+        return None
+    return slice(a - r0, b - r0), slice(rect[2], rect[3])
 
 
 _BOX_EDGES = np.array([(a, b) for a in range(8) for b in range(8)
