@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import AsyncIterator
 from typing import Annotated
 
 from fastapi import Depends, Request
@@ -18,11 +18,13 @@ from app.templating import csrf_token
 SAFE_METHODS = ("GET", "HEAD", "OPTIONS")
 
 
-def get_settings_dep(request: Request) -> Settings:
+async def get_settings_dep(request: Request) -> Settings:
     return request.app.state.settings
 
 
-def get_session(request: Request) -> Iterator[Session]:
+async def get_session(request: Request) -> AsyncIterator[Session]:
+    """A session per request.  Async so FastAPI runs it on the event loop (making a Session
+    does no I/O; ``close`` only returns a pooled connection), saving two thread hops."""
     session = request.app.state.session_factory()
     try:
         yield session

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from sqlalchemy import delete, func, select, tuple_
+from sqlalchemy import bindparam, delete, func, select, tuple_
 from sqlalchemy.dialects import postgresql, sqlite
 from sqlalchemy.orm import Session
 
@@ -33,10 +33,14 @@ def read_annotator(session: Session, viewer: User, project: Project, name: str |
     return require_by_name(session, name)
 
 
+# built once: the hot path (one PUT per autosave) should not rebuild its statements
+_CELLS = (select(Label.row, Label.col, Label.label)
+          .where(Label.frame_id == bindparam("f"), Label.annotator_id == bindparam("a"))
+          .order_by(Label.row, Label.col))
+
+
 def get_cells(session: Session, frame: Frame, annotator: User) -> list[dict]:
-    rows = session.execute(select(Label.row, Label.col, Label.label)
-                           .where(Label.frame_id == frame.id, Label.annotator_id == annotator.id)
-                           .order_by(Label.row, Label.col)).all()
+    rows = session.execute(_CELLS, {"f": frame.id, "a": annotator.id}).all()
     return [{"row": r, "col": c, "label": LABEL_NAMES[v]} for r, c, v in rows]
 
 
@@ -55,8 +59,17 @@ def validate_edits(project: Project, frame: Frame, cells: list[CellEdit]) -> dic
     return out
 
 
-def _insert(session: Session):
-    return (postgresql.insert if session.get_bind().dialect.name == "postgresql" else sqlite.insert)
+_UPSERTS: dict[str, object] = {}
+
+
+def _upsert(dialect: str):
+    """``INSERT ... ON CONFLICT (frame, annotator, row, col) DO UPDATE`` for the dialect."""
+    if dialect not in _UPSERTS:
+        ins = (postgresql.insert if dialect == "postgresql" else sqlite.insert)(Label)
+        _UPSERTS[dialect] = ins.on_conflict_do_update(
+            index_elements=[Label.frame_id, Label.annotator_id, Label.row, Label.col],
+            set_={"label": ins.excluded.label, "updated_at": ins.excluded.updated_at})
+    return _UPSERTS[dialect]
 
 
 def _apply(session: Session, frame: Frame, annotator: User, changed_by: User,
@@ -64,16 +77,13 @@ def _apply(session: Session, frame: Frame, annotator: User, changed_by: User,
     """Write ``edits`` inside the caller's transaction; returns the number of cells changed."""
     if not edits:
         return 0
-    keys = list(edits)
-    q = (select(Label.row, Label.col, Label.label)
-         .where(Label.frame_id == frame.id, Label.annotator_id == annotator.id,
-                tuple_(Label.row, Label.col).in_(keys)))
     if session.get_bind().dialect.name == "postgresql":
         # one writer per (frame, annotator) at a time, so "old" in the history is exact even
         # when the same annotator saves the same cell from two tabs at once (SQLite: the
         # process-wide write lock does the same)
         session.execute(select(func.pg_advisory_xact_lock(frame.id, annotator.id)))
-    old = {(r, c): v for r, c, v in session.execute(q)}
+    # the annotator's cells of one frame: at most rows x cols, cheaper than an IN over keys
+    old = {(r, c): v for r, c, v in session.execute(_CELLS, {"f": frame.id, "a": annotator.id})}
     now = utcnow()
     upserts, clears, history = [], [], []
     for (r, c), new in edits.items():
@@ -89,11 +99,7 @@ def _apply(session: Session, frame: Frame, annotator: User, changed_by: User,
             upserts.append({"frame_id": frame.id, "annotator_id": annotator.id, "row": r, "col": c,
                             "label": new, "updated_at": now})
     if upserts:
-        ins = _insert(session)(Label)
-        stmt = ins.on_conflict_do_update(
-            index_elements=[Label.frame_id, Label.annotator_id, Label.row, Label.col],
-            set_={"label": ins.excluded.label, "updated_at": ins.excluded.updated_at})
-        session.execute(stmt, upserts)
+        session.execute(_upsert(session.get_bind().dialect.name), upserts)
     if clears:
         session.execute(delete(Label).where(Label.frame_id == frame.id,
                                             Label.annotator_id == annotator.id,

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import re
 
-from sqlalchemy import select
+from sqlalchemy import bindparam, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
@@ -98,6 +98,8 @@ def user_for_token(session: Session, token: str) -> User | None:
     """The active user holding ``token`` (one indexed query on the token's hash)."""
     if not token or len(token) > 200:
         return None
-    return session.scalar(select(User).join(ApiToken, ApiToken.user_id == User.id)
-                          .where(ApiToken.token_hash == hash_token(token),
-                                 User.is_active.is_(True)))
+    return session.scalar(_BY_TOKEN, {"h": hash_token(token)})
+
+
+_BY_TOKEN = (select(User).join(ApiToken, ApiToken.user_id == User.id)
+             .where(ApiToken.token_hash == bindparam("h"), User.is_active.is_(True)))

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from sqlalchemy import select
+from sqlalchemy import bindparam, select
 from sqlalchemy.orm import Session, contains_eager
 
 from app.config import Settings
@@ -220,11 +220,14 @@ def get_video(session: Session, user: User, video_id: int) -> Video:
     return video
 
 
+_FRAME = (select(Frame).join(Frame.video).join(Video.project)
+          .options(contains_eager(Frame.video).contains_eager(Video.project))
+          .where(Frame.id == bindparam("f")))
+
+
 def get_frame(session: Session, user: User, frame_id: int) -> Frame:
     """The frame with its video and project loaded (one query), if ``user`` may see it."""
-    frame = session.scalar(select(Frame).join(Frame.video).join(Video.project)
-                           .options(contains_eager(Frame.video).contains_eager(Video.project))
-                           .where(Frame.id == frame_id))
+    frame = session.scalar(_FRAME, {"f": frame_id})
     if frame is None or not project_svc.can_see(session, user, frame.video.project):
         raise NotFound(f"frame {frame_id} not found")
     return frame
