@@ -22,7 +22,7 @@ Orientation binning (HOG and eHOG)
 Unsigned orientations ``atan2(g_row, g_col)`` in degrees modulo 180 fall in ``orientations``
 equal bins with hard assignment, bin ``i`` covering ``[(180 / n) i, (180 / n) (i + 1))`` as in
 skimage's ``_hoghistogram.pyx``; each pixel votes with its gradient magnitude.  For speed the
-angle comes from :func:`cv2.cartToPolar` (float32, accurate to 0.01 degree) and the bin from
+angle comes from :func:`cv2.phase` (float32, accurate to 0.01 degree) and the bin from
 one multiplication; the few pixels within 0.05 degree of a bin edge are re-binned from the
 float64 ``atan2`` exactly as skimage bins them, so the bins are skimage's.
 
@@ -117,7 +117,7 @@ def _orientation_histograms(g_row: np.ndarray, g_col: np.ndarray, slot: np.ndarr
     """Gradient magnitude summed per (slot, orientation bin): ``(n_slots, orientations)``.
 
     ``slot`` (same shape as the gradients, ``intp``) holds ``slot_index * (2 n + 1)`` for each
-    pixel.  Angles come from :func:`cv2.cartToPolar` in degrees over 0..360 (accurate to
+    pixel.  Angles come from :func:`cv2.phase` in degrees over 0..360 (accurate to
     0.01 degree); ``angle * n / 180`` then indexes ``2 n + 1`` half-turn bins that are folded
     to ``n`` after counting (0..180 and 180..360 are the same orientations).  Pixels whose
     angle lies within ``_EDGE_DEG`` of a bin edge (and is not the exact 0 / 180 of a
@@ -128,8 +128,12 @@ def _orientation_histograms(g_row: np.ndarray, g_col: np.ndarray, slot: np.ndarr
     shape = g_row.shape
     gc2 = g_col.reshape(-1, shape[-1])
     gr2 = g_row.reshape(-1, shape[-1])
-    mag, ang = cv2.cartToPolar(gc2, gr2, angleInDegrees=True)
-    u = ang.ravel()
+    # magnitude by numpy (cv2's SIMD and scalar paths may differ in the last bit, and which one
+    # runs depends on the buffer's alignment); the angle's last bit never matters, see above
+    mag = np.square(gr2)
+    mag += np.square(gc2)
+    np.sqrt(mag, out=mag)
+    u = cv2.phase(gc2, gr2, angleInDegrees=True).ravel()
     u *= np.float32(n / 180.0)
     fl = np.floor(u)
     u -= fl  # fractional part

@@ -274,18 +274,23 @@ def _band_stats(h_rr: np.ndarray, h_rc: np.ndarray, h_cc: np.ndarray, rows: int,
     half_trace = np.add(h_rr, h_cc, out=h_cc)
     half_trace *= 0.5
     diff = np.subtract(h_rr, half_trace, out=h_rr)  # (Hrr - Hcc) / 2
-    root = cv2.magnitude(h_rc, diff, diff)  # sqrt(Hrc^2 + ((Hrr - Hcc) / 2)^2), in place
-    det -= np.square(h_rc, out=h_rc)
+    # numpy rather than cv2.magnitude: its result must not depend on the buffer's alignment
+    rc2 = np.square(h_rc, out=h_rc)
+    det -= rc2
+    root = np.square(diff, out=diff)
+    root += rc2
+    np.sqrt(root, out=root)  # sqrt(Hrc^2 + ((Hrr - Hcc) / 2)^2)
     np.add(half_trace, root, out=l1)
     np.subtract(half_trace, root, out=l2)
     abs_t = np.abs(half_trace, out=half_trace)
     np.add(abs_t, root, out=abs_major)
     np.abs(np.subtract(abs_t, root, out=abs_minor), out=abs_minor)
 
-    # Per cell: sum and sum of squares of each 80-pixel row segment (float32 BLAS matrix-vector
-    # product and einsum: no temporaries), then over the segments of a cell in float64.
+    # Per cell: sum and sum of squares of each 80-pixel row segment in float32 (einsum: no
+    # temporaries, and unlike BLAS the same summation order in every thread), then over the
+    # segments of a cell in float64.
     seg = maps.reshape(-1, cell_size)
-    s1 = (seg @ _ones(cell_size)).astype(np.float64)
+    s1 = np.einsum("ij->i", seg).astype(np.float64)
     s2 = np.einsum("ij,ij->i", seg, seg).astype(np.float64)
     shape = (len(_MAPS), rows, cell_size, cols)
     n = float(cell_size * cell_size)
@@ -296,13 +301,6 @@ def _band_stats(h_rr: np.ndarray, h_rc: np.ndarray, h_cc: np.ndarray, rows: int,
     out[..., 0] = mean.transpose(1, 2, 0)
     out[..., 1] = std.transpose(1, 2, 0)
     return out.reshape(rows, cols, 2 * len(_MAPS))
-
-
-@lru_cache(maxsize=8)
-def _ones(n: int) -> np.ndarray:
-    v = np.ones(n, np.float32)
-    v.setflags(write=False)
-    return v
 
 
 def hessian_names(*, cell_size: int = DEFAULT_CELL_SIZE, sigma: float = 2.0) -> list[str]:

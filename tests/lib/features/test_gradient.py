@@ -251,3 +251,19 @@ def test_names_match_widths():
     assert grad.hog_names()[:2] == ["hog_000", "hog_001"] and grad.hog_names()[-1] == "hog_323"
     assert grad.e1_names(pool=4) == [f"e1_raw_{i:03d}" for i in range(16)]
     assert grad.ehog_names()[-1] == "ehog_raw_063"
+
+
+@pytest.mark.parametrize("name, fn, names, k", FUNCS, ids=[f[0] for f in FUNCS])
+def test_same_bits_in_any_thread_and_for_any_alignment(frames, name, fn, names, k):
+    from concurrent.futures import ThreadPoolExecutor
+
+    fs = [frames["tum/case1_curr"], frames["nyuv2-sample/nyuv2-sample"]]
+    want = [fn(f) for f in fs]
+    with ThreadPoolExecutor(3) as pool:
+        got = list(pool.map(fn, fs * 3))
+    for i, g in enumerate(got):
+        np.testing.assert_array_equal(g, want[i % 2])
+    buf = np.empty(fs[0].size + 3, np.float32)
+    shifted = buf[3:].reshape(fs[0].shape)  # not 16-byte aligned
+    shifted[:] = fs[0]
+    np.testing.assert_array_equal(fn(shifted), want[0])

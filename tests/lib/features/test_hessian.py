@@ -184,6 +184,10 @@ def test_threads_share_nothing_and_elements_are_not_scratch(frames):
         got = list(pool.map(hess.hessian_features, fs * 3))
     for i, g in enumerate(got):
         np.testing.assert_array_equal(g, want[i % len(fs)])
+    buf = np.empty(fs[0].size + 3, np.float32)
+    shifted = buf[3:].reshape(fs[0].shape)  # not 16-byte aligned
+    shifted[:] = fs[0]
+    np.testing.assert_array_equal(hess.hessian_features(shifted), want[0])
     elements = hess.hessian_elements(fs[0])
     before = [e.copy() for e in elements]
     hess.hessian_features(fs[1])  # reuses the thread's scratch buffers

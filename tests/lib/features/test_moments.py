@@ -159,3 +159,19 @@ def test_names():
     assert len(names) == len(set(names)) == 31
     assert names[0] == "moments_m00" and names[10] == "moments_mu20"
     assert names[17] == "moments_nu20" and names[-1] == "moments_hu7"
+
+
+def test_same_bits_in_any_thread_and_for_any_alignment(frames):
+    from concurrent.futures import ThreadPoolExecutor
+
+    rng = np.random.default_rng(5)
+    fs = [frames["tum/case1_curr"], rng.uniform(0, 255, (480, 640)).astype(np.float32)]
+    want = [mom.moment_features(f) for f in fs]
+    with ThreadPoolExecutor(3) as pool:
+        got = list(pool.map(mom.moment_features, fs * 3))
+    for i, g in enumerate(got):
+        np.testing.assert_array_equal(g, want[i % 2])
+    buf = np.empty(fs[1].size + 1, np.float32)
+    shifted = buf[1:].reshape(fs[1].shape)
+    shifted[:] = fs[1]
+    np.testing.assert_array_equal(mom.moment_features(shifted), want[1])
