@@ -205,7 +205,10 @@ def camera_path(scene: Scene, n_frames: int, fps: float = 25.0, seed: int = 0, *
         for t0, r in glances:
             if t < t0 or t0 < t - 8.0:
                 continue
-            amp = math.radians(12 + 23 * r[0]) * (1 if r[1] < 0.5 else -1)
+            # in a room most glances go towards the middle (right on a clockwise lap)
+            towards = 0.75 if scene.kind == "room" else 0.5
+            inner = 1 if spec.clockwise else -1
+            amp = math.radians(12 + 23 * r[0]) * (inner if r[1] < towards else -inner)
             ramp, hold = 0.6 + 0.6 * r[2], 0.4 + 1.8 * r[3]
             x = t - t0
             if x < ramp:

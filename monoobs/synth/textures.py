@@ -323,7 +323,8 @@ def paint_picture(tex: Texture, rng: np.random.Generator, x0: int, x1: int, y0: 
     fw = max(int(0.03 * dens), 1)
     if kind == 0:  # a painting: coloured blobs
         img = np.stack([noise(rng, ph, pw, max(ph, pw) / 4) for _ in range(3)], axis=-1)
-        img = 0.15 + 0.75 * img
+        gray = img.mean(axis=-1, keepdims=True)
+        img = 0.15 + 0.75 * (gray + 0.45 * (img - gray))  # muted colours, like a print
     elif kind == 1:  # a poster: a colour field with text-like bars
         img = np.broadcast_to(_colour(rng, _lum(rng, 0.4, 0.9), 0.4), (ph, pw, 3)).copy()
         for _ in range(int(rng.integers(3, 9))):
