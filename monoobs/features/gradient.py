@@ -133,7 +133,7 @@ def _orientation_histograms(g_row: np.ndarray, g_col: np.ndarray, slot: np.ndarr
     mag = np.square(gr2)
     mag += np.square(gc2)
     np.sqrt(mag, out=mag)
-    u = cv2.phase(gc2, gr2, angleInDegrees=True).ravel()
+    u: np.ndarray = np.asarray(cv2.phase(gc2, gr2, angleInDegrees=True), np.float32).ravel()
     u *= np.float32(n / 180.0)
     fl = np.floor(u)
     u -= fl  # fractional part
