@@ -20,7 +20,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import cv2  # noqa: E402
 
-from monoobs.synth import Renderer, camera_path, generate, make_scene  # noqa: E402
+from monoobs.synth import (  # noqa: E402
+    Renderer,
+    camera_path,
+    generate,
+    make_scene,
+    save_contact_sheet,
+)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -32,6 +38,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--every", type=int, default=50)
     ap.add_argument("--threads", type=int, default=1, help="OpenCV threads (0: OpenCV's default)")
     ap.add_argument("--render-frames", type=int, default=300, help="frames for the render-only figure")
+    ap.add_argument("--sheet", default=None, metavar="PNG",
+                    help="also save a contact sheet of the generated set (put it in /tmp, not the repo)")
     args = ap.parse_args(argv)
     if args.threads:
         cv2.setNumThreads(args.threads)
@@ -60,6 +68,8 @@ def main(argv: list[str] | None = None) -> int:
         generate(tmp / "set", frames=args.frames, seed=args.seed, size=(w, h), every=args.every,
                  scene=args.scene)
         wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        if args.sheet:
+            print(f"contact sheet: {save_contact_sheet(tmp / 'set', args.sheet, max_frames=32)}")
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     fps = args.frames / wall

@@ -32,9 +32,11 @@ from monoobs.synth.scene import (
     WallItem,
     make_scene,
 )
+from monoobs.synth.sheet import contact_sheet, overlay, save_contact_sheet
 
 __all__ = [
     "HFOV_DEG", "MANIFEST", "SCENE_KINDS", "Box", "Cylinder", "Intrinsics", "Light", "Manifest",
     "Opening", "PathSpec", "Pose", "Renderer", "Scene", "WallItem", "camera_path", "compile_scene",
-    "generate", "is_synth_set", "loop_point", "make_scene", "render", "sample_indices", "validate",
+    "contact_sheet", "generate", "is_synth_set", "loop_point", "make_scene", "overlay", "render",
+    "sample_indices", "save_contact_sheet", "validate",
 ]

@@ -347,3 +347,11 @@ def test_cli_refuses_a_foreign_folder(tmp_path, capsys):
     assert main(["synth", str(out), "--frames", "2", "--size", "160x120", "--quiet"]) == 2
     assert "not a synthetic set" in capsys.readouterr().err
     assert sorted(p.name for p in out.iterdir()) == ["a.jpg"]
+
+
+def test_contact_sheet(small_set, tmp_path):
+    out, m = small_set
+    sheet = synth.contact_sheet(out, cols=2, tile_width=80)
+    assert sheet.dtype == np.uint8 and sheet.shape == (2 * 120, 2 * 80, 3)  # 3 tiles -> 2 rows
+    p = synth.save_contact_sheet(out, tmp_path / "sheet.png", cols=3, tile_width=80)
+    assert read_image(p, color=True).shape == (120, 240, 3)
