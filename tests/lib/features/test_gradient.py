@@ -76,6 +76,21 @@ def test_hog_bins_exactly_at_bin_edges():
         np.testing.assert_allclose(got, want, rtol=0, atol=HOG_ATOL, err_msg=str(o))
 
 
+def test_hog_drops_angles_that_round_to_180_as_skimage_does():
+    # row 61: g_row = 1e-30 - 2e-30 < 0 and g_col = 6, so atan2 is a tiny negative angle and
+    # ``% 180`` gives exactly 180.0, which falls in no bin: those 78 votes of 6 are lost
+    cell = np.zeros((80, 80), np.float32)
+    cell[60] = 2e-30
+    cell[61] = np.arange(80) * 3
+    cell[62] = 1e-30
+    got = grad.hog_features(cell, cells_per_block=1)
+    want = _skimage_hog(cell[None], cells_per_block=1)
+    np.testing.assert_allclose(got, want, rtol=0, atol=HOG_ATOL)
+    kept = grad.hog_features(np.where(cell < 1e-20, 0, cell).astype(np.float32),
+                             cells_per_block=1)
+    assert not np.allclose(got, kept)  # with exact zeros the votes count (in bin 0)
+
+
 # ---------------------------------------------------------------- HOG: known answers
 
 def test_hog_of_horizontal_ramp_is_all_in_the_zero_degree_bin():
