@@ -208,7 +208,9 @@ class SceneModel:
         # the ceiling sees no luminaire directly, only light bounced off the floor and walls
         amb = scene.ambient * (1.35 if s.label == CEILING else 1.0)
         if s.kind == "recess":
-            amb *= 0.7
+            # dimmer the deeper inside the recess (side corridors fade into the dark)
+            depth_in = np.maximum(np.maximum(-p[..., 0], p[..., 0] - scene.width), 0.0)
+            amb = amb * 0.7 * (0.45 + 0.55 * np.exp(-depth_in / 2.5))
             e *= 0.6
         out = amb + e
         if s.kind in ("room", "recess") and s.axis != 3:

@@ -343,8 +343,12 @@ def _make_corridor(seed: int, rng: np.random.Generator) -> Scene:
     for side in ("left", "right"):
         z = _u(rng, 3.0, 9.0)
         while z < length - 4.0:
-            w = _u(rng, 0.9, 2.2)
-            openings.append(Opening(side, z, z + w, min(_u(rng, 2.05, 2.4), height - 0.15), _u(rng, 0.6, 2.5)))
+            if rng.random() < 0.3:  # a side corridor (a T-junction), full height, dimmer inside
+                w = _u(rng, 1.6, 2.6)
+                openings.append(Opening(side, z, z + w, height, _u(rng, 4.0, 8.0)))
+            else:  # a doorway or an alcove
+                w = _u(rng, 0.9, 2.2)
+                openings.append(Opening(side, z, z + w, min(_u(rng, 2.05, 2.4), height - 0.15), _u(rng, 0.6, 2.5)))
             z += w + _u(rng, 5.0, 15.0)
     obstacles: list[Box | Cylinder] = []
     footprints: list[tuple[float, float, float, float]] = []
