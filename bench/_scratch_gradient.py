@@ -47,6 +47,7 @@ def main():
         "hog": lambda: gradient.hog_features(frame),
         "e1": lambda: gradient.e1_descriptors(frame),
         "ehog": lambda: gradient.ehog_descriptors(frame),
+        "e1+ehog": lambda: gradient.energy_descriptors(frame),
     }
     try:
         from monoobs.features import hessian

@@ -54,6 +54,7 @@ __all__ = [
     "e1_names",
     "ehog_descriptors",
     "ehog_names",
+    "energy_descriptors",
 ]
 
 _BLOCK_NORMS = ("L1", "L1-sqrt", "L2", "L2-Hys")
@@ -522,6 +523,34 @@ def ehog_descriptors(frame: np.ndarray, *, cell_size: int = DEFAULT_CELL_SIZE, p
     .. [1] Avidan, S. and Shamir, A., "Seam Carving for Content-Aware Image Resizing",
            ACM SIGGRAPH 2007, :DOI:`10.1145/1275808.1276390`.
     """
+    return _energy(frame, cell_size, pool, orientations, pixels_per_cell, with_e1=False)[1]
+
+
+def energy_descriptors(frame: np.ndarray, *, cell_size: int = DEFAULT_CELL_SIZE, pool: int = 8,
+                       orientations: int = 9,
+                       pixels_per_cell: int = 20) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`e1_descriptors` and :func:`ehog_descriptors` of a frame from one gradient.
+
+    The same values, bit for bit, for the cost of eHOG alone (eHOG needs e1 anyway): the call
+    for a caller that wants both families.
+
+    Returns
+    -------
+    e1, ehog : ndarray of float64, shape (n_cells, pool**2)
+
+    Raises
+    ------
+    ValueError
+        As :func:`ehog_descriptors`.
+    """
+    e1, ehog = _energy(frame, cell_size, pool, orientations, pixels_per_cell, with_e1=True)
+    assert e1 is not None
+    return e1, ehog
+
+
+def _energy(frame: np.ndarray, cell_size: int, pool: int, orientations: int,
+            pixels_per_cell: int, *, with_e1: bool) -> tuple[np.ndarray | None, np.ndarray]:
+    """``(e1 descriptors or None, eHOG descriptors)``, band by band."""
     frame = _check_frame(frame, cell_size)
     _check_pool(cell_size, pool)
     _check_positive(orientations=orientations, pixels_per_cell=pixels_per_cell)
@@ -533,13 +562,15 @@ def ehog_descriptors(frame: np.ndarray, *, cell_size: int = DEFAULT_CELL_SIZE, p
     tc = w // p
     bs = cell_size // pool
     q = math.gcd(bs, p)
-    out = []
+    out_e1, out = [], []
     for y0, y1 in _bands(h, w, cell_size):  # bands of whole cell rows, each vectorised
         tr = (y1 - y0) // p
         # e1 and the frame gradient it comes from
         g_row, g_col = _gradient_rows(frame, y0, y1)
         e1 = np.abs(g_row)
         e1 += np.abs(g_col)
+        if with_e1:
+            out_e1.append(_cell_rows(_box_means(e1, bs), pool))  # as e1_descriptors
         # orientation histogram of every p x p tile, in one bincount
         slots = _tile_slots(y1 - y0, w, p, orientations)
         hmax = _orientation_histograms(g_row, g_col, slots, tr * tc, orientations).max(axis=1)
@@ -552,7 +583,7 @@ def ehog_descriptors(frame: np.ndarray, *, cell_size: int = DEFAULT_CELL_SIZE, p
         k = p // q
         means.reshape(tr, k, tc, k)[:] /= denom.reshape(tr, 1, tc, 1)
         out.append(_cell_rows(_box_means(means, bs // q), pool))
-    return np.concatenate(out)
+    return (np.concatenate(out_e1) if with_e1 else None), np.concatenate(out)
 
 
 @lru_cache(maxsize=8)

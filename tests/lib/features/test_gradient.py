@@ -282,3 +282,17 @@ def test_same_bits_in_any_thread_and_for_any_alignment(frames, name, fn, names, 
     shifted = buf[3:].reshape(fs[0].shape)  # not 16-byte aligned
     shifted[:] = fs[0]
     np.testing.assert_array_equal(fn(shifted), want[0])
+
+
+def test_energy_descriptors_are_e1_and_ehog_bit_for_bit(frames):
+    for f in list(frames.values())[:4]:
+        e1, ehog = grad.energy_descriptors(f)
+        np.testing.assert_array_equal(e1, grad.e1_descriptors(f))
+        np.testing.assert_array_equal(ehog, grad.ehog_descriptors(f))
+    f = frames["nyuv2-sample/nyuv2-sample"]
+    kw = dict(pool=4, orientations=6, pixels_per_cell=10)
+    e1, ehog = grad.energy_descriptors(f, **kw)
+    np.testing.assert_array_equal(e1, grad.e1_descriptors(f, pool=4))
+    np.testing.assert_array_equal(ehog, grad.ehog_descriptors(f, **kw))
+    with pytest.raises(ValueError, match="pixels_per_cell=30 must divide"):
+        grad.energy_descriptors(f, pixels_per_cell=30)
