@@ -23,8 +23,9 @@ Unsigned orientations ``atan2(g_row, g_col)`` in degrees modulo 180 fall in ``or
 equal bins with hard assignment, bin ``i`` covering ``[(180 / n) i, (180 / n) (i + 1))`` as in
 skimage's ``_hoghistogram.pyx``; each pixel votes with its gradient magnitude.  For speed the
 angle comes from :func:`cv2.phase` (float32, accurate to 0.01 degree) and the bin from
-one multiplication; the few pixels within 0.05 degree of a bin edge are re-binned from the
-float64 ``atan2`` exactly as skimage bins them, so the bins are skimage's.
+one multiplication; the few pixels within 0.05 degree of a bin edge (or 4 times cv2's measured
+error, if larger) are re-binned from the float64 ``atan2`` exactly as skimage bins them, so the
+bins are skimage's.
 
 References
 ----------
@@ -58,7 +59,7 @@ __all__ = [
 ]
 
 _BLOCK_NORMS = ("L1", "L1-sqrt", "L2", "L2-Hys")
-_EDGE_DEG = 0.05  # degrees: cv2 angles this close to a bin edge are re-binned exactly
+_EDGE_DEG_MIN = 0.05  # degrees: cv2 angles this close to a bin edge are re-binned exactly
 _CHUNK_PIXELS = 65536  # pixels per chunk of work: temporaries stay in cache
 
 
@@ -102,6 +103,22 @@ def _bin_edges(orientations: int) -> np.ndarray:
     return (180.0 / orientations) * np.arange(orientations + 1)
 
 
+@lru_cache(maxsize=1)
+def _edge_tolerance() -> float:
+    """Degrees around a bin edge where a :func:`cv2.phase` angle is not trusted.
+
+    Four times the worst error of ``cv2.phase`` on a fixed sample of gradients, at least
+    ``_EDGE_DEG_MIN``: OpenCV 5.1 is within 0.01 degree, its documentation promises only
+    "about 0.3 degrees", and a coarser build must still bin exactly.
+    """
+    rng = np.random.default_rng(0)
+    g = rng.uniform(-510, 510, (2, 256, 256)).astype(np.float32)
+    got = np.asarray(cv2.phase(g[1], g[0], angleInDegrees=True), np.float64)
+    want = np.degrees(np.arctan2(g[0], g[1], dtype=np.float64)) % 360
+    err = np.abs(got - want)
+    return max(_EDGE_DEG_MIN, 4 * float(np.minimum(err, 360 - err).max()))
+
+
 def _exact_bins(g_row: np.ndarray, g_col: np.ndarray, orientations: int) -> np.ndarray:
     """skimage's bin of each pixel (``orientations`` for "no bin"), from float64 angles."""
     deg = np.arctan2(g_row, g_col, dtype=np.float64) * (180 / np.pi)
@@ -121,8 +138,9 @@ def _orientation_histograms(g_row: np.ndarray, g_col: np.ndarray, slot: np.ndarr
     pixel.  Angles come from :func:`cv2.phase` in degrees over 0..360 (accurate to
     0.01 degree); ``angle * n / 180`` then indexes ``2 n + 1`` half-turn bins that are folded
     to ``n`` after counting (0..180 and 180..360 are the same orientations).  Pixels whose
-    angle lies within ``_EDGE_DEG`` of a bin edge (and is not the exact 0 / 180 of a
-    horizontal gradient) are re-binned from float64 ``atan2`` exactly as skimage does.
+    angle lies within :func:`_edge_tolerance` of a bin edge (and is not the exact 0 / 180 of a
+    gradient without row component) are re-binned from float64 ``atan2`` exactly as skimage
+    does.
     """
     n = orientations
     width = 2 * n + 1
@@ -140,7 +158,8 @@ def _orientation_histograms(g_row: np.ndarray, g_col: np.ndarray, slot: np.ndarr
     u -= fl  # fractional part
     u -= 0.5
     np.abs(u, out=u)
-    near = np.flatnonzero((u > np.float32(0.5 - _EDGE_DEG * n / 180.0)) & (gr2.ravel() != 0))
+    near_edge = u > np.float32(max(0.0, 0.5 - _edge_tolerance() * n / 180.0))
+    near = np.flatnonzero(near_edge & (gr2.ravel() != 0))
     b = fl.astype(np.intp)
     weight = mag.ravel()
     if near.size:
