@@ -18,7 +18,9 @@ from __future__ import annotations
 
 import argparse
 import csv
+import http.client
 import io
+import json
 import multiprocessing as mp
 import statistics
 import sys
@@ -26,6 +28,7 @@ import tempfile
 import threading
 import time
 from pathlib import Path
+from urllib.parse import urlsplit
 
 import httpx
 import numpy as np
@@ -65,26 +68,38 @@ def _setup(base: str, admin_token: str, n_annotators: int, writes: int, tmp: Pat
 
 def _annotator(base: str, token: str, frames: list[int], writes: int, interval: float,
                seed: int, out: list, errors: list, start_at: float) -> None:
+    """One annotator: ``writes`` PUTs of one cell each over one keep-alive connection.
+
+    Uses ``http.client`` rather than httpx: the client's own overhead would otherwise be
+    measured as server latency when dozens of annotators share a few client processes.
+    """
     labels = ["wall", "floor", "ceiling", "object"]
-    with httpx.Client(base_url=base, headers={"Authorization": f"Bearer {token}"},
-                      timeout=30) as c:
-        time.sleep(max(0.0, start_at - time.time()) + (seed % 50) * interval / 50)
-        nxt = time.perf_counter()
-        for k in range(writes):
-            frame = frames[k // 48]
-            cell = {"row": (k % 48) // 8, "col": k % 8, "label": labels[(k + seed) % 4]}
-            t0 = time.perf_counter()
-            try:
-                r = c.put(f"/api/frames/{frame}/labels", json={"cells": [cell]})
-                ok = r.status_code == 200
-            except httpx.HTTPError as exc:
-                ok, r = False, exc
-            out.append(time.perf_counter() - t0)
-            if not ok:
-                errors.append(str(getattr(r, "status_code", r)))
-            if interval:
-                nxt += interval
-                time.sleep(max(0.0, nxt - time.perf_counter()))
+    u = urlsplit(base)
+    conn = http.client.HTTPConnection(u.hostname, u.port, timeout=30)
+    headers = {"Authorization": f"Bearer {token}", "Content-Type": "application/json"}
+    time.sleep(max(0.0, start_at - time.time()) + (seed % 50) * interval / 50)
+    nxt = time.perf_counter()
+    for k in range(writes):
+        frame = frames[k // 48]
+        cell = {"row": (k % 48) // 8, "col": k % 8, "label": labels[(k + seed) % 4]}
+        body = json.dumps({"cells": [cell]})
+        t0 = time.perf_counter()
+        try:
+            conn.request("PUT", f"/api/frames/{frame}/labels", body=body, headers=headers)
+            r = conn.getresponse()
+            r.read()
+            status = r.status
+        except (OSError, http.client.HTTPException) as exc:
+            status = repr(exc)
+            conn.close()
+            conn = http.client.HTTPConnection(u.hostname, u.port, timeout=30)
+        out.append(time.perf_counter() - t0)
+        if status != 200:
+            errors.append(str(status))
+        if interval:
+            nxt += interval
+            time.sleep(max(0.0, nxt - time.perf_counter()))
+    conn.close()
 
 
 def _client_proc(base, tokens, frames, writes, interval, offset, start_at, queue) -> None:

@@ -50,9 +50,10 @@ def put_labels(frame_id: Id, body: LabelsIn, session: SessionDep,
                user: CurrentUserDep) -> LabelsSaved:
     """Upsert the caller's labels of these cells (``label: null`` clears); all or nothing."""
     frame = video_svc.get_frame(session, user, frame_id)
-    saved = label_svc.put_cells(session, frame.video.project, frame, user, _edits(body.cells))
-    cells = [Cell(**c) for c in label_svc.get_cells(session, frame, user)]
-    return LabelsSaved(saved=saved, cells=cells, client_seq=body.client_seq)
+    after: list[dict] = []
+    saved = label_svc.put_cells(session, frame.video.project, frame, user, _edits(body.cells),
+                                result=after)
+    return LabelsSaved(saved=saved, cells=[Cell(**c) for c in after], client_seq=body.client_seq)
 
 
 @router.get("/frames/{frame_id}/history", response_model=list[HistoryOut])

@@ -73,9 +73,13 @@ def _upsert(dialect: str):
 
 
 def _apply(session: Session, frame: Frame, annotator: User, changed_by: User,
-           edits: dict[tuple[int, int], int | None]) -> int:
-    """Write ``edits`` inside the caller's transaction; returns the number of cells changed."""
-    if not edits:
+           edits: dict[tuple[int, int], int | None], after: dict | None = None) -> int:
+    """Write ``edits`` inside the caller's transaction; returns the number of cells changed.
+
+    ``after``, if given, is filled with the annotator's cells of the frame after the write
+    (``{(row, col): code}``), read in the same transaction.
+    """
+    if not edits and after is None:
         return 0
     if session.get_bind().dialect.name == "postgresql":
         # one writer per (frame, annotator) at a time, so "old" in the history is exact even
@@ -106,15 +110,32 @@ def _apply(session: Session, frame: Frame, annotator: User, changed_by: User,
                                             tuple_(Label.row, Label.col).in_(clears)))
     if history:
         session.execute(LabelHistory.__table__.insert(), history)
+    if after is not None:
+        after.update(old)
+        for key, new in edits.items():
+            if new is None:
+                after.pop(key, None)
+            else:
+                after[key] = new
     return len(history)
 
 
 def put_cells(session: Session, project: Project, frame: Frame, annotator: User,
-              cells: list[CellEdit], *, changed_by: User | None = None) -> int:
-    """Upsert one frame's cells for ``annotator`` (``label=None`` clears); all or nothing."""
+              cells: list[CellEdit], *, changed_by: User | None = None,
+              result: list | None = None) -> int:
+    """Upsert one frame's cells for ``annotator`` (``label=None`` clears); all or nothing.
+
+    Returns the number of cells changed; ``result``, if given, receives the annotator's cells
+    of the frame after the write (as :func:`get_cells` would return them).
+    """
     edits = validate_edits(project, frame, cells)
+    after: dict | None = {} if result is not None else None
     with write_transaction(session):
-        return _apply(session, frame, annotator, changed_by or annotator, edits)
+        n = _apply(session, frame, annotator, changed_by or annotator, edits, after)
+    if result is not None:
+        result.extend({"row": r, "col": c, "label": LABEL_NAMES[v]}
+                      for (r, c), v in sorted(after.items()))
+    return n
 
 
 def put_batch(session: Session, user: User, items: list[tuple[Frame, list[CellEdit]]]) -> int:
