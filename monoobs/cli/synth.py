@@ -54,7 +54,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from monoobs.synth import SCENE_KINDS, generate, validate
-    from monoobs.synth.generate import _check_target
+    from monoobs.synth.generate import check_target
 
     frames = _int("frames", args.frames, 1)
     seed = _int("seed", args.seed, 0)
@@ -72,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
         raise CLIError(str(exc)) from None
     out = Path(args.out)
     try:
-        _check_target(out)
+        check_target(out)
     except FileExistsError as exc:
         raise CLIError(str(exc)) from None
 

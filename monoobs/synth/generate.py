@@ -131,7 +131,8 @@ def _imwrite(path: Path, img: np.ndarray) -> None:
         raise OSError(f"{path}: could not write the image")
 
 
-def _check_target(out: Path) -> None:
+def check_target(out: Path) -> None:
+    """Raise ``FileExistsError`` unless ``out`` is absent, an empty folder or a synthetic set."""
     if out.exists() and not out.is_dir():
         raise FileExistsError(f"{out}: exists and is not a folder")
     if out.is_dir() and any(out.iterdir()) and not is_synth_set(out):
@@ -179,7 +180,7 @@ def generate(out_dir: str | os.PathLike[str], *, frames: int = 250, seed: int = 
         raise ValueError(f"seed must be >= 0, got {seed}")
     w, h = (int(v) for v in size)
     out = Path(out_dir)
-    _check_target(out)
+    check_target(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
     try:
@@ -193,7 +194,7 @@ def generate(out_dir: str | os.PathLike[str], *, frames: int = 250, seed: int = 
 
 def _swap_in(tmp: Path, out: Path) -> None:
     if out.exists():
-        _check_target(out)  # still ours (or empty) at the end
+        check_target(out)  # still ours (or empty) at the end
         trash = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=out.parent))
         os.rename(out, trash / "old")
         os.rename(tmp, out)

@@ -355,3 +355,11 @@ def test_contact_sheet(small_set, tmp_path):
     assert sheet.dtype == np.uint8 and sheet.shape == (2 * 120, 2 * 80, 3)  # 3 tiles -> 2 rows
     p = synth.save_contact_sheet(out, tmp_path / "sheet.png", cols=3, tile_width=80)
     assert read_image(p, color=True).shape == (120, 240, 3)
+
+
+def test_cli_refuses_a_file(tmp_path, capsys):
+    out = tmp_path / "video.mp4"
+    out.write_bytes(b"x")
+    assert main(["synth", str(out), "--frames", "2", "--size", "160x120", "--quiet"]) == 2
+    assert "not a folder" in capsys.readouterr().err
+    assert out.read_bytes() == b"x"
