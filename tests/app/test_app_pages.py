@@ -1,0 +1,68 @@
+"""HTML pages: upload through the project page, admin pages, error pages."""
+
+from __future__ import annotations
+
+import re
+
+from app.models import Frame, Video
+
+
+def _login(client, name, password):
+    page = client.get("/login")
+    token = re.search(r'name="csrf_token" value="([^"]+)"', page.text).group(1)
+    r = client.post("/login", data={"username": name, "password": password, "csrf_token": token},
+                    follow_redirects=False)
+    assert r.status_code == 303
+    return re.search(r'<meta name="csrf-token" content="([^"]+)"', client.get("/").text).group(1)
+
+
+def test_admin_uploads_through_the_project_page(ctx, project, small_video):
+    token = _login(ctx.client, "admin", "admin-password")
+    url = f"/projects/{project['id']}/videos"
+    r = ctx.client.post(url, data={"csrf_token": token, "every": "15"},
+                        files={"file": ("walk.mp4", small_video.read_bytes(), "video/mp4")},
+                        follow_redirects=False)
+    assert r.status_code == 303, r.text
+    page = ctx.client.get(f"/projects/{project['id']}")
+    assert "walk.mp4" in page.text and page.text.count('data-testid="frame-link-') == 2
+    # bad file: the page shows the error, nothing is stored
+    r = ctx.client.post(url, data={"csrf_token": token},
+                        files={"file": ("notes.mp4", b"not a video", "video/mp4")})
+    assert r.status_code == 422 and "not a readable video" in r.text
+    assert 'data-testid="upload-error"' in r.text
+    # no CSRF token: refused, nothing stored
+    r = ctx.client.post(url, files={"file": ("again.mp4", small_video.read_bytes(), "video/mp4")})
+    assert r.status_code == 403
+    assert ctx.count(Video) == 1 and ctx.count(Frame) == 2
+    assert [p.name for p in ctx.settings.tmp_dir.iterdir()] == []
+
+
+def test_annotator_cannot_upload_through_the_page(ctx, project, small_video, video):
+    token = _login(ctx.client, "ann1", "ann1-password")
+    r = ctx.client.post(f"/projects/{project['id']}/videos", data={"csrf_token": token},
+                        files={"file": ("x.mp4", small_video.read_bytes(), "video/mp4")})
+    assert r.status_code == 403
+    assert ctx.count(Video) == 1
+    page = ctx.client.get(f"/projects/{project['id']}")
+    assert 'data-testid="upload-form"' not in page.text
+
+
+def test_index_shows_progress_and_nav(ctx, project, video):
+    _login(ctx.client, "ann1", "ann1-password")
+    page = ctx.client.get("/")
+    assert 'data-testid="nav-user"' in page.text and "ann1 (annotator)" in page.text
+    assert re.search(r"\d+ / \d+ frames", page.text)
+    assert 'data-testid="nav-admin-users"' not in page.text
+
+
+def test_unknown_page_is_an_html_404(ctx, project):
+    _login(ctx.client, "admin", "admin-password")
+    r = ctx.client.get("/projects/4242")
+    assert r.status_code == 404 and r.headers["content-type"].startswith("text/html")
+    assert 'data-testid="error-detail"' in r.text
+
+
+def test_security_headers(ctx):
+    r = ctx.client.get("/login")
+    assert r.headers["x-content-type-options"] == "nosniff"
+    assert r.headers["x-frame-options"] == "DENY"
