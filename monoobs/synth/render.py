@@ -270,6 +270,12 @@ class SceneModel:
             if max(h, w) > 30000:
                 raise ValueError("scene too large for the texture atlas (30,000 texels a side)")
             tex = self._shade(s, self._texture(s, h, w, cache))
+            if s.kind == "object" and s.axis != 3:
+                # worn, slightly darker edges: the faces of one object stay distinguishable
+                e = max(int(round(0.012 * dens)), 1)
+                for sl in ((slice(0, e), slice(None)), (slice(h - e, h), slice(None)),
+                           (slice(None), slice(0, e)), (slice(None), slice(w - e, w))):
+                    tex[sl] *= 0.8
             if s.kind == "room" and s.label == CEILING:
                 self._paint_lights(tex, s)
             img = tex.astype(np.uint8)
@@ -647,7 +653,7 @@ class Renderer:
             c0, c1 = max(int(uc - 2.5 * su), 0), min(int(uc + 2.5 * su) + 1, w)
             if r1 <= r0 or c1 <= c0:
                 continue
-            amp = 55.0 * gloss * min(scene.light_level, 1.0) * min(li.power / 8.0, 1.5)
+            amp = 45.0 * gloss * min(scene.light_level, 1.0) * min(li.power / 8.0, 1.5)
             gy = amp * np.exp(-0.5 * ((np.arange(r0, r1, dtype=np.float32) + 0.5 - vc) / sv) ** 2)
             gx = np.exp(-0.5 * ((np.arange(c0, c1, dtype=np.float32) + 0.5 - uc) / su) ** 2)
             blob = np.outer(gy, gx)
