@@ -363,3 +363,16 @@ def test_cli_refuses_a_file(tmp_path, capsys):
     assert main(["synth", str(out), "--frames", "2", "--size", "160x120", "--quiet"]) == 2
     assert "not a folder" in capsys.readouterr().err
     assert out.read_bytes() == b"x"
+
+
+def test_mask_is_the_same_on_every_machine():
+    # masks use IEEE-exact arithmetic only (plus the pose's sin/cos): this digest, taken once,
+    # must come out the same wherever the tests run; if it does not, masks are not portable
+    scene = Scene(width=4.0, height=3.0, length=6.0,
+                  obstacles=(Box((1.5, 0.0, 3.0), (2.5, 1.0, 3.5)), Cylinder(3.0, 4.5, 0.3, 0.0, 0.9)),
+                  openings=(Opening("left", 1.5, 3.5, 2.2, 1.0),), seed=1, texel_density=32)
+    pose = Pose((2.1, 1.3, 0.8), yaw=-0.3, pitch=-0.05, roll=0.04)
+    _, mask, _ = render(scene, pose, (320, 240))
+    assert np.bincount(mask.ravel(), minlength=4).tolist() == [47901, 9036, 4855, 15008]
+    assert hashlib.sha256(mask.tobytes()).hexdigest() == \
+        "9dd0f85096d912bf513b58678fc02cc6591e2b19547b67f73e158a6db40bd63b"
