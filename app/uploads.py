@@ -42,6 +42,16 @@ class Upload:
     size: int = 0
     fields: dict[str, str] = field(default_factory=dict)
 
+    @property
+    def file_path(self) -> Path:
+        if self.path is None:
+            raise Invalid("multipart field 'file' (a file) is required")
+        return self.path
+
+    @property
+    def file_name(self) -> str:
+        return self.filename or ""
+
     def discard(self) -> None:
         if self.path is not None:
             self.path.unlink(missing_ok=True)

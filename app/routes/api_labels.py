@@ -66,7 +66,8 @@ def get_history(frame_id: Id, session: SessionDep, user: CurrentUserDep,
 
     def name(uid: int) -> str:
         if uid not in names:
-            names[uid] = session.get(User, uid).name
+            u = session.get(User, uid)
+            names[uid] = u.name if u is not None else f"#{uid}"
         return names[uid]
 
     return [HistoryOut(row=h.row, col=h.col,

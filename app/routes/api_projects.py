@@ -49,7 +49,8 @@ def list_projects(session: SessionDep, user: CurrentUserDep) -> list[ProjectOut]
 @router.post("", response_model=ProjectOut, status_code=201,
              responses={409: {"model": Problem}, 422: {"model": Problem}})
 def create_project(body: ProjectCreate, session: SessionDep, _admin: AdminDep) -> ProjectOut:
-    project = project_svc.create_project(session, body.name, label_set=body.label_set,
+    labels = [str(n) for n in body.label_set] if body.label_set is not None else None
+    project = project_svc.create_project(session, body.name, label_set=labels,
                                          cell_size=body.cell_size, every=body.every,
                                          overlap=body.overlap, blind=body.blind)
     return ProjectOut.model_validate(project)
@@ -116,7 +117,7 @@ async def upload_video(project_id: Id, request: Request, session: SessionDep,
     try:
         every = _int_field(up.fields.get("every"))
         video = await run_in_threadpool(video_svc.ingest_upload, session, settings, project,
-                                        up.path, original_name=up.filename, every=every)
+                                        up.file_path, original_name=up.file_name, every=every)
         return await run_in_threadpool(video_out, session, video)
     finally:
         up.discard()

@@ -26,24 +26,28 @@ def index(request: Request, session: SessionDep, user: PageUserDep) -> Response:
     return render(request, "index.html", {"projects": rows})
 
 
-@router.get("/projects/{project_id}")
-def project_page(project_id: Id, request: Request, session: SessionDep,
-                 user: PageUserDep) -> Response:
+def _project_context(session, user, project_id: int) -> dict:
     project = project_svc.get_visible(session, user, project_id)
     videos = []
     for v in video_svc.project_videos(session, project):
         frames = video_svc.video_frames(session, v)
         mine = assigned_ids(session, user, [f.id for f in frames])
         videos.append((v, [(f, f.id in mine) for f in frames]))
-    return render(request, "project.html", {
-        "project": project, "videos": videos,
-        "progress": project_svc.progress(session, project, user),
-        "members": project_svc.members(session, project), "error": None})
+    return {"project": project, "videos": videos,
+            "progress": project_svc.progress(session, project, user),
+            "members": project_svc.members(session, project), "error": None}
+
+
+@router.get("/projects/{project_id}")
+def project_page(project_id: Id, request: Request, session: SessionDep,
+                 user: PageUserDep) -> Response:
+    return render(request, "project.html", _project_context(session, user, project_id))
 
 
 @router.post("/projects/{project_id}/videos")
 async def upload_page(project_id: Id, request: Request, session: SessionDep,
                       settings: SettingsDep, user: PageUserDep) -> Response:
+    """The project page's upload form (admins); errors are shown on the page."""
     if user.role != "admin":
         raise Forbidden("only admins upload videos")
     project = await run_in_threadpool(project_svc.get_visible, session, user, project_id)
@@ -54,10 +58,12 @@ async def upload_page(project_id: Id, request: Request, session: SessionDep,
     try:
         check_form_csrf(request, up.fields.get("csrf_token"))
         every = up.fields.get("every") or ""
-        await run_in_threadpool(video_svc.ingest_upload, session, settings, project, up.path,
-                                original_name=up.filename,
+        await run_in_threadpool(video_svc.ingest_upload, session, settings, project,
+                                up.file_path, original_name=up.file_name,
                                 every=int(every) if every.isdigit() else None)
     except AppError as exc:
+        if exc.status == 403:
+            raise
         return await _project_error(request, session, user, project_id, exc)
     finally:
         up.discard()
@@ -65,10 +71,9 @@ async def upload_page(project_id: Id, request: Request, session: SessionDep,
 
 
 async def _project_error(request, session, user, project_id, exc: AppError) -> Response:
-    response = await run_in_threadpool(project_page, project_id, request, session, user)
-    body = render(request, "project.html", {**response.context, "error": exc.detail},
+    context = await run_in_threadpool(_project_context, session, user, project_id)
+    return render(request, "project.html", {**context, "error": exc.detail},
                   status_code=exc.status)
-    return body
 
 
 @router.get("/annotate/{frame_id}")

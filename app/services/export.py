@@ -72,6 +72,8 @@ def cell_grids(session: Session, project: Project, *, annotator: User | None,
         votes[fid][(r, c)].append(lab)
     for fid in sorted(votes):
         frame = session.get(Frame, fid)
+        if frame is None:  # deleted meanwhile
+            continue
         grid = np.full((frame.rows, frame.cols), UNLABELLED, dtype=np.uint8)
         for (r, c), labs in votes[fid].items():
             counts = np.bincount(labs, minlength=4)
@@ -95,6 +97,8 @@ def mask_files(session: Session, settings: Settings, project: Project, *,
     for frame, grid in cell_grids(session, project, annotator=annotator, consensus=consensus):
         stem = f"v{frame.video_id:04d}_{frame.stem}"
         image = cv2.imread(str(video_svc.frame_file(settings, frame)), cv2.IMREAD_COLOR)
+        if image is None:
+            raise NotFound(f"image of frame {frame.id} cannot be read")
         ok_i, img_png = cv2.imencode(".png", image)
         ok_m, mask_png = cv2.imencode(".png", grid_to_mask(frame, grid, project.cell_size))
         if not (ok_i and ok_m):  # pragma: no cover - encoder failure
@@ -108,7 +112,8 @@ def masks_zip(session: Session, settings: Settings, project: Project, *,
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w", zipfile.ZIP_STORED) as zf:
         meta = {"project": project.name, "cell_size": project.cell_size,
-                "annotator": None if consensus else annotator.name, "consensus": consensus}
+                "annotator": annotator.name if annotator is not None and not consensus else None,
+                "consensus": consensus}
         zf.writestr("manifest.json", json.dumps(meta))
         for rel, data in mask_files(session, settings, project, annotator=annotator,
                                     consensus=consensus):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from sqlalchemy import bindparam, delete, func, select, tuple_
+from sqlalchemy import bindparam, delete, func, insert, select, tuple_
 from sqlalchemy.dialects import postgresql, sqlite
 from sqlalchemy.orm import Session
 
@@ -109,7 +109,7 @@ def _apply(session: Session, frame: Frame, annotator: User, changed_by: User,
                                             Label.annotator_id == annotator.id,
                                             tuple_(Label.row, Label.col).in_(clears)))
     if history:
-        session.execute(LabelHistory.__table__.insert(), history)
+        session.execute(insert(LabelHistory), history)
     if after is not None:
         after.update(old)
         for key, new in edits.items():
@@ -132,7 +132,7 @@ def put_cells(session: Session, project: Project, frame: Frame, annotator: User,
     after: dict | None = {} if result is not None else None
     with write_transaction(session):
         n = _apply(session, frame, annotator, changed_by or annotator, edits, after)
-    if result is not None:
+    if result is not None and after is not None:
         result.extend({"row": r, "col": c, "label": LABEL_NAMES[v]}
                       for (r, c), v in sorted(after.items()))
     return n
@@ -150,7 +150,7 @@ def put_batch(session: Session, user: User, items: list[tuple[Frame, list[CellEd
 
 def set_grid(session: Session, frame: Frame, annotator: User, grid, *, changed_by: User) -> int:
     """Store a whole ``(rows, cols)`` array of label codes (255 = leave unlabelled)."""
-    edits = {(int(r), int(c)): int(grid[r, c])
+    edits: dict[tuple[int, int], int | None] = {(int(r), int(c)): int(grid[r, c])
              for r in range(min(frame.rows, grid.shape[0]))
              for c in range(min(frame.cols, grid.shape[1])) if int(grid[r, c]) in LABEL_NAMES}
     with write_transaction(session):

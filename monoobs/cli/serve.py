@@ -25,7 +25,7 @@ def _data_arg(p: argparse.ArgumentParser) -> None:
                         "or ./monoobs-data")
 
 
-def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("serve", help="run the web app (uvicorn)",
                        description="Apply the migrations and serve the web app.")
     p.add_argument("--host", default="127.0.0.1")
@@ -110,8 +110,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 def _settings(args: argparse.Namespace):
     from app.config import Settings
 
-    overrides = {"data_dir": Path(args.data)} if getattr(args, "data", None) else {}
-    return Settings(**overrides)
+    if getattr(args, "data", None):
+        return Settings(data_dir=Path(args.data))
+    return Settings()
 
 
 def _open(args: argparse.Namespace, *, migrate: bool = True):
