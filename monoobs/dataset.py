@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -143,7 +143,7 @@ def _image_size(path: Path) -> tuple[int, int]:
     return int(img.shape[0]), int(img.shape[1])
 
 
-def read_sets(paths: list[str | os.PathLike[str]]) -> list[LabelledSet]:
+def read_sets(paths: Sequence[str | os.PathLike[str]]) -> list[LabelledSet]:
     """Read several sets; a ``VideoError`` while reading is reported as a ``DatasetError``."""
     out = []
     for p in paths:

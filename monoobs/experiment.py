@@ -32,7 +32,7 @@ EXPERIMENTS: dict[str, str | tuple[str, ...]] = {
     "BSS": "bss",
     "All": "all",
 }
-DEFAULT_GRID = {"C": [0.3, 1.0, 3.0], "gamma": ["scale", 0.3]}
+DEFAULT_GRID: dict[str, list[Any]] = {"C": [0.3, 1.0, 3.0], "gamma": ["scale", 0.3]}
 
 
 def synth_sets(root: str | os.PathLike[str], *, n_videos: int = 9, n_train: int = 2,
@@ -43,7 +43,8 @@ def synth_sets(root: str | os.PathLike[str], *, n_videos: int = 9, n_train: int 
     from monoobs import synth
 
     root = Path(root)
-    train, test = [], []
+    train: list[Path] = []
+    test: list[Path] = []
     for i in range(n_videos):
         kind = "corridor" if i % 2 == 0 else "room"
         is_train = i < n_train
@@ -57,10 +58,16 @@ def synth_sets(root: str | os.PathLike[str], *, n_videos: int = 9, n_train: int 
                   and m.get("every") == step and m.get("scene") == kind
                   and list(m.get("size", [])) == list(size))
         if not ok:
+            cb = None if progress is None else _named_progress(progress, name)
             synth.generate(out, frames=frames, seed=seed + i, size=size, every=step, scene=kind,
-                           progress=(lambda d, t, n=name: progress(n, d, t)) if progress else None)
+                           progress=cb)
         (train if is_train else test).append(out)
     return train, test
+
+
+def _named_progress(progress: Callable[[str, int, int], None],
+                    name: str) -> Callable[[int, int], None]:
+    return lambda done, total: progress(name, done, total)
 
 
 def run_experiment(train_dirs: Sequence[Path], test_dirs: Sequence[Path], *, every: int = 50,

@@ -159,13 +159,52 @@ def raw_cell_features(frame: np.ndarray, prev: np.ndarray | None = None, *,
         if p.shape != f.shape:
             raise ValueError(f"previous frame is {p.shape[::-1]} but the frame is {f.shape[::-1]}")
     fns = _family_functions()
-    out = {}
+    out: dict[str, np.ndarray] = {}
+    # work shared between families: one gradient for e1 + eHOG, one histogram pass for
+    # entropy, histogram PCA and BSS (the same values as the separate calls, bit for bit)
+    shared = _shared_blocks(f, families, cell_size, timings)
     for fam in families:
+        if fam in shared:
+            out[fam] = shared[fam]
+            continue
         t0 = time.perf_counter()
         block = np.asarray(fns[fam](f, p, cell_size), dtype=np.float64)
         if timings is not None:
             timings[fam] = timings.get(fam, 0.0) + time.perf_counter() - t0
         out[fam] = block
+    return out
+
+
+def _shared_blocks(f: np.ndarray, families: Sequence[str], cell_size: int,
+                   timings: dict[str, float] | None) -> dict[str, np.ndarray]:
+    import time
+
+    from monoobs.features import gradient, histogram
+
+    out: dict[str, np.ndarray] = {}
+    if "e1" in families and "ehog" in families:
+        t0 = time.perf_counter()
+        e1, ehog = gradient.energy_descriptors(f, cell_size=cell_size)
+        out["e1"], out["ehog"] = np.asarray(e1, np.float64), np.asarray(ehog, np.float64)
+        if timings is not None:
+            half = (time.perf_counter() - t0) / 2
+            timings["e1"] = timings.get("e1", 0.0) + half
+            timings["ehog"] = timings.get("ehog", 0.0) + half
+    hist_fams = [x for x in ("entropy", "hist_pca", "bss") if x in families]
+    if len(hist_fams) > 1:
+        t0 = time.perf_counter()
+        counts = histogram.cell_histograms(f, cell_size=cell_size)
+        t_hist = time.perf_counter() - t0
+        for fam in hist_fams:
+            t1 = time.perf_counter()
+            if fam == "entropy":
+                out[fam] = np.asarray(histogram.entropy_from_histograms(counts), np.float64).reshape(len(counts), -1)
+            elif fam == "hist_pca":
+                out[fam] = counts / float(cell_size * cell_size)
+            else:
+                out[fam] = np.asarray(histogram.bss_from_histograms(counts), np.float64)
+            if timings is not None:
+                timings[fam] = timings.get(fam, 0.0) + time.perf_counter() - t1 + t_hist / len(hist_fams)
     return out
 
 
@@ -216,7 +255,7 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
         self.random_state = random_state
 
     # -- raw blocks ---------------------------------------------------------------------------
-    def _validate_params(self) -> tuple[str, ...]:  # type: ignore[override]
+    def _validate_params(self) -> tuple[str, ...]:
         if not isinstance(self.cell_size, int | np.integer) or self.cell_size < 8:
             raise ValueError(f"cell_size must be an int >= 8, got {self.cell_size!r}")
         if self.edge not in ("drop", "pad"):
@@ -324,7 +363,7 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
             start += w
         return out
 
-    def __sklearn_tags__(self):  # type: ignore[no-untyped-def]
+    def __sklearn_tags__(self):
         tags = super().__sklearn_tags__()
         tags.input_tags.two_d_array = False
         tags.requires_fit = True

@@ -80,8 +80,9 @@ def crop_to_grid(frame: np.ndarray, *, cell_size: int = DEFAULT_CELL_SIZE,
         return frame[: g.height, : g.width]
     pad = [(0, g.height - frame.shape[0]), (0, g.width - frame.shape[1])]
     pad += [(0, 0)] * (frame.ndim - 2)
-    mode = "reflect" if min(frame.shape[:2]) > 1 else "edge"
-    return np.pad(frame, pad, mode=mode)
+    if min(frame.shape[:2]) > 1:
+        return np.pad(frame, pad, mode="reflect")
+    return np.pad(frame, pad, mode="edge")
 
 
 def cell_view(frame: np.ndarray, *, cell_size: int = DEFAULT_CELL_SIZE,

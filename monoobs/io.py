@@ -101,8 +101,10 @@ def write_feature_table(out: str | os.PathLike[str], *, features: np.ndarray, na
     try:
         if suffix == ".npz":
             with os.fdopen(fd, "wb") as fh:
-                np.savez_compressed(fh, features=features, names=np.asarray(names, dtype=str),
-                                    source=np.asarray(source, dtype=str), **meta)
+                arrays: dict[str, np.ndarray] = {"features": features,
+                                                 "names": np.asarray(names, dtype=str),
+                                                 "source": np.asarray(source, dtype=str), **meta}
+                np.savez_compressed(fh, **arrays)  # type: ignore[arg-type]
         else:
             with os.fdopen(fd, "w", newline="") as fh:
                 w = csv.writer(fh)

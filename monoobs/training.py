@@ -58,7 +58,7 @@ def cell_table(sets: Sequence[LabelledSet], extractor: FeatureExtractor, *,
     metas: list[tuple[np.ndarray, ...]] = []
     is_video: dict[str, bool] = {}
 
-    def inputs():  # type: ignore[no-untyped-def]
+    def inputs():
         for ls in sets:
             is_video[ls.name] = bool(ls.manifest.get("indices"))
             for item in read_set_items(ls, cell_size=extractor.cell_size, edge=extractor.edge):

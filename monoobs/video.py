@@ -103,6 +103,7 @@ class VideoReader:
                  count_frames: bool = False) -> None:
         self.path = Path(path)
         self.color = color
+        self._images: list[Path] | None
         if not self.path.exists():
             raise VideoError(f"{self.path}: no such file or folder")
         if self.path.is_dir():
@@ -194,7 +195,7 @@ class VideoReader:
         cap = cv2.VideoCapture(str(self.path))
         try:
             i = 0
-            prev: np.ndarray | None = None
+            last: np.ndarray | None = None
             decoded_any = False
             while stop is None or i < stop:
                 wanted = i >= start and (i - start) % every == 0
@@ -208,10 +209,10 @@ class VideoReader:
                     img = _to_mode(bgr, self.color)
                     if wanted:
                         decoded_any = True
-                        yield Frame(i, img), (prev if i > 0 else None)
-                    prev = img
+                        yield Frame(i, img), (last if i > 0 else None)
+                    last = img
                 else:
-                    prev = None
+                    last = None
                 i += 1
             if not decoded_any and start == 0:
                 raise VideoError(f"{self.path}: no frames could be decoded")
@@ -243,7 +244,7 @@ def write_video(path: str | os.PathLike[str], frames: Iterator[np.ndarray] | lis
     Returns the number of frames written; raises ``VideoError`` when no writer can be opened.
     """
     p = Path(path)
-    fourcc = cv2.VideoWriter_fourcc(*("MJPG" if p.suffix.lower() == ".avi" else "mp4v"))
+    fourcc = cv2.VideoWriter.fourcc(*("MJPG" if p.suffix.lower() == ".avi" else "mp4v"))
     writer: cv2.VideoWriter | None = None
     n = 0
     try:

@@ -13,7 +13,7 @@ from tqdm import tqdm
 from monoobs.cli import CLIError
 
 
-def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "demo",
         help="generate a synthetic labelled video, extract its features, print a summary",

@@ -11,7 +11,7 @@ from tqdm import tqdm
 from monoobs.cli import CLIError
 
 
-def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "features",
         help="extract the per-cell features of a labelled set or a video",
@@ -49,7 +49,7 @@ def run(args: argparse.Namespace) -> int:
     sources: list[np.ndarray] = []
     frames = []
     with tqdm(total=total, desc="features", unit="frame", disable=args.quiet) as bar:
-        def inputs():  # type: ignore[no-untyped-def]
+        def inputs():
             for item in iter_input(args.input, every=args.every, cell_size=args.cell_size,
                                    edge=args.edge):
                 m = item_meta(item, cell_size=args.cell_size, edge=args.edge)

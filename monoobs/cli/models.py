@@ -35,7 +35,7 @@ def _gamma(v: str) -> str | float:
         raise argparse.ArgumentTypeError(f"gamma must be scale, auto or a number, got {v!r}") from None
 
 
-def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def register(sub: argparse._SubParsersAction) -> None:
     t = sub.add_parser("train", help="train a cell classifier on labelled sets",
                        description="Train the paper's per-class SVMs (max vote, unknown) on the "
                                    "cells of one or more labelled sets (images/, masks/).")
@@ -99,13 +99,13 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     x.set_defaults(func=run_experiment)
 
 
-def _read_sets(paths: list[str]):  # type: ignore[no-untyped-def]
+def _read_sets(paths: list[str]):
     from monoobs.dataset import read_sets
 
     return read_sets(paths)
 
 
-def _table(sets, extractor, quiet: bool):  # type: ignore[no-untyped-def]
+def _table(sets, extractor, quiet: bool):
     from monoobs.training import cell_table
 
     total = sum(len(s) for s in sets)
@@ -113,7 +113,7 @@ def _table(sets, extractor, quiet: bool):  # type: ignore[no-untyped-def]
         return cell_table(sets, extractor, progress=bar.update)
 
 
-def _load(path: str):  # type: ignore[no-untyped-def]
+def _load(path: str):
     from monoobs.training import load_cell_model
 
     return load_cell_model(path)
@@ -121,6 +121,7 @@ def _load(path: str):  # type: ignore[no-untyped-def]
 
 def run_train(args: argparse.Namespace) -> int:
     from monoobs.classify import CellClassifier
+    from monoobs.experiment import DEFAULT_GRID
     from monoobs.extract import FeatureExtractor, resolve_families
     from monoobs.training import save_cell_model, train_model
 
@@ -135,7 +136,7 @@ def run_train(args: argparse.Namespace) -> int:
     clf = CellClassifier(kernel=args.kernel, C=args.C, gamma=args.gamma, coef0=args.coef0,
                          class_weight=None if args.class_weight == "none" else "balanced",
                          mode=args.mode, unknown_threshold=args.unknown_threshold)
-    grid = {"C": [0.3, 1.0, 3.0], "gamma": ["scale", 0.3]} if args.search else None
+    grid = DEFAULT_GRID if args.search else None
     if not args.quiet:
         print(f"training on {int((table.y != 255).sum())} labelled cells ...", file=sys.stderr)
     model = train_model(table, features=args.features, classifier=clf, param_grid=grid)
@@ -172,12 +173,11 @@ def run_predict(args: argparse.Namespace) -> int:
     finally:
         if executor is not None:
             executor.shutdown()
+    labels = [np.asarray(r.labels) for r in results]
     if args.smooth and results and results[0].scores is not None:
         thr = clf.unknown_threshold if clf.unknown_threshold not in (None, 0.0) else None
-        grid = np.stack([r.scores for r in results])
-        lab = smooth_scores(grid, classes=list(clf.classes_), unknown_threshold=thr)
-        for r, lb in zip(results, lab, strict=True):
-            r.labels = lb
+        grid = np.stack([np.asarray(r.scores) for r in results])
+        labels = list(smooth_scores(grid, classes=list(clf.classes_), unknown_threshold=thr))
     out.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", dir=out.parent)
     try:
@@ -185,11 +185,11 @@ def run_predict(args: argparse.Namespace) -> int:
             w = csv.writer(fh)
             classes = [PREDICTION_NAMES[int(c)] for c in clf.classes_]
             w.writerow(["frame", "row", "col", "label", "name", *[f"score_{c}" for c in classes]])
-            for r in results:
+            for r, lab in zip(results, labels, strict=True):
                 rows, cols = r.shape
                 for i in range(rows):
                     for j in range(cols):
-                        code = int(r.labels[i, j])
+                        code = int(lab[i, j])
                         sc = [] if r.scores is None else [f"{v:.6g}" for v in r.scores[i, j]]
                         w.writerow([r.index, i, j, code, PREDICTION_NAMES[code], *sc])
         os.replace(tmp, out)
@@ -197,13 +197,14 @@ def run_predict(args: argparse.Namespace) -> int:
         Path(tmp).unlink(missing_ok=True)
         raise
     if args.overlay:
-        by_index = {r.index: r for r in results}
-        frames = (overlay_frame(fr.image, by_index[fr.index].labels, cell_size=ext.cell_size)
+        by_index = {r.index: lab for r, lab in zip(results, labels, strict=True)}
+        frames = (overlay_frame(fr.image, by_index[fr.index], cell_size=ext.cell_size)
                   for fr in VideoReader(args.video, color=True).frames(every=args.every))
         fps = max(1.0, reader.info.fps / args.every)
         n = write_video(args.overlay, frames, fps=fps)
         print(f"{args.overlay}: {n} overlaid frames at {fps:.1f} fps")
-    counts = np.bincount(np.concatenate([r.labels.ravel() for r in results]), minlength=5) if results else []
+    counts = (np.bincount(np.concatenate([lab.ravel() for lab in labels]), minlength=5)
+              if labels else np.zeros(5, dtype=np.int64))
     summary = ", ".join(f"{PREDICTION_NAMES[k]} {int(v)}" for k, v in enumerate(counts) if v)
     print(f"{out}: {len(results)} frames, {summary}")
     return 0

@@ -83,3 +83,13 @@ def test_mismatched_previous_frame():
     ext = FeatureExtractor("fd").fit([np.zeros((160, 160))])
     with pytest.raises(ValueError, match="previous frame"):
         ext.transform_frame(np.zeros((160, 160)), np.zeros((160, 240)))
+
+
+def test_shared_work_gives_the_separate_calls_bit_for_bit(tum_pairs):
+    from monoobs.extract import raw_cell_features
+
+    prev, curr = tum_pairs[1]
+    together = raw_cell_features(curr, prev)
+    for fam in FAMILIES:
+        alone = raw_cell_features(curr, prev, families=[fam])[fam]
+        np.testing.assert_array_equal(together[fam], alone, err_msg=fam)
