@@ -10,6 +10,7 @@ order, so the first ``n`` poses of a longer walk equal the poses of a shorter on
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 
@@ -196,15 +197,20 @@ def camera_path(scene: Scene, n_frames: int, fps: float = 25.0, seed: int = 0, *
         waves.append((f, ph, a))
     glances = _events(stream(1), horizon, 6.0)
     jolts = _events(stream(2), horizon, 4.0)
+    glance_t = [e[0] for e in glances]
+    jolt_t = [e[0] for e in jolts]
+
+    # Python's math (not numpy's vectorised sin) keeps poses identical across CPUs
+    waves_py = [[(float(fi), float(pi), float(ai)) for fi, pi, ai in zip(f, ph, a, strict=True)]
+                for f, ph, a in waves]
 
     def wobble(t: float) -> list[float]:
-        return [float(np.sum(a * np.sin(2 * math.pi * f * t + ph))) for f, ph, a in waves]
+        return [sum(a * math.sin(2 * math.pi * f * t + ph) for f, ph, a in w) for w in waves_py]
 
     def glance(t: float) -> float:
         total = 0.0
-        for t0, r in glances:
-            if t < t0 or t0 < t - 8.0:
-                continue
+        # only events that started in the last 8 s can still act (a glance lasts < 4 s)
+        for t0, r in glances[bisect.bisect_left(glance_t, t - 8.0):bisect.bisect_right(glance_t, t)]:
             # in a room most glances go towards the middle (right on a clockwise lap)
             towards = 0.75 if scene.kind == "room" else 0.5
             inner = 1 if spec.clockwise else -1
@@ -221,7 +227,7 @@ def camera_path(scene: Scene, n_frames: int, fps: float = 25.0, seed: int = 0, *
 
     def jolt(t: float) -> tuple[float, float]:
         roll = pitch = 0.0
-        for t0, r in jolts:
+        for t0, r in jolts[bisect.bisect_left(jolt_t, t - 1.5):bisect.bisect_right(jolt_t, t)]:
             x = t - t0
             if 0 <= x < 1.5:
                 env = math.exp(-x / 0.25) * math.sin(2 * math.pi * (3 + 4 * r[0]) * x)
