@@ -279,10 +279,10 @@ class SceneModel:
             if s.kind == "room" and s.label == CEILING:
                 self._paint_lights(tex, s)
             img = tex.astype(np.uint8)
-            pyr = [img]
+            pyr: list[np.ndarray] = [img]
             for _ in range(N_LEVELS - 1):
                 prev = pyr[-1]
-                pyr.append(cv2.pyrDown(prev) if min(prev.shape[:2]) >= 2 else prev)
+                pyr.append(np.asarray(cv2.pyrDown(prev)) if min(prev.shape[:2]) >= 2 else prev)
             levels.append(pyr)
         # shelf packing of every (surface, level) block, padded by replication
         blocks = [(si, li, lv) for si, pyr in enumerate(levels) for li, lv in enumerate(pyr)]
@@ -505,8 +505,8 @@ class Renderer:
         q = corners - np.asarray(pose.position)
         cam = np.stack([q @ right, q @ down, q @ fw], -1)
         z = cam[..., 2]
-        front = (z > _NEAR).all(axis=1)
-        behind = (z <= _NEAR).all(axis=1)
+        front = np.asarray((z > _NEAR).all(axis=1))
+        behind = np.asarray((z <= _NEAR).all(axis=1))
         K = self.K
         w, h = self.size
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -690,7 +690,7 @@ def render(scene: Scene, camera_pose: Pose, size: tuple[int, int] = (640, 480), 
     ``mask`` holds 0 wall, 1 floor, 2 ceiling, 3 object at every pixel centre; ``depth`` is the
     hit's distance along the optical axis in metres.  Renderers are cached on the scene per size.
     """
-    key = ("renderer", int(size[0]), int(size[1]), float(hfov_deg), bool(noise))
+    key = f"renderer {int(size[0])}x{int(size[1])} {float(hfov_deg)!r} {bool(noise)}"
     r = scene._cache.get(key)
     if r is None:
         r = Renderer(scene, size, hfov_deg=hfov_deg, noise=noise)

@@ -383,8 +383,8 @@ def _make_corridor(seed: int, rng: np.random.Generator) -> Scene:
             group += 1
     items: list[WallItem] = []
     for side in ("left", "right"):
-        blocked = [(o.z0, o.z1) for o in openings if o.side == side]
-        items += _wall_items(rng, side, length, height, blocked)
+        spans = [(o.z0, o.z1) for o in openings if o.side == side]
+        items += _wall_items(rng, side, length, height, spans)
     for side in ("back", "front"):
         items += _wall_items(rng, side, width, height, [])
     spacing = _u(rng, 2.4, 4.0)
@@ -448,8 +448,8 @@ def _make_room(seed: int, rng: np.random.Generator) -> Scene:
                 group += 1
     items: list[WallItem] = []
     for side, wall_len in (("left", length), ("right", length), ("back", width), ("front", width)):
-        blocked = [(o.z0, o.z1) for o in openings if o.side == side]
-        items += _wall_items(rng, side, wall_len, height, blocked)
+        spans = [(o.z0, o.z1) for o in openings if o.side == side]
+        items += _wall_items(rng, side, wall_len, height, spans)
     lights: list[Light] = []
     nx = 2 if width < 6.5 else 3
     power = _u(rng, 6.0, 9.0)

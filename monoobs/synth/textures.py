@@ -159,8 +159,7 @@ def carpet(rng: np.random.Generator, h: int, w: int, dens: float) -> Texture:
     """Carpet: dense pile noise, darker and more saturated, with faint wear patches."""
     lum = _lum(rng, 0.25, 0.6)
     base = _colour(rng, lum, 0.1 + 0.3 * rng.random())
-    pile = rng.random((h, w), dtype=np.float32) - 0.5
-    pile = cv2.GaussianBlur(pile, (0, 0), 0.7)
+    pile = cv2.GaussianBlur(rng.random((h, w), dtype=np.float32) - 0.5, (0, 0), 0.7)
     g = lum * (1.0 + 0.35 * pile + 0.08 * fbm(rng, h, w, 0.5 * dens, 3))
     return _tint(g.astype(np.float32), base)
 
