@@ -35,6 +35,21 @@ UPLOAD_OPENAPI = {
 }
 
 
+IMPORT_SET_OPENAPI = {
+    "requestBody": {
+        "required": True,
+        "content": {"multipart/form-data": {"schema": {
+            "type": "object", "required": ["file", "annotator"],
+            "properties": {
+                "file": {"type": "string", "format": "binary",
+                         "description": "a .zip holding images/STEM.png|jpg and masks/STEM.png"},
+                "annotator": {"type": "string", "pattern": "^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$",
+                              "description": "whose labels the masks become"},
+            }}}},
+    }
+}
+
+
 @dataclass
 class Upload:
     path: Path | None = None

@@ -8,7 +8,7 @@ from fastapi import APIRouter, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
 
 from app.deps import AdminDep, CurrentUserDep, SessionDep, SettingsDep
-from app.errors import Forbidden, Invalid
+from app.errors import Forbidden, Invalid, UnsupportedMedia
 from app.routes.common import Id, video_out
 from app.schemas import (
     PROBLEMS,
@@ -27,7 +27,7 @@ from app.services import export as export_svc
 from app.services import projects as project_svc
 from app.services import users as user_svc
 from app.services import videos as video_svc
-from app.uploads import UPLOAD_OPENAPI, receive_upload
+from app.uploads import IMPORT_SET_OPENAPI, UPLOAD_OPENAPI, receive_upload
 
 router = APIRouter(prefix="/api/projects", tags=["projects"], responses=PROBLEMS)
 
@@ -121,6 +121,35 @@ async def upload_video(project_id: Id, request: Request, session: SessionDep,
         return await run_in_threadpool(video_out, session, video)
     finally:
         up.discard()
+
+
+@router.post("/{project_id}/import-set", response_model=VideoOut, status_code=201,
+             openapi_extra=IMPORT_SET_OPENAPI,
+             responses={413: {"model": Problem}, 415: {"model": Problem}})
+async def import_set(project_id: Id, request: Request, session: SessionDep,
+                     settings: SettingsDep, admin: AdminDep) -> VideoOut:
+    """Import a zipped labelled set (``images/STEM.png|jpg``, ``masks/STEM.png``) as an image-set
+    video whose masks become the labels of ``annotator`` (created, without a password, if new)."""
+    import shutil
+
+    project = await run_in_threadpool(project_svc.get_visible, session, admin, project_id)
+    up = await receive_upload(request, settings)
+    folder = None
+    try:
+        if not up.file_name.lower().endswith(".zip"):
+            raise UnsupportedMedia("send the labelled set as a .zip")
+        annotator = (up.fields.get("annotator") or "").strip()
+        user_svc.check_name(annotator, "annotator name")
+        folder = await run_in_threadpool(export_svc.unzip_labelled_set, settings, up.file_path,
+                                         up.file_name)
+        video = await run_in_threadpool(export_svc.import_labelled_set, session, settings,
+                                        project, folder, annotator_name=annotator,
+                                        changed_by=admin)
+        return await run_in_threadpool(video_out, session, video)
+    finally:
+        up.discard()
+        if folder is not None:
+            shutil.rmtree(folder, ignore_errors=True)
 
 
 def _int_field(value: str | None) -> int | None:

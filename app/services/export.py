@@ -16,7 +16,7 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from app.config import Settings
-from app.errors import Invalid, NotFound
+from app.errors import Invalid, NotFound, PayloadTooLarge
 from app.models import Frame, Label, Project, User, Video
 from app.services import labels as label_svc
 from app.services import projects as project_svc
@@ -138,25 +138,84 @@ def import_labelled_set(session: Session, settings: Settings, project: Project, 
                         annotator_name: str, changed_by: User | None = None) -> Video:
     """Import ``SET/images`` as one image-set video and ``SET/masks`` as one annotator's labels.
 
-    The annotator is created (without a password) if missing and added to the project.  Cell
-    labels come from the masks by the paper's rule (:func:`monoobs.grid.mask_to_cell_labels`).
+    Every mask is read and checked first (values, size against its image), so a bad set stores
+    nothing.  The annotator is created (without a password) if missing and added to the project.
+    Cell labels come from the masks by the paper's rule (:func:`monoobs.grid.mask_to_cell_labels`);
+    images without a mask are imported unlabelled.
     """
     images_dir, masks_dir = set_dir / "images", set_dir / "masks"
     if not images_dir.is_dir():
-        raise NotFound(f"{set_dir}: no images/ folder")
+        raise Invalid(f"{set_dir.name}: not a labelled set (no images/ folder)")
     images = list_images(images_dir)
     if not images:
-        raise Invalid(f"{images_dir}: no images")
-    annotator = user_svc.ensure_user(session, annotator_name, "annotator")
+        raise Invalid(f"{set_dir.name}/images: no images")
+    user_svc.check_name(annotator_name, "annotator name")
+    grids: dict[str, np.ndarray] = {}
+    for img in images:
+        mask_path = masks_dir / f"{img.stem}.png"
+        if not mask_path.is_file():
+            continue
+        try:
+            mask = read_image(mask_path)
+            shape = read_image(img).shape[:2]
+            if mask.shape != shape:
+                raise ValueError(f"mask is {mask.shape[1]}x{mask.shape[0]}, image "
+                                 f"{shape[1]}x{shape[0]}")
+            grids[img.stem] = mask_to_cell_labels(mask, cell_size=project.cell_size)
+        except ValueError as exc:
+            raise Invalid(f"masks/{img.stem}.png: {exc}") from None
     video = video_svc.ingest_folder(session, settings, project, images_dir,
                                     display_name=set_dir.name, kind="set", every=1,
                                     stems=[p.stem for p in images])
+    annotator = user_svc.ensure_user(session, annotator_name, "annotator")
     project_svc.add_member(session, project, annotator)
     for frame in video_svc.video_frames(session, video):
-        mask_path = masks_dir / f"{frame.stem}.png"
-        if not mask_path.is_file():
-            continue
-        mask = read_image(mask_path)
-        grid = mask_to_cell_labels(mask, cell_size=project.cell_size)
-        label_svc.set_grid(session, frame, annotator, grid, changed_by=changed_by or annotator)
+        if frame.stem in grids:
+            label_svc.set_grid(session, frame, annotator, grids[frame.stem],
+                               changed_by=changed_by or annotator)
     return video
+
+
+def unzip_labelled_set(settings: Settings, archive: Path, display: str) -> Path:
+    """Extract ``images/*`` and ``masks/*.png`` of a zipped labelled set (at any depth) into a
+    temp folder under generated-safe names; the caller removes it."""
+    import re
+    import shutil
+    import uuid
+
+    from monoobs.video import IMAGE_SUFFIXES
+
+    try:
+        zf = zipfile.ZipFile(archive)
+    except (zipfile.BadZipFile, OSError):
+        raise Invalid(f"{display}: not a readable zip archive") from None
+    root = settings.tmp_dir / f"set-{uuid.uuid4().hex}"
+    (root / "images").mkdir(parents=True)
+    (root / "masks").mkdir()
+    total = 0
+    try:
+        with zf:
+            for m in zf.infolist():
+                parts = Path(m.filename.replace("\\", "/")).parts
+                if m.is_dir() or len(parts) < 2 or parts[-2] not in ("images", "masks"):
+                    continue
+                name = Path(parts[-1])
+                suffix = name.suffix.lower()
+                if suffix not in IMAGE_SUFFIXES or (parts[-2] == "masks" and suffix != ".png"):
+                    continue
+                stem = re.sub(r"[^A-Za-z0-9_.-]", "_", name.stem)[:100].lstrip(".")
+                if not stem:
+                    continue
+                total += m.file_size
+                if total > 4 * settings.max_upload_bytes:
+                    raise PayloadTooLarge(f"{display}: the set unpacks to more than "
+                                          f"{4 * settings.max_upload_mb:g} MB")
+                with zf.open(m) as src, open(root / parts[-2] / f"{stem}{suffix}", "wb") as dst:
+                    shutil.copyfileobj(src, dst, 1 << 20)
+    except (zipfile.BadZipFile, OSError, EOFError, RuntimeError):
+        shutil.rmtree(root, ignore_errors=True)
+        raise Invalid(f"{display}: the archive is damaged") from None
+    except BaseException:
+        shutil.rmtree(root, ignore_errors=True)
+        raise
+    return root

@@ -232,3 +232,75 @@ def test_zip_of_images_becomes_a_video(ctx, project, tmp_path):
     frames = ctx.client.get(f"/api/videos/{v['id']}/frames", headers=H).json()
     assert [(f["rows"], f["cols"]) for f in frames] == [(2, 3)] * 3
     assert not (ctx.settings.data_dir.parent / "evil.txt").exists()
+
+
+def _zip_set(src, *, bad_mask: bool = False) -> bytes:
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w") as zf:
+        for p in sorted((src / "images").iterdir()):
+            zf.write(p, f"myset/images/{p.name}")
+        for p in sorted((src / "masks").iterdir()):
+            data = p.read_bytes()
+            if bad_mask:
+                m = cv2.imread(str(p), cv2.IMREAD_UNCHANGED).copy()
+                m[0, 0] = 7
+                data = cv2.imencode(".png", m)[1].tobytes()
+            zf.writestr(f"myset/masks/{p.name}", data)
+    return buf.getvalue()
+
+
+def test_import_a_zipped_labelled_set(ctx, project):
+    """A real labelled set (NYU Depth v2, 4 frames) enters as the labels of a named annotator."""
+    from app.models import User
+    from monoobs.grid import mask_to_cell_labels
+    from tests.conftest import DATA
+    from tests.support import require
+
+    src = DATA / "nyuv2-test-4"
+    require(src.is_dir(), f"{src} is missing")
+    H = project["admin"]["headers"]
+    url = f"/api/projects/{project['id']}/import-set"
+    r = ctx.client.post(url, headers=H, data={"annotator": "nyu-gt"},
+                        files={"file": ("nyu.zip", _zip_set(src), "application/zip")})
+    assert r.status_code == 201, r.text
+    v = r.json()
+    assert (v["kind"], v["frame_count"], v["n_frames"]) == ("set", 4, 4)
+    frames = ctx.client.get(f"/api/videos/{v['id']}/frames", headers=H).json()
+    first = sorted((src / "masks").iterdir())[0]
+    want = mask_to_cell_labels(cv2.imread(str(first), cv2.IMREAD_UNCHANGED))
+    got = ctx.client.get(f"/api/frames/{frames[0]['id']}/labels?annotator=nyu-gt", headers=H).json()
+    grid = np.full(want.shape, 255, np.uint8)
+    codes = {"wall": 0, "floor": 1, "ceiling": 2, "object": 3}
+    for c in got["cells"]:
+        grid[c["row"], c["col"]] = codes[c["label"]]
+    assert np.array_equal(grid, want)
+    with ctx.session() as s:
+        gt = s.scalar(select(User).where(User.name == "nyu-gt"))
+        assert gt.role == "annotator" and gt.password_hash == ""
+    assert [p.name for p in ctx.settings.tmp_dir.iterdir()] == []
+
+
+def test_import_set_bad_input_stores_nothing(ctx, project):
+    from app.models import Video
+    from tests.conftest import DATA
+    from tests.support import require
+
+    src = DATA / "nyuv2-test-4"
+    require(src.is_dir(), f"{src} is missing")
+    url = f"/api/projects/{project['id']}/import-set"
+    H = project["admin"]["headers"]
+    for data, files, code in (
+        ({"annotator": "gt"}, {"file": ("nyu.zip", _zip_set(src, bad_mask=True))}, 422),
+        ({}, {"file": ("nyu.zip", _zip_set(src))}, 422),
+        ({"annotator": "gt"}, {"file": ("nyu.mp4", _zip_set(src))}, 415),
+        ({"annotator": "gt"}, {"file": ("empty.zip", b"PK\x05\x06" + b"\0" * 18)}, 422),
+    ):
+        r = ctx.client.post(url, headers=H, data=data, files=files)
+        assert r.status_code == code, r.text
+    r = ctx.client.post(url, headers=project["ann1"]["headers"], data={"annotator": "gt"},
+                        files={"file": ("nyu.zip", _zip_set(src))})
+    assert r.status_code == 403
+    assert ctx.count(Video) == 0 and ctx.count(Label) == 0
+    assert [p for p in ctx.settings.data_dir.rglob("*") if p.is_file()
+            and p.parent.name in ("tmp", "frames", "uploads")] == []
+    assert [p.name for p in ctx.settings.frames_dir.iterdir()] == []
