@@ -60,6 +60,7 @@ class Surface:
     gloss: float = 0.0
     kind: str = "room"  # room, recess, object
     cyl: tuple[float, float, float] | None = None  # (x, z, radius) for a cylinder's side
+    rot: tuple[float, float, float] | None = None  # (x, z, yaw): a turned box's face
 
     def world(self, uu: np.ndarray, vv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """World points ``(..., 3)`` and normals ``(..., 3)`` of surface coordinates."""
@@ -77,6 +78,13 @@ class Surface:
         p[..., ua] = uu
         p[..., va] = vv
         n[..., self.axis] = self.normal_sign
+        if self.rot is not None:
+            cx, cz, yaw = self.rot
+            cs, sn = math.cos(yaw), math.sin(yaw)
+            x, z = p[..., 0] - cx, p[..., 2] - cz
+            p[..., 0], p[..., 2] = cx + cs * x + sn * z, cz - sn * x + cs * z
+            nx, nz = n[..., 0].copy(), n[..., 2].copy()
+            n[..., 0], n[..., 2] = cs * nx + sn * nz, -sn * nx + cs * nz
         return p, n
 
 
@@ -147,11 +155,15 @@ class SceneModel:
                                                  p.x - p.radius, 2 * p.radius, 1.0 if side else -1.0,
                                                  p.material, key, kind="object"))
             else:
-                self.surfaces += _box_faces(p.lo, p.hi, OBJECT, p.material, key, inward=False,
-                                            kind="object")
+                faces = _box_faces(p.lo, p.hi, OBJECT, p.material, key, inward=False, kind="object")
+                if p.yaw:
+                    for f in faces:
+                        f.rot = (p.centre[0], p.centre[2], p.yaw)
+                self.surfaces += faces
             self.parts.append((base, p))
         self.labels = np.array([s.label for s in self.surfaces], np.uint8)
-        self.part_corners = np.array([_corners(p.lo, p.hi) for _, p in self.parts], np.float64).reshape(-1, 8, 3)
+        self.part_corners = np.array([p.corners() if isinstance(p, Box) else _corners(p.lo, p.hi)
+                                      for _, p in self.parts], np.float64).reshape(-1, 8, 3)
         self.level_labels = np.repeat(self.labels, N_LEVELS)
         self._build_atlas()
 
@@ -228,8 +240,14 @@ class SceneModel:
             lo, hi = part.lo, part.hi
             soft = 0.06 + 0.25 * lo[1]
             strength = 0.55 * math.exp(-lo[1] / 0.6)
-            dx = np.maximum(np.maximum(lo[0] - p[..., 0], p[..., 0] - hi[0]), 0.0)
-            dz = np.maximum(np.maximum(lo[2] - p[..., 2], p[..., 2] - hi[2]), 0.0)
+            px, pz = p[..., 0], p[..., 2]
+            if isinstance(part, Box) and part.yaw:  # into the turned box's own frame
+                cx, _, cz = part.centre
+                cs, sn = math.cos(part.yaw), math.sin(part.yaw)
+                x, z = px - cx, pz - cz
+                px, pz = cx + cs * x - sn * z, cz + sn * x + cs * z
+            dx = np.maximum(np.maximum(lo[0] - px, px - hi[0]), 0.0)
+            dz = np.maximum(np.maximum(lo[2] - pz, pz - hi[2]), 0.0)
             occ = np.maximum(occ, strength * np.exp(-(dx * dx + dz * dz) / (2 * soft * soft)))
         return occ
 
@@ -420,7 +438,11 @@ class Renderer:
             if isinstance(part, Cylinder):
                 self._cylinder(g, sl, dd, ii, o, base, part)
             else:
-                self._box(g, sl, dd, ii, o, base, part.lo, part.hi)
+                if part.yaw:
+                    dd, ii, ob = self._to_box_frame(part, dd, ii, o)
+                    self._box(g, sl, dd, ii, ob, base, part.lo, part.hi)
+                else:
+                    self._box(g, sl, dd, ii, o, base, part.lo, part.hi)
         return g
 
     @staticmethod
@@ -526,6 +548,20 @@ class Renderer:
             else:
                 out.append(self._rect_points(pose, corners[i], _BOX_EDGES))
         return out
+
+    @staticmethod
+    def _to_box_frame(part: Box, dd: list[np.ndarray], ii: list[np.ndarray], o: list[float]):
+        """Rays in a turned box's own frame (the inverse turn about its centre): t is unchanged."""
+        cx, _, cz = part.centre
+        cs, sn = np.float32(math.cos(part.yaw)), np.float32(math.sin(part.yaw))
+        dx = cs * dd[0] - sn * dd[2]
+        dz = sn * dd[0] + cs * dd[2]
+        with np.errstate(divide="ignore"):
+            ix, iz = np.float32(1.0) / dx, np.float32(1.0) / dz
+        x, z = o[0] - cx, o[2] - cz
+        c, s = math.cos(part.yaw), math.sin(part.yaw)
+        ob = [cx + c * x - s * z, o[1], cz + s * x + c * z]
+        return [dx, dd[1], dz], [ix, ii[1], iz], ob
 
     def _box(self, g, sl, dd, ii, o, base, lo, hi) -> None:
         with np.errstate(invalid="ignore"):

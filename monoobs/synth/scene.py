@@ -13,6 +13,8 @@ flat boards leaning against a wall.
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -26,13 +28,31 @@ SIDES = ("left", "right", "back", "front")
 
 @dataclass(frozen=True)
 class Box:
-    """An axis-aligned box part of an obstacle: corners ``lo`` and ``hi`` (x, y, z) in metres."""
+    """A box part of an obstacle: corners ``lo`` and ``hi`` (x, y, z) in metres, turned by
+    ``yaw`` radians about the vertical axis through its centre (positive: its +z face turns
+    towards +x, as a camera's yaw)."""
 
     lo: tuple[float, float, float]
     hi: tuple[float, float, float]
     material: str = "cardboard"
     group: int = 0
     kind: str = "box"
+    yaw: float = 0.0
+
+    @property
+    def centre(self) -> tuple[float, float, float]:
+        return tuple((a + b) / 2 for a, b in zip(self.lo, self.hi, strict=True))  # type: ignore[return-value]
+
+    def corners(self) -> np.ndarray:
+        """The 8 world corners ``(8, 3)``; corner ``i`` takes ``hi`` on axis ``k`` if bit ``k`` is set."""
+        c = np.array([[self.hi[k] if i >> k & 1 else self.lo[k] for k in range(3)] for i in range(8)],
+                     np.float64)
+        if self.yaw:
+            cx, _, cz = self.centre
+            x, z = c[:, 0] - cx, c[:, 2] - cz
+            cs, sn = math.cos(self.yaw), math.sin(self.yaw)
+            c[:, 0], c[:, 2] = cx + cs * x + sn * z, cz - sn * x + cs * z
+        return c
 
 
 @dataclass(frozen=True)
@@ -247,8 +267,43 @@ def _mirror_x(p: Box | Cylinder, width: float) -> Box | Cylinder:
     return Box((width - p.hi[0], p.lo[1], p.lo[2]), (width - p.lo[0], p.hi[1], p.hi[2]), p.material, p.group, p.kind)
 
 
-def _footprint(p: Box | Cylinder) -> tuple[float, float, float, float]:
+def footprint(p: Box | Cylinder) -> tuple[float, float, float, float]:
+    """World ``(x0, z0, x1, z1)`` bounding the part's footprint (turned boxes included)."""
+    if isinstance(p, Box) and p.yaw:
+        c = p.corners()
+        return float(c[:, 0].min()), float(c[:, 2].min()), float(c[:, 0].max()), float(c[:, 2].max())
     return p.lo[0], p.lo[2], p.hi[0], p.hi[2]
+
+
+def _turn_group(parts: list[Box | Cylinder], yaw: float) -> list[Box | Cylinder]:
+    """Turn an obstacle's parts by ``yaw`` about the centre of their joint footprint."""
+    fps = [footprint(p) for p in parts]
+    gx = (min(f[0] for f in fps) + max(f[2] for f in fps)) / 2
+    gz = (min(f[1] for f in fps) + max(f[3] for f in fps)) / 2
+    cs, sn = math.cos(yaw), math.sin(yaw)
+    out: list[Box | Cylinder] = []
+    for p in parts:
+        if isinstance(p, Cylinder):
+            x, z = p.x - gx, p.z - gz
+            out.append(Cylinder(gx + cs * x + sn * z, gz - sn * x + cs * z, p.radius, p.y0, p.y1,
+                                p.material, p.group, p.kind))
+            continue
+        cx, _, cz = p.centre
+        x, z = cx - gx, cz - gz
+        nx, nz = gx + cs * x + sn * z, gz - sn * x + cs * z
+        hx, hz = (p.hi[0] - p.lo[0]) / 2, (p.hi[2] - p.lo[2]) / 2
+        out.append(Box((nx - hx, p.lo[1], nz - hz), (nx + hx, p.hi[1], nz + hz), p.material,
+                       p.group, p.kind, p.yaw + yaw))
+    return out
+
+
+def _maybe_turn(rng: np.random.Generator, parts: list[Box | Cylinder], kind: str,
+                ok: Callable[[list[tuple[float, float, float, float]]], bool]) -> list[Box | Cylinder]:
+    """Half the free-standing obstacles are turned by up to 40 degrees, if they still fit."""
+    if kind in ("board", "cabinet") or rng.random() < 0.5:
+        return parts
+    turned = _turn_group(parts, math.radians(_u(rng, -40.0, 40.0)))
+    return turned if ok([footprint(p) for p in turned]) else parts
 
 
 def _overlaps(a: tuple[float, float, float, float], b: tuple[float, float, float, float],
@@ -362,7 +417,9 @@ def _make_corridor(seed: int, rng: np.random.Generator) -> Scene:
         parts = _object_parts(rng, kind, gap, side_w, z, 1.4, group, height)
         if side == "right":
             parts = [_mirror_x(p, width) for p in parts]
-        fps = [_footprint(p) for p in parts]
+        parts = _maybe_turn(rng, parts, kind, lambda fps: all(
+            fp[0] >= 0 and fp[2] <= width and (fp[2] <= xc - clear or fp[0] >= xc + clear) for fp in fps))
+        fps = [footprint(p) for p in parts]
         blocked = any(o.side == side and not (fp[3] < o.z0 - 0.05 or fp[1] > o.z1 + 0.05)
                       for o in openings for fp in fps)
         if not blocked and not any(_overlaps(a, b) for a in fps for b in footprints):
@@ -411,6 +468,7 @@ def _make_room(seed: int, rng: np.random.Generator) -> Scene:
     footprints: list[tuple[float, float, float, float]] = []
     group = 0
     band = inset - clear  # free depth between each wall and the camera's lane
+    lane = (band, band, width - band, length - band)  # the lane's outer bound (x0, z0, x1, z1)
     # along the four walls: lay out against the left wall in (x, z), then rotate into place
     for side, wall_len in (("left", length), ("right", length), ("back", width), ("front", width)):
         z = _u(rng, 0.2, 1.2)
@@ -424,7 +482,10 @@ def _make_room(seed: int, rng: np.random.Generator) -> Scene:
                 parts = [_transpose_xz(p) for p in parts]
                 if side == "front":
                     parts = [_transpose_xz(_mirror_x(_transpose_xz(p), length)) for p in parts]
-            fps = [_footprint(p) for p in parts]
+            parts = _maybe_turn(rng, parts, kind, lambda fps: all(
+                fp[0] >= 0 and fp[1] >= 0 and fp[2] <= width and fp[3] <= length
+                and not _overlaps(fp, lane, 0.0) for fp in fps))
+            fps = [footprint(p) for p in parts]
             in_room = all(fp[0] >= 0 and fp[1] >= 0 and fp[2] <= width and fp[3] <= length for fp in fps)
             blocked = any(o.side == side and not (fp[3] < o.z0 - 0.05 or fp[1] > o.z1 + 0.05)
                           for o in openings for fp in fps)
@@ -441,7 +502,9 @@ def _make_room(seed: int, rng: np.random.Generator) -> Scene:
             kind = _pick(rng, ("table", "box", "cylinder", "chair"))
             z = _u(rng, iz0, max(iz1 - 0.7, iz0))
             parts = _object_parts(rng, kind, ix0, ix1, z, max(iz1 - z, 0.3), group, height)
-            fps = [_footprint(p) for p in parts]
+            parts = _maybe_turn(rng, parts, kind, lambda fps: all(
+                fp[0] >= ix0 and fp[1] >= iz0 and fp[2] <= ix1 and fp[3] <= iz1 for fp in fps))
+            fps = [footprint(p) for p in parts]
             if all(fp[3] <= iz1 for fp in fps) and not any(_overlaps(a, b) for a in fps for b in footprints):
                 obstacles += parts
                 footprints += fps

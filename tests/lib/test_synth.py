@@ -15,6 +15,7 @@ from monoobs.cli import main
 from monoobs.grid import mask_to_cell_labels
 from monoobs.labels import CEILING, FLOOR, OBJECT, WALL
 from monoobs.synth import Box, Cylinder, Intrinsics, Opening, Pose, Renderer, Scene, render
+from monoobs.synth.scene import footprint
 from monoobs.video import VideoReader, read_image
 
 SIZE = (640, 480)
@@ -46,11 +47,17 @@ def _reference(scene: Scene, cam: tuple[float, float, float], size: tuple[int, i
     margin = np.abs(np.sort(np.stack(ts), axis=0)[1] - t) / t  # closeness to a room edge
     for ob in scene.obstacles:
         lo, hi_ = ob.lo, ob.hi
+        ol, rays = o, (dx, dy, dz)
+        if getattr(ob, "yaw", 0.0):  # a turned box: rays into its own frame
+            cx, cz = (lo[0] + hi_[0]) / 2, (lo[2] + hi_[2]) / 2
+            c, s = math.cos(ob.yaw), math.sin(ob.yaw)
+            ol = (cx + c * (o[0] - cx) - s * (o[2] - cz), o[1], cz + s * (o[0] - cx) + c * (o[2] - cz))
+            rays = (c * dx - s * dz, dy, s * dx + c * dz)
         with np.errstate(divide="ignore", invalid="ignore"):
             near = []
             far = []
-            for k, d in enumerate((dx, dy, dz)):
-                a, b = (lo[k] - o[k]) / d, (hi_[k] - o[k]) / d
+            for k, d in enumerate(rays):
+                a, b = (lo[k] - ol[k]) / d, (hi_[k] - ol[k]) / d
                 near.append(np.minimum(a, b))
                 far.append(np.maximum(a, b))
         tn, tf = np.maximum.reduce(near), np.minimum.reduce(far)
@@ -79,6 +86,17 @@ def test_mask_and_depth_match_the_geometry_pixel_by_pixel():
     ref, ref_t, margin = _reference(scene, CAM, SIZE)
     clear = margin > 1e-4  # pixels whose centre is not on an edge (float32 vs float64)
     assert clear.mean() > 0.98
+    np.testing.assert_array_equal(mask[clear], ref[clear])
+    np.testing.assert_allclose(depth[clear], ref_t[clear], rtol=1e-5)
+
+
+def test_turned_boxes_match_the_geometry():
+    boxes = (Box((1.2, 0.0, 2.6), (2.2, 0.9, 3.2), yaw=0.6), Box((2.6, 0.0, 4.0), (3.4, 1.8, 4.3), yaw=-0.9))
+    scene = Scene(width=4.0, height=3.0, length=6.0, obstacles=boxes, seed=3, texel_density=32)
+    _, mask, depth = render(scene, Pose(CAM), SIZE)
+    ref, ref_t, margin = _reference(scene, CAM, SIZE)
+    clear = margin > 1e-4
+    assert clear.mean() > 0.98 and (ref == OBJECT).mean() > 0.1
     np.testing.assert_array_equal(mask[clear], ref[clear])
     np.testing.assert_allclose(depth[clear], ref_t[clear], rtol=1e-5)
 
@@ -170,15 +188,18 @@ def test_same_seed_same_bytes_different_seed_different_layout():
 
 def test_layouts_vary_and_have_obstacles():
     for kind in ("corridor", "room"):
-        seen = set()
+        seen: set[str] = set()
+        turned: set[int] = set()
         for seed in range(6):
             s = synth.make_scene(seed, kind)
             groups = {o.group for o in s.obstacles}
             assert len(groups) >= 3, (kind, seed)
             kinds = {o.kind for o in s.obstacles}
             seen |= kinds
+            turned |= {o.group for o in s.obstacles if getattr(o, "yaw", 0.0)}
             assert s.wall_items and s.lights
-        assert {"box", "chair", "cylinder", "board"} <= seen | {"board"}
+        assert {"box", "chair", "cylinder", "table", "cabinet", "board"} <= seen, kind
+        assert turned, kind  # some obstacles stand at an angle
 
 
 def test_camera_keeps_clear_of_obstacles_and_moves_forward():
@@ -189,8 +210,9 @@ def test_camera_keeps_clear_of_obstacles_and_moves_forward():
         assert (pos[:, 0] > 0.3).all() and (pos[:, 0] < s.width - 0.3).all()
         assert (pos[:, 2] > 0.3).all() and (pos[:, 2] < s.length - 0.3).all()
         for ob in s.obstacles:
-            inside = ((pos[:, 0] > ob.lo[0] - 0.2) & (pos[:, 0] < ob.hi[0] + 0.2)
-                      & (pos[:, 2] > ob.lo[2] - 0.2) & (pos[:, 2] < ob.hi[2] + 0.2))
+            x0, z0, x1, z1 = footprint(ob)
+            inside = ((pos[:, 0] > x0 - 0.2) & (pos[:, 0] < x1 + 0.2)
+                      & (pos[:, 2] > z0 - 0.2) & (pos[:, 2] < z1 + 0.2))
             assert not inside.any(), (kind, ob)
         step = np.linalg.norm(np.diff(pos[:, [0, 2]], axis=0), axis=1)
         assert 0.005 < step.mean() < 0.05  # metres per frame at 25 fps
