@@ -193,7 +193,6 @@ def _object_parts(rng: np.random.Generator, kind: str, x0: float, x1: float, z: 
                   depth_max: float, group: int, height: float) -> list[Box | Cylinder]:
     """Parts of one obstacle of ``kind`` whose footprint lies in ``x0..x1`` starting at ``z``."""
     avail = x1 - x0
-    _pick(rng, _OBJ_MATS)  # keeps the random stream of earlier layouts
     parts: list[Box | Cylinder] = []
     if kind == "box":
         w = min(_u(rng, 0.3, 0.9), avail)
