@@ -23,8 +23,13 @@ class Base(DeclarativeBase):
     metadata = MetaData(naming_convention=NAMING_CONVENTION)
 
 
-def make_engine(settings: Settings) -> Engine:
-    """An engine for the settings' database; SQLite gets WAL, foreign keys and a busy timeout."""
+def make_engine(settings: Settings, *, manual_checkpoints: bool = False) -> Engine:
+    """An engine for the settings' database; SQLite gets WAL, foreign keys and a busy timeout.
+
+    ``manual_checkpoints`` turns SQLite's automatic WAL checkpoint off: the commit that crosses
+    the threshold would otherwise copy the WAL back (with an fsync) while every other writer
+    waits.  The server then checkpoints from a background thread (:class:`Checkpointer`).
+    """
     url = settings.db_url
     if url.startswith("sqlite"):
         engine = create_engine(url, connect_args={"check_same_thread": False, "timeout": 30},
@@ -40,6 +45,8 @@ def make_engine(settings: Settings) -> Engine:
             cur.execute("PRAGMA foreign_keys=ON")
             cur.execute("PRAGMA synchronous=NORMAL")
             cur.execute(f"PRAGMA busy_timeout={busy}")
+            if manual_checkpoints:
+                cur.execute("PRAGMA wal_autocheckpoint=0")
             cur.close()
 
         @event.listens_for(engine, "begin")
@@ -48,6 +55,40 @@ def make_engine(settings: Settings) -> Engine:
 
         return engine
     return create_engine(url, pool_size=20, max_overflow=40, pool_pre_ping=True)
+
+
+class Checkpointer:
+    """Checkpoint a SQLite WAL every ``interval`` seconds from a daemon thread (PASSIVE: it
+    never blocks readers or writers; what it cannot copy now waits for the next round)."""
+
+    def __init__(self, engine: Engine, interval: float = 2.0) -> None:
+        self.engine = engine
+        self.interval = interval
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="sqlite-checkpoint", daemon=True)
+
+    def start(self) -> Checkpointer:
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=10)
+        self._checkpoint("TRUNCATE")
+
+    def _checkpoint(self, mode: str = "PASSIVE") -> None:
+        try:
+            raw = self.engine.raw_connection()
+            try:
+                raw.cursor().execute(f"PRAGMA wal_checkpoint({mode})")
+            finally:
+                raw.close()
+        except Exception:  # pragma: no cover - a failed checkpoint is retried next round
+            pass
+
+    def _run(self) -> None:
+        while not self._stop.wait(self.interval):
+            self._checkpoint()
 
 
 def make_session_factory(engine: Engine) -> sessionmaker[Session]:

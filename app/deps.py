@@ -50,8 +50,12 @@ def _session_user(request: Request, session: Session) -> User | None:
     return user if user is not None and user.is_active else None
 
 
-def current_user(request: Request, session: SessionDep) -> User:
-    """The API caller: a bearer token, or the session cookie plus ``X-CSRF-Token`` on writes."""
+async def current_user(request: Request, session: SessionDep) -> User:
+    """The API caller: a bearer token, or the session cookie plus ``X-CSRF-Token`` on writes.
+
+    Async on purpose: the lookup is one indexed read (well under a millisecond), cheaper than
+    the hop to a worker thread it would otherwise take on every API request.
+    """
     token = _bearer(request)
     if token is not None:
         user = user_svc.user_for_token(session, token)

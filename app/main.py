@@ -6,6 +6,7 @@ environment (``MONOOBS_*``).  Start-up applies the Alembic migrations; shutdown 
 
 from __future__ import annotations
 
+import time
 from contextlib import asynccontextmanager
 from pathlib import Path
 
@@ -15,7 +16,7 @@ from fastapi.staticfiles import StaticFiles
 from starlette.middleware.sessions import SessionMiddleware
 
 from app.config import Settings, get_settings
-from app.db import make_engine, make_session_factory
+from app.db import Checkpointer, make_engine, make_session_factory
 from app.error_handlers import install_error_handlers
 from app.routes import admin, api_labels, api_projects, api_users, api_videos, auth, pages
 from app.security import RateLimiter
@@ -31,8 +32,8 @@ _SECURITY_HEADERS = [(b"x-content-type-options", b"nosniff"), (b"x-frame-options
 
 
 class SecurityHeaders:
-    """Adds a few security headers to every HTTP response (plain ASGI: no per-request cost
-    beyond the header list)."""
+    """Adds a few security headers to every HTTP response, and ``Server-Timing: app;dur=MS``
+    (time from the request reaching the app to its response headers), in plain ASGI."""
 
     def __init__(self, app) -> None:
         self.app = app
@@ -42,9 +43,13 @@ class SecurityHeaders:
             await self.app(scope, receive, send)
             return
 
+        start = time.perf_counter()
+
         async def send_with_headers(message) -> None:
             if message["type"] == "http.response.start":
-                message["headers"] = list(message.get("headers", [])) + _SECURITY_HEADERS
+                dur = f"app;dur={(time.perf_counter() - start) * 1000:.2f}".encode()
+                message["headers"] = [*message.get("headers", []), *_SECURITY_HEADERS,
+                                      (b"server-timing", dur)]
             await send(message)
 
         await self.app(scope, receive, send_with_headers)
@@ -54,7 +59,7 @@ def create_app(settings: Settings | None = None, *, migrate: bool = True) -> Fas
     """Build the app; ``migrate=False`` skips ``alembic upgrade head`` at start-up."""
     settings = settings or get_settings()
     settings.ensure_dirs()
-    engine = make_engine(settings)
+    engine = make_engine(settings, manual_checkpoints=settings.is_sqlite)
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
@@ -62,7 +67,10 @@ def create_app(settings: Settings | None = None, *, migrate: bool = True) -> Fas
             from app.migrate import upgrade
 
             await run_in_threadpool(upgrade, settings)
+        checkpointer = Checkpointer(engine).start() if settings.is_sqlite else None
         yield
+        if checkpointer is not None:
+            await run_in_threadpool(checkpointer.stop)
         engine.dispose()
 
     app = FastAPI(title="monoobs", version="0.1.0", lifespan=lifespan,

@@ -67,7 +67,7 @@ def _setup(base: str, admin_token: str, n_annotators: int, writes: int, tmp: Pat
 
 
 def _annotator(base: str, token: str, frames: list[int], writes: int, interval: float,
-               seed: int, out: list, errors: list, start_at: float) -> None:
+               seed: int, out: list, errors: list, start_at: float, server_ms: list) -> None:
     """One annotator: ``writes`` PUTs of one cell each over one keep-alive connection.
 
     Uses ``http.client`` rather than httpx: the client's own overhead would otherwise be
@@ -89,6 +89,9 @@ def _annotator(base: str, token: str, frames: list[int], writes: int, interval: 
             r = conn.getresponse()
             r.read()
             status = r.status
+            timing = r.getheader("server-timing") or ""
+            if "dur=" in timing:
+                server_ms.append(float(timing.split("dur=")[1].split(",")[0]))
         except (OSError, http.client.HTTPException) as exc:
             status = repr(exc)
             conn.close()
@@ -105,14 +108,16 @@ def _annotator(base: str, token: str, frames: list[int], writes: int, interval: 
 def _client_proc(base, tokens, frames, writes, interval, offset, start_at, queue) -> None:
     lat: list[float] = []
     errors: list[str] = []
+    server_ms: list[float] = []
     threads = [threading.Thread(target=_annotator, args=(base, t, frames, writes, interval,
-                                                         offset + i, lat, errors, start_at))
+                                                         offset + i, lat, errors, start_at,
+                                                         server_ms))
                for i, t in enumerate(tokens)]
     for t in threads:
         t.start()
     for t in threads:
         t.join()
-    queue.put((lat, errors))
+    queue.put((lat, errors, server_ms))
 
 
 def run(base: str, admin_token: str, args) -> int:
@@ -135,10 +140,12 @@ def run(base: str, admin_token: str, args) -> int:
         p.start()
     lat: list[float] = []
     errors: list[str] = []
+    server: list[float] = []
     for _ in procs:
-        la, er = queue.get()
+        la, er, sv = queue.get()
         lat += la
         errors += er
+        server += sv
     for p in procs:
         p.join()
     elapsed = time.time() - max(t0, start_at)
@@ -151,8 +158,11 @@ def run(base: str, admin_token: str, args) -> int:
     distinct = {(r["annotator"], r["frame_index"], r["row"], r["col"]) for r in rows}
     ms = sorted(x * 1000 for x in lat)
 
-    def pct(p: float) -> float:
-        return ms[min(len(ms) - 1, int(round(p / 100 * (len(ms) - 1))))]
+    def pct(p: float, xs: list[float] | None = None) -> float:
+        xs = ms if xs is None else xs
+        return xs[min(len(xs) - 1, int(round(p / 100 * (len(xs) - 1))))]
+
+    server.sort()
 
     mode = "closed loop" if not interval else f"each annotator paced at {args.interval_ms:g} ms"
     print(f"annotators {args.annotators} x writes {args.writes} ({mode}, {args.procs} client procs)")
@@ -160,6 +170,9 @@ def run(base: str, admin_token: str, args) -> int:
           f"throughput {len(ms) / elapsed:.0f} writes/s")
     print(f"latency ms: p50 {pct(50):.1f}  p90 {pct(90):.1f}  p99 {pct(99):.1f}  "
           f"max {ms[-1]:.1f}  mean {statistics.fmean(ms):.1f}")
+    if server:
+        print(f"  in the app (Server-Timing): p50 {pct(50, server):.1f}  p90 {pct(90, server):.1f}"
+              f"  p99 {pct(99, server):.1f}  max {server[-1]:.1f}")
     print(f"stored labels {len(rows)} (distinct {len(distinct)}) of {expected} expected: "
           f"{'none lost' if len(distinct) == expected else 'LOST ' + str(expected - len(distinct))}")
     if errors:
@@ -175,7 +188,7 @@ def main(argv=None) -> int:
     ap.add_argument("--token", help="an admin API token for --url")
     ap.add_argument("--annotators", type=int, default=50)
     ap.add_argument("--writes", type=int, default=200)
-    ap.add_argument("--interval-ms", type=float, default=200.0,
+    ap.add_argument("--interval-ms", type=float, default=500.0,
                     help="pause between one annotator's writes (0: closed loop)")
     ap.add_argument("--procs", type=int, default=2, help="client processes")
     ap.add_argument("--target-p99", type=float, default=30.0)

@@ -1,4 +1,11 @@
-"""Cell labels of one frame per annotator: read, write (upsert), history, batch."""
+"""Cell labels of one frame per annotator: read, write (upsert), history, batch.
+
+``GET``/``PUT /api/frames/{id}/labels`` are the autosave hot path and run on the event loop:
+their database work is a handful of indexed statements (~1-2 ms), and under 50 concurrent
+annotators the two hops to worker threads cost more than that (``bench/concurrency.py``: p99
+inside the app 125 ms with threads, 13 ms without, on a loaded 2-core machine).  Everything
+slower (history, batch, uploads, exports) stays in the thread pool.
+"""
 
 from __future__ import annotations
 
@@ -29,7 +36,7 @@ router = APIRouter(prefix="/api", tags=["labels"], responses=PROBLEMS)
 
 
 @router.get("/frames/{frame_id}/labels", response_model=LabelsOut)
-def get_labels(frame_id: Id, session: SessionDep, user: CurrentUserDep,
+async def get_labels(frame_id: Id, session: SessionDep, user: CurrentUserDep,
                annotator: Annotated[Name | None, Query()] = None) -> LabelsOut:
     """The caller's labels of the frame; reviewers and admins (or anyone when the project is
     not blind) may read another annotator's with ``?annotator=NAME``."""
@@ -46,7 +53,7 @@ def _edits(cells) -> list[label_svc.CellEdit]:
 
 
 @router.put("/frames/{frame_id}/labels", response_model=LabelsSaved)
-def put_labels(frame_id: Id, body: LabelsIn, session: SessionDep,
+async def put_labels(frame_id: Id, body: LabelsIn, session: SessionDep,
                user: CurrentUserDep) -> LabelsSaved:
     """Upsert the caller's labels of these cells (``label: null`` clears); all or nothing."""
     frame = video_svc.get_frame(session, user, frame_id)
