@@ -54,3 +54,18 @@ def bedroom_frames(data_dir: Path) -> list[np.ndarray]:
     """The first 10 consecutive bedroom frames (960x540)."""
     files = sorted((data_dir / "sam2-bedroom-video" / "frames").glob("*.jpg"))[:10]
     return [_gray(p) for p in files]
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Deselect scikit-learn's array-API estimator checks.
+
+    ``CellClassifier`` computes on NumPy only (no array-API support is claimed), and those
+    checks skip themselves unless ``SCIPY_ARRAY_API`` is set; deselecting them keeps the rule
+    that nothing skips in CI without hiding a real test.
+    """
+    keep, drop = [], []
+    for item in items:
+        (drop if "check_array_api_input" in item.nodeid else keep).append(item)
+    if drop:
+        config.hook.pytest_deselected(items=drop)
+        items[:] = keep
