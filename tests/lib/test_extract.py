@@ -93,3 +93,26 @@ def test_shared_work_gives_the_separate_calls_bit_for_bit(tum_pairs):
     for fam in FAMILIES:
         alone = raw_cell_features(curr, prev, families=[fam])[fam]
         np.testing.assert_array_equal(together[fam], alone, err_msg=fam)
+
+
+def test_every_real_frame_is_finite_and_deterministic(data_dir):
+    """All ten families on every real frame in ../shared/data, video frames with their
+    previous frame, first frames without one."""
+    from monoobs.video import VideoReader, read_image
+
+    inputs = []
+    for set_dir in ("nyuv2-test-4", "nyuv2-sample", "ade20k-sample"):
+        inputs += [read_image(p) for p in sorted((data_dir / set_dir / "images").iterdir())]
+    tum = data_dir / "tum-rgbd-pairs"
+    for c in (1, 2):
+        inputs.append((read_image(tum / f"case{c}_curr.png"), read_image(tum / f"case{c}_prev.png")))
+        inputs.append(read_image(tum / f"case{c}_prev.png"))
+    inputs += [(f.image, p) for f, p in VideoReader(data_dir / "sam2-bedroom-video" / "frames").pairs()]
+    assert len(inputs) == 6 + 4 + 200
+    ext = FeatureExtractor("all").fit(inputs[::7])
+    for item in inputs:
+        frame, prev = item if isinstance(item, tuple) else (item, None)
+        a = ext.transform_frame(frame, prev)
+        assert np.isfinite(a).all()
+    frame, prev = inputs[-1]
+    np.testing.assert_array_equal(ext.transform_frame(frame, prev), ext.transform_frame(frame, prev))
