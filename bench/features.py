@@ -167,6 +167,43 @@ def reference_frame(frame: np.ndarray, prev: np.ndarray | None, cs: int = 80) ->
     return np.nan_to_num(np.array(out))
 
 
+def end_to_end(ext: FeatureExtractor, pairs: list, tmp: Path) -> None:
+    """Per-frame cost of features + the paper's classifier + MRF smoothing, one core."""
+    from monoobs import synth
+    from monoobs.classify import CellClassifier
+    from monoobs.dataset import read_labelled_set
+    from monoobs.smooth import smooth_scores
+    from monoobs.training import cell_table
+
+    synth.generate(tmp / "train", frames=400, seed=11, every=8)
+    table = cell_table([read_labelled_set(tmp / "train")], FeatureExtractor("all"))
+    ext2 = FeatureExtractor("all").fit_raw(table.raw)
+    X = ext2.transform_raw(table.raw)
+    keep = table.y != 255
+    clf = CellClassifier().fit(X[keep], table.y[keep])
+    n_sv = clf.support_vectors_.shape[0]
+    t_feat = t_clf = t_smooth = 0.0
+    scores = []
+    for f, p in pairs:
+        t0 = time.perf_counter()
+        Xf = ext2.transform_frame(f, p)
+        t1 = time.perf_counter()
+        d = clf.decision_function(Xf)
+        clf.predict(Xf)
+        t2 = time.perf_counter()
+        scores.append(d.reshape(6, 8, -1))
+        smooth_scores(np.stack(scores[-2:]), classes=list(clf.classes_))
+        t3 = time.perf_counter()
+        t_feat += t1 - t0
+        t_clf += t2 - t1
+        t_smooth += t3 - t2
+    n = len(pairs)
+    total = (t_feat + t_clf + t_smooth) / n
+    print(f"  end to end (one core, sigmoid SVMs with {n_sv} support vectors): features "
+          f"{1000 * t_feat / n:.1f} + classify {1000 * t_clf / n:.1f} + smooth "
+          f"{1000 * t_smooth / n:.1f} = {1000 * total:.1f} ms/frame ({1 / total:.1f} frames/s)")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=60, help="frames per timing run")
@@ -200,6 +237,10 @@ def main() -> None:
                 ref_fps = n / (time.perf_counter() - t0)
                 print(f"  per-cell reference loop: {ref_fps:.2f} frames/s on one core "
                       f"-> speed-up x{fps1 / ref_fps:.0f}")
+        # end to end on one core: features + classification + smoothing per frame
+        syn = sets["synthetic"]
+        if syn:
+            end_to_end(ext, syn, Path(tmp))
         # memory flat in video length: RSS along a long synthetic video through the pipeline
         try:
             from monoobs import synth

@@ -8,7 +8,9 @@ import json
 import os
 import sys
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from tqdm import tqdm
@@ -67,6 +69,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--overlay", metavar="OUT.mp4", help="write the overlaid sampled frames as a video")
     p.add_argument("--smooth", action="store_true", help="MRF smoothing over cells and frames")
     p.add_argument("--workers", type=int, default=1, help="frame-parallel processes (default 1)")
+    p.add_argument("--dask", metavar="ADDRESS", default=None,
+                   help="run on a dask.distributed scheduler at ADDRESS, or 'local' for a "
+                        "LocalCluster of --workers processes (needs the dask extra)")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=run_predict)
 
@@ -148,8 +153,6 @@ def run_train(args: argparse.Namespace) -> int:
 
 
 def run_predict(args: argparse.Namespace) -> int:
-    from concurrent.futures import ProcessPoolExecutor
-
     from monoobs.labels import PREDICTION_NAMES
     from monoobs.overlay import overlay_frame
     from monoobs.pipeline import iter_video
@@ -164,15 +167,14 @@ def run_predict(args: argparse.Namespace) -> int:
         raise CLIError(f"--overlay {args.overlay}: must end in .mp4 or .avi")
     total = len(reader.sample_indices(args.every))
     results = []
-    executor = ProcessPoolExecutor(args.workers) if args.workers > 1 else None
+    executor, cleanup = _executor(args)
     try:
         with tqdm(total=total, desc="predict", unit="frame", disable=args.quiet) as bar:
             for r in iter_video(args.video, ext, clf, every=args.every, executor=executor,
                                 progress=lambda d, t: bar.update(d - bar.n)):
                 results.append(r)
     finally:
-        if executor is not None:
-            executor.shutdown()
+        cleanup()
     labels = [np.asarray(r.labels) for r in results]
     if args.smooth and results and results[0].scores is not None:
         thr = clf.unknown_threshold if clf.unknown_threshold not in (None, 0.0) else None
@@ -208,6 +210,35 @@ def run_predict(args: argparse.Namespace) -> int:
     summary = ", ".join(f"{PREDICTION_NAMES[k]} {int(v)}" for k, v in enumerate(counts) if v)
     print(f"{out}: {len(results)} frames, {summary}")
     return 0
+
+
+def _executor(args: argparse.Namespace) -> tuple[Any, Callable[[], None]]:
+    """The executor for frame-parallel prediction and a function that releases it."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    if args.dask:
+        try:
+            import distributed
+        except ImportError:
+            raise CLIError("--dask needs the dask extra: pip install 'monoobs[dask]'") from None
+        if args.dask == "local":
+            cluster = distributed.LocalCluster(n_workers=max(1, args.workers), threads_per_worker=1,
+                                               dashboard_address=None)
+            client = distributed.Client(cluster)
+        else:
+            cluster = None
+            client = distributed.Client(args.dask)
+
+        def close() -> None:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+
+        return client.get_executor(), close
+    if args.workers > 1:
+        pool = ProcessPoolExecutor(args.workers)
+        return pool, pool.shutdown
+    return None, lambda: None
 
 
 def run_evaluate(args: argparse.Namespace) -> int:

@@ -1,0 +1,127 @@
+"""monoobs train / predict / evaluate / experiment on small synthetic sets, end to end."""
+
+import json
+
+import numpy as np
+import pytest
+
+from monoobs.cli import main
+from monoobs.video import VideoReader
+
+
+@pytest.fixture(scope="module")
+def sets(tmp_path_factory):
+    from monoobs import synth
+
+    root = tmp_path_factory.mktemp("sets")
+    synth.generate(root / "a", frames=41, seed=3, size=(320, 240), every=5)
+    synth.generate(root / "b", frames=41, seed=4, size=(320, 240), every=10, scene="room")
+    return root
+
+
+@pytest.fixture(scope="module")
+def model(sets):
+    out = sets / "m.model"
+    assert main(["train", str(sets / "a"), "--features", "hog,entropy,flow", "--out", str(out),
+                 "--quiet"]) == 0
+    return out
+
+
+def test_train_predict_with_overlay(model, sets, tmp_path, capsys):
+    csv = tmp_path / "p.csv"
+    mp4 = tmp_path / "o.mp4"
+    assert main(["predict", str(model), str(sets / "b" / "video.mp4"), "--every", "20",
+                 "--out", str(csv), "--overlay", str(mp4), "--quiet"]) == 0
+    lines = csv.read_text().splitlines()
+    assert lines[0] == "frame,row,col,label,name,score_wall,score_object"
+    assert len(lines) == 1 + 3 * 12  # frames 0, 20, 40 of 4x3 cells
+    assert {ln.split(",")[4] for ln in lines[1:]} <= {"wall", "object", "unknown"}
+    r = VideoReader(mp4, count_frames=True)
+    assert r.info.frame_count == 3 and (r.info.width, r.info.height) == (320, 240)
+    # overlay: white = wall, red = object, blended over the frame
+    frames = [f.image for f in VideoReader(mp4, color=True).frames()]
+    first = [ln.split(",") for ln in lines[1:13]]
+    obj = [(int(r_), int(c)) for _, r_, c, _, name, *_ in first if name == "object"]
+    if obj:
+        r0, c0 = obj[0]
+        px = frames[0][r0 * 80 + 40, c0 * 80 + 40].astype(int)
+        assert px[0] > px[1] + 40 and px[0] > px[2] + 40
+
+
+def test_predict_smooth_and_dask(model, sets, tmp_path):
+    a, b = tmp_path / "a.csv", tmp_path / "b.csv"
+    video = str(sets / "b" / "video.mp4")
+    assert main(["predict", str(model), video, "--every", "10", "--out", str(a), "--quiet"]) == 0
+    assert main(["predict", str(model), video, "--every", "10", "--out", str(b), "--quiet",
+                 "--dask", "local", "--workers", "2"]) == 0
+    assert a.read_text() == b.read_text()
+    s = tmp_path / "s.csv"
+    assert main(["predict", str(model), video, "--every", "10", "--out", str(s), "--smooth",
+                 "--quiet"]) == 0
+    assert len(s.read_text().splitlines()) == len(a.read_text().splitlines())
+
+
+def test_evaluate_json(model, sets, capsys):
+    capsys.readouterr()
+    assert main(["evaluate", str(model), str(sets / "b"), "--json", "--every", "10"]) == 0
+    obj = json.loads(capsys.readouterr().out)
+    for key in ("misclassification_pct", "majority_baseline_pct", "object_recall", "unknown_pct"):
+        assert key in obj
+    assert 0 <= obj["misclassification_pct"] <= 100
+    assert obj["sets"][0]["set"] == "b" and obj["sets"][0]["n"] == 5 * 12
+
+
+def test_evaluate_report(model, sets, tmp_path):
+    rep = tmp_path / "rep"
+    assert main(["evaluate", str(model), str(sets / "b"), "--report", str(rep), "--quiet"]) == 0
+    assert (rep / "report.md").is_file() and list(rep.glob("*.png"))
+
+
+def test_bad_model_and_bad_set_exit_2(model, sets, tmp_path, capsys):
+    junk = tmp_path / "junk.model"
+    junk.write_bytes(b"not a model at all")
+    capsys.readouterr()
+    assert main(["predict", str(junk), str(sets / "b" / "video.mp4"), "--out",
+                 str(tmp_path / "x.csv")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "junk.model" in err and "\n" not in err
+    assert not (tmp_path / "x.csv").exists()
+    assert main(["evaluate", str(model), str(tmp_path)]) == 2
+    assert "not a labelled set" in capsys.readouterr().err
+    assert main(["train", str(tmp_path / "nope"), "--out", str(tmp_path / "m")]) == 2
+    assert main(["train", str(sets / "a"), "--features", "sift", "--out", str(tmp_path / "m")]) == 2
+    assert not (tmp_path / "m").exists()
+
+
+def test_model_with_another_feature_layout_is_refused(model, tmp_path, capsys):
+    from monoobs.classify import read_model_header
+    from monoobs.training import load_cell_model
+
+    header = read_model_header(model)
+    assert header["metadata"]["features"] == ["hog", "entropy", "flow"]
+    m = load_cell_model(model)
+    ext = m.named_steps["features"]
+    # simulate a model from a monoobs whose HOG had another width
+    ext.widths_["hog"] += 1
+    from monoobs.classify import ModelError, save_model
+
+    bad = tmp_path / "bad.model"
+    save_model(m, bad, feature_names=[f"x{i}" for i in range(ext.n_features_out_ + 1)])
+    with pytest.raises(ModelError, match="feature layout differs"):
+        load_cell_model(bad)
+
+
+def test_experiment_tiny(tmp_path, capsys):
+    out = tmp_path / "exp"
+    assert main(["experiment", "--out", str(out), "--videos", "3", "--train", "2",
+                 "--frames", "21", "--every", "10", "--train-every", "10", "--quiet"]) == 0
+    res = json.loads((out / "results.json").read_text())
+    exps = res["table"]["experiments"]
+    assert exps[:4] == ["Brightness", "FD", "BSS", "All"]
+    row = res["table"]["rows"][0]
+    assert row["dataset"].startswith("test-3")
+    for e in ("FD", "BSS", "All"):
+        assert 0 <= row["results"][e]["misclassification_pct"] <= 100
+    assert "| Dataset | Base% | Majority% |" in (out / "results.md").read_text()
+    assert main(["experiment", "--out", str(out), "--videos", "2", "--train", "2"]) == 2
+    assert np.isfinite(res["table"]["pooled"]["majority_baseline_pct"])
