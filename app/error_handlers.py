@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+from urllib.parse import quote
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
@@ -27,7 +28,7 @@ def _respond(request: Request, status: int, type_: str, detail: str,
     if _is_api(request):
         return JSONResponse({"type": type_, "detail": detail}, status_code=status, headers=headers)
     if status == 401:
-        return RedirectResponse(f"/login?next={request.url.path}", status_code=303)
+        return RedirectResponse(f"/login?next={quote(request.url.path)}", status_code=303)
     from app.templating import render
 
     return render(request, "error.html", {"status": status, "type": type_, "detail": detail},
