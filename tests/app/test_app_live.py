@@ -104,3 +104,42 @@ def test_serve_demo_creates_project_admin_and_labels(tmp_path):
         assert server.admin_password is None and "exists already" in server.log()
     finally:
         stop(server)
+
+
+@pytest.mark.slow
+@pytest.mark.postgres
+def test_serve_on_postgresql_via_database_url(tmp_path, small_video):
+    """``MONOOBS_DATABASE_URL`` moves the whole server (and the CLI) onto PostgreSQL."""
+    import secrets
+
+    from tests.live_server import add_user, create_token, pg_admin_connection
+    from tests.support import require
+
+    conn, user = pg_admin_connection()
+    require(conn is not None, "PostgreSQL on 127.0.0.1:5432 is not reachable")
+    name = f"monoobs_live_{secrets.token_hex(4)}"
+    conn.execute(f'CREATE DATABASE "{name}"')
+    env = {"MONOOBS_DATABASE_URL": f"postgresql://{user}@127.0.0.1:5432/{name}"}
+    data = tmp_path / "pg"
+    try:
+        url, server = start_live_server(data, env=env)
+        try:
+            add_user(data, "admin", "admin", "admin-password", env=env)
+            H = {"Authorization": f"Bearer {create_token(data, 'admin', env=env)}"}
+            c = httpx.Client(base_url=url, headers=H, timeout=60)
+            pid = c.post("/api/projects", json={"name": "pg", "every": 10}).json()["id"]
+            r = c.post(f"/api/projects/{pid}/videos",
+                       files={"file": ("clip.mp4", small_video.read_bytes(), "video/mp4")})
+            assert r.status_code == 201, r.text
+            fid = c.get(f"/api/videos/{r.json()['id']}/frames").json()[0]["id"]
+            r = c.put(f"/api/frames/{fid}/labels",
+                      json={"cells": [{"row": 1, "col": 2, "label": "object"}]})
+            assert r.status_code == 200 and r.json()["saved"] == 1
+            assert "pg,1,0,1,2,admin,object" in c.get(f"/api/projects/{pid}/export.csv").text
+            assert not (data / "monoobs.sqlite3").exists()
+        finally:
+            stop(server)
+        assert "Traceback" not in server.log(), server.log()[-3000:]
+    finally:
+        conn.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
+        conn.close()
