@@ -59,13 +59,15 @@ def test_seeded_server_answers(seeded_server):
 
 
 @pytest.mark.slow
-def test_openapi_fuzzing_finds_no_server_errors(seeded_server, tmp_path):
-    """schemathesis (examples, coverage, fuzzing, stateful) for a bounded time, as admin."""
+@pytest.mark.parametrize("who, seconds", [("admin", 40), ("ann", 20)])
+def test_openapi_fuzzing_finds_no_server_errors(seeded_server, tmp_path, who, seconds):
+    """schemathesis (examples, coverage, fuzzing, stateful) for a bounded time, as an admin
+    and as an annotator (who mostly meets 403/404: those paths must not fail either)."""
     assert SCHEMATHESIS.exists() or shutil.which("schemathesis"), "schemathesis is not installed"
     url, server, tokens = seeded_server
     cmd = [str(SCHEMATHESIS) if SCHEMATHESIS.exists() else "schemathesis", "run",
-           url + "/openapi.json", "-H", f"Authorization: Bearer {tokens['admin']}",
-           "--checks", "not_a_server_error", "--max-examples", "15", "--max-time", "40",
+           url + "/openapi.json", "-H", f"Authorization: Bearer {tokens[who]}",
+           "--checks", "not_a_server_error", "--max-examples", "15", "--max-time", str(seconds),
            "--seed", "0", "--generation-database", "none", "--no-color",
            "--request-timeout", "30", "--workers", "2"]
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=240, cwd=tmp_path)
