@@ -79,12 +79,14 @@ def time_one_core(ext: FeatureExtractor, pairs: list) -> tuple[float, dict[str, 
     cv2.setNumThreads(1)
     ext.transform_frame(*pairs[0])  # warm-up
     timings: dict[str, float] = {}
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for f, p in pairs:
         raw = raw_cell_features(f, p, families=ext.families_, timings=timings)
         ext.transform_raw(raw)
-    dt = time.perf_counter() - t0
-    return len(pairs) / dt, {k: 1000 * v / len(pairs) for k, v in timings.items()}
+    dt, cpu = time.perf_counter() - t0, time.process_time() - c0
+    ms = {k: 1000 * v / len(pairs) for k, v in timings.items()}
+    ms["_cpu_fps"] = len(pairs) / cpu
+    return len(pairs) / dt, ms
 
 
 _EXT: FeatureExtractor | None = None
@@ -224,9 +226,11 @@ def main() -> None:
                 continue
             pairs = (pairs * (1 + args.frames // len(pairs)))[: args.frames]
             fps1, ms = time_one_core(ext, pairs)
+            cpu_fps = ms.pop("_cpu_fps")
             fpsn = time_all_cores(ext, pairs, workers)
             print(f"[{name}] {len(pairs)} frames")
-            print(f"  one core : {fps1:7.1f} frames/s ({1000 / fps1:.1f} ms/frame)")
+            print(f"  one core : {fps1:7.1f} frames/s wall ({1000 / fps1:.1f} ms/frame), "
+                  f"{cpu_fps:.1f} frames/s of CPU time ({1000 / cpu_fps:.1f} ms CPU/frame)")
             print(f"  {workers} cores  : {fpsn:7.1f} frames/s (frame-parallel process pool)")
             print("  ms/frame per family: " + ", ".join(f"{k} {v:.2f}" for k, v in ms.items()))
             if name.startswith("real"):
