@@ -32,34 +32,61 @@ EXPERIMENTS: dict[str, str | tuple[str, ...]] = {
     "BSS": "bss",
     "All": "all",
 }
-DEFAULT_GRID: dict[str, list[Any]] = {"C": [0.3, 1.0, 3.0], "gamma": ["scale", 0.3]}
+#: grouped-CV grid of the paper rows (``--search``); gamma in units of 1 / n_features, so the
+#: same grid suits 2 brightness columns and 511 "all" columns; coef0 < 0 keeps tanh's
+#: argument centred for standardised features
+DEFAULT_GRID: dict[str, list[Any]] = {"gamma_per_feature": [0.1, 1.0], "coef0": [0.0, -1.0],
+                                      "C": [1.0, 10.0]}
+#: the recommended extra row: not the paper's scheme (see docs/results-notes.md); which context
+#: parts (none, position, neighbour + position, all three) is chosen by grouped CV on the
+#: training videos, then C and gamma
+RECOMMENDED: dict[str, dict[str, Any]] = {
+    "All+context (rbf, balanced, smoothed)": {
+        "features": "all",
+        "context_candidates": [None, "position", "neighbour,position", "all"],
+        "clf": {"kernel": "rbf", "class_weight": "balanced", "gamma": "auto", "C": 10.0},
+        "grid": {"gamma_per_feature": [0.3, 1.0], "C": [1.0, 10.0]},
+        "tune_smoothing": True,
+    },
+}
 
 
 def synth_sets(root: str | os.PathLike[str], *, n_videos: int = 9, n_train: int = 2,
                frames: int = 300, every: int = 50, train_every: int = 10, seed: int = 1,
                size: tuple[int, int] = (640, 480),
-               progress: Callable[[str, int, int], None] | None = None) -> tuple[list[Path], list[Path]]:
-    """Generate (or reuse) the synthetic videos; returns (training set dirs, test set dirs)."""
+               progress: Callable[[str, int, int], None] | None = None,
+               extra_train: int = 0, extra_train_every: int | None = None,
+               ) -> tuple[list[Path], list[Path]]:
+    """Generate (or reuse) the synthetic videos; returns (training set dirs, test set dirs).
+
+    ``extra_train`` adds that many more training videos (``train-x<j>-<scene>``, seeds
+    ``seed + n_videos + j``, never a test seed) sampled every ``extra_train_every`` frames
+    (default ``train_every``), after the ``n_train`` ones; the test videos do not change.
+    """
     from monoobs import synth
 
     root = Path(root)
     train: list[Path] = []
     test: list[Path] = []
-    for i in range(n_videos):
+    plan = [(i, f"{'train' if i < n_train else 'test'}-{i + 1}", i < n_train, seed + i)
+            for i in range(n_videos)]
+    plan += [(j, f"train-x{j + 1}", True, seed + n_videos + j) for j in range(extra_train)]
+    for k, (i, stem, is_train, vseed) in enumerate(plan):
         kind = "corridor" if i % 2 == 0 else "room"
-        is_train = i < n_train
-        name = f"{'train' if is_train else 'test'}-{i + 1}-{kind}"
+        name = f"{stem}-{kind}"
         out = root / name
         step = train_every if is_train else every
+        if k >= n_videos and extra_train_every is not None:
+            step = extra_train_every
         ok = (out / synth.MANIFEST).is_file()
         if ok:
             m = json.loads((out / synth.MANIFEST).read_text())
-            ok = (m.get("seed") == seed + i and m.get("frames") == frames
+            ok = (m.get("seed") == vseed and m.get("frames") == frames
                   and m.get("every") == step and m.get("scene") == kind
                   and list(m.get("size", [])) == list(size))
         if not ok:
             cb = None if progress is None else _named_progress(progress, name)
-            synth.generate(out, frames=frames, seed=seed + i, size=size, every=step, scene=kind,
+            synth.generate(out, frames=frames, seed=vseed, size=size, every=step, scene=kind,
                            progress=cb)
         (train if is_train else test).append(out)
     return train, test
@@ -70,12 +97,29 @@ def _named_progress(progress: Callable[[str, int, int], None],
     return lambda done, total: progress(name, done, total)
 
 
+def _spec(value: str | tuple[str, ...] | Mapping[str, Any]) -> dict[str, Any]:
+    """An experiment spec: a bare feature set is the paper's scheme (default sigmoid SVMs)."""
+    if isinstance(value, Mapping):
+        return dict(value)
+    return {"features": value}
+
+
 def run_experiment(train_dirs: Sequence[Path], test_dirs: Sequence[Path], *, every: int = 50,
-                   experiments: Mapping[str, str | tuple[str, ...]] = EXPERIMENTS,
+                   experiments: Mapping[str, str | tuple[str, ...] | Mapping[str, Any]] = EXPERIMENTS,
                    param_grid: Mapping[str, Sequence[Any]] | None = None,
                    smooth: bool = True,
-                   progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+                   progress: Callable[[str], None] | None = None,
+                   extra: Mapping[str, Mapping[str, Any]] | None = RECOMMENDED,
+                   object_min_fraction: float = 0.0) -> dict[str, Any]:
     """Train one model per experiment on ``train_dirs``, evaluate on each of ``test_dirs``.
+
+    ``experiments`` map a name to a feature set (the paper's scheme: per-class sigmoid SVMs,
+    max vote; hyper-parameters from ``param_grid`` by grouped CV when given) or to a spec dict
+    ``{"features", "clf": CellClassifier params, "grid", "tune_smoothing", "context_parts",
+    "context_candidates"}`` (see :func:`monoobs.training.train_model`).  ``extra`` rows
+    (default :data:`RECOMMENDED`) follow, each with its own grid.  ``object_min_fraction``
+    relabels every cell with that object threshold (an ablation; 0 is the paper's "any object
+    pixel" rule).
 
     Returns a JSON-able dict: ``table`` (:func:`monoobs.evaluate.results_table`), ``smoothed``
     (the same with MRF smoothing), ``markdown``, timings and the chosen hyper-parameters.
@@ -89,21 +133,35 @@ def run_experiment(train_dirs: Sequence[Path], test_dirs: Sequence[Path], *, eve
     train_table = cell_table(train_sets, FeatureExtractor(families))
     say(f"features of {sum(len(s) for s in test_sets)} test frames")
     test_table = cell_table(test_sets, FeatureExtractor(families))
+    if object_min_fraction:
+        train_table = train_table.relabel(object_min_fraction)
+        test_table = test_table.relabel(object_min_fraction)
     t_feat = time.perf_counter() - t0
     majority = training_majority(train_table)
     evals: dict[str, dict[str, Evaluation]] = {s.name: {} for s in test_sets}
     evals_s: dict[str, dict[str, Evaluation]] = {s.name: {} for s in test_sets}
     chosen: dict[str, Any] = {}
     fit_s: dict[str, float] = {}
-    for name, fs in experiments.items():
+    specs = {name: {"grid": param_grid, **_spec(v)} for name, v in experiments.items()}
+    specs.update({name: dict(v) for name, v in (extra or {}).items()})
+    for name, spec in specs.items():
         say(f"training {name}")
         t1 = time.perf_counter()
-        grid = param_grid if len(train_sets) >= 2 else None
-        model = train_model(train_table, features=fs, classifier=CellClassifier(),
-                            param_grid=grid)
+        grid = spec.get("grid") if len(train_sets) >= 2 else None
+        model = train_model(train_table, features=spec["features"],
+                            classifier=CellClassifier(**dict(spec.get("clf") or {})),
+                            param_grid=grid,
+                            context=spec.get("context_parts"),
+                            context_candidates=(spec.get("context_candidates")
+                                                if len(train_sets) >= 2 else None),
+                            tune_smoothing=bool(spec.get("tune_smoothing")) and smooth)
         fit_s[name] = time.perf_counter() - t1
         clf = model.named_steps["classifier"]
-        chosen[name] = getattr(clf, "search_results_", None) or clf.get_params()
+        chosen[name] = {"search": getattr(clf, "search_results_", None),
+                        "params": {k: v for k, v in clf.get_params().items()
+                                   if isinstance(v, str | int | float | bool) or v is None},
+                        "smoothing": {k: v for k, v in (getattr(clf, "smoothing_", None) or {}).items()
+                                      if k != "table"} or None}
         for g, ev in evaluate_table(model, test_table, every=every,
                                     majority_label=majority).items():
             evals[g][name] = ev
@@ -111,13 +169,14 @@ def run_experiment(train_dirs: Sequence[Path], test_dirs: Sequence[Path], *, eve
             for g, ev in evaluate_table(model, test_table, every=every, smooth=True,
                                         majority_label=majority).items():
                 evals_s[g][name] = ev
-    table = results_table(evals, experiments=list(experiments))
+    table = results_table(evals, experiments=list(specs))
     out: dict[str, Any] = {
         "protocol": {"train_sets": [s.name for s in train_sets],
                      "test_sets": [s.name for s in test_sets], "every": every,
                      "train_cells": int((train_table.y != 255).sum()),
                      "test_cells_scored": int(table["pooled"]["n"] or 0),
-                     "majority_label": majority},
+                     "majority_label": majority,
+                     "object_min_fraction": object_min_fraction},
         "table": table,
         "markdown": table_markdown(table),
         "object_recall_markdown": table_markdown(table, metric="object_recall"),
@@ -126,7 +185,7 @@ def run_experiment(train_dirs: Sequence[Path], test_dirs: Sequence[Path], *, eve
         "seconds": {"features": t_feat, **{f"fit_{k}": v for k, v in fit_s.items()}},
     }
     if smooth:
-        st = results_table(evals_s, experiments=list(experiments))
+        st = results_table(evals_s, experiments=list(specs))
         out["smoothed"] = st
         out["smoothed_markdown"] = table_markdown(st)
     return out

@@ -21,11 +21,12 @@ import numpy as np
 from sklearn.pipeline import Pipeline
 
 from monoobs.classify import CellClassifier, ModelError, grouped_search, load_model, save_model
+from monoobs.context import ContextFeatureExtractor, context_features
 from monoobs.dataset import LabelledSet
 from monoobs.evaluate import Evaluation, evaluate
 from monoobs.extract import FeatureExtractor
-from monoobs.io import read_set_items
-from monoobs.labels import UNLABELLED, WALL, collapse_wall_object
+from monoobs.grid import EdgePolicy, cell_view, grid_shape
+from monoobs.labels import OBJECT, UNLABELLED, WALL, collapse_wall_object
 from monoobs.smooth import smooth_scores
 
 Progress = Callable[[int], None]
@@ -42,84 +43,293 @@ class CellTable:
     cols: np.ndarray
     groups: np.ndarray   # set name
     is_video: dict[str, bool]  # set name -> its frames are consecutive samples of one video
+    #: share of the cell's labelled pixels that are object (0..1; 0 where unlabelled)
+    object_fraction: np.ndarray | None = None
+    #: the cell's majority wall / floor / ceiling label ignoring object pixels (255 unlabelled)
+    background: np.ndarray | None = None
 
     def subset(self, mask: np.ndarray) -> CellTable:
         return CellTable({k: v[mask] for k, v in self.raw.items()}, self.y[mask],
                          self.frames[mask], self.rows[mask], self.cols[mask], self.groups[mask],
-                         self.is_video)
+                         self.is_video,
+                         None if self.object_fraction is None else self.object_fraction[mask],
+                         None if self.background is None else self.background[mask])
+
+    def relabel(self, object_min_fraction: float) -> CellTable:
+        """The same cells labelled with another object threshold (the rule of
+        :func:`monoobs.grid.mask_to_cell_labels`: object when the object share of the labelled
+        pixels exceeds ``object_min_fraction``, else the background majority); features are
+        shared, not copied."""
+        if self.object_fraction is None or self.background is None:
+            raise ValueError("this cell table has no object fractions (made from masks by cell_table)")
+        if not 0.0 <= object_min_fraction < 1.0:
+            raise ValueError(f"object_min_fraction must be in [0, 1), got {object_min_fraction!r}")
+        y = np.where(self.object_fraction > object_min_fraction, OBJECT, self.background)
+        y = np.where(self.y == UNLABELLED, UNLABELLED, y).astype(np.int64)
+        return CellTable(self.raw, y, self.frames, self.rows, self.cols, self.groups,
+                         self.is_video, self.object_fraction, self.background)
 
     def __len__(self) -> int:
         return len(self.y)
 
 
+def _cell_code_counts(mask: np.ndarray, cell_size: int, edge: EdgePolicy) -> np.ndarray:
+    """``(n_cells, 5)`` pixel counts of wall, floor, ceiling, object, unlabelled per cell."""
+    if edge == "pad":
+        g = grid_shape(*mask.shape, cell_size=cell_size, edge="pad")
+        full = np.full((g.height, g.width), UNLABELLED, dtype=np.uint8)
+        full[: mask.shape[0], : mask.shape[1]] = mask
+        mask = full
+    cells = cell_view(np.asarray(mask, dtype=np.uint8), cell_size=cell_size, edge="drop")
+    flat = cells.reshape(cells.shape[0] * cells.shape[1], -1)
+    code = np.where(flat > OBJECT, 4, flat).astype(np.int64)
+    idx = np.arange(len(flat))[:, None] * 5 + code
+    return np.bincount(idx.ravel(), minlength=len(flat) * 5).reshape(len(flat), 5)
+
+
 def cell_table(sets: Sequence[LabelledSet], extractor: FeatureExtractor, *,
-               progress: Progress | None = None) -> CellTable:
-    """Compute the raw feature blocks of every frame of ``sets`` (one pass over the pixels)."""
+               progress: Progress | None = None, object_min_fraction: float = 0.0) -> CellTable:
+    """Compute the raw feature blocks of every frame of ``sets`` (one pass over the pixels).
+
+    Cell labels follow :func:`monoobs.grid.mask_to_cell_labels` with ``object_min_fraction``
+    (default 0: the paper's "any object pixel" rule); the table also keeps each cell's object
+    pixel share and background label, so :meth:`CellTable.relabel` can apply another threshold
+    without recomputing features.
+    """
     metas: list[tuple[np.ndarray, ...]] = []
     is_video: dict[str, bool] = {}
+    size, edge = int(extractor.cell_size), extractor.edge
 
     def inputs():
         for ls in sets:
             is_video[ls.name] = bool(ls.manifest.get("indices"))
-            for item in read_set_items(ls, cell_size=extractor.cell_size, edge=extractor.edge):
-                assert item.labels is not None
-                r, c = np.divmod(np.arange(item.labels.size), item.labels.shape[1])
-                n = item.labels.size
-                metas.append((item.labels.reshape(-1), np.full(n, item.index), r, c,
-                              np.full(n, ls.name, dtype=object)))
-                yield (item.frame, item.prev)
+            for i, item in enumerate(ls):
+                labels = item.cell_labels(cell_size=size, edge=edge,
+                                          object_min_fraction=object_min_fraction)
+                counts = _cell_code_counts(item.mask(), size, edge)
+                labelled = counts[:, :4].sum(axis=1)
+                frac = counts[:, OBJECT] / np.maximum(labelled, 1)
+                flat = labels.reshape(-1)
+                bg = np.where(flat == UNLABELLED, UNLABELLED, np.argmax(counts[:, :3], axis=1))
+                r, c = np.divmod(np.arange(flat.size), labels.shape[1])
+                n = flat.size
+                index = int(item.stem) if item.stem.isdigit() else i
+                metas.append((flat, np.full(n, index), r, c, np.full(n, ls.name, dtype=object),
+                              np.where(flat == UNLABELLED, 0.0, frac), bg))
+                yield (item.image(), item.prev())
 
     raw = extractor.raw_blocks(inputs(), progress=progress)
-    y, frames, rows, cols, groups = (np.concatenate([m[i] for m in metas]) for i in range(5))
+    y, frames, rows, cols, groups, frac, bg = (np.concatenate([m[i] for m in metas])
+                                               for i in range(7))
     return CellTable(raw, y.astype(np.int64), frames.astype(np.int64), rows.astype(np.int64),
-                     cols.astype(np.int64), groups, is_video)
+                     cols.astype(np.int64), groups, is_video, frac.astype(np.float64),
+                     bg.astype(np.int64))
+
+
+CONTEXT_SUFFIX = "+context"
+
+
+def split_feature_spec(features: str | Sequence[str]) -> tuple[str | Sequence[str], bool]:
+    """``"all+context"`` -> ``("all", True)``; anything else -> ``(features, False)``."""
+    if isinstance(features, str) and features.endswith(CONTEXT_SUFFIX):
+        return features[: -len(CONTEXT_SUFFIX)], True
+    return features, False
+
+
+def table_features(ext: FeatureExtractor, table: CellTable) -> np.ndarray:
+    """Feature rows of a fitted extractor on a cell table (context extractors get the cells'
+    frames and positions)."""
+    if isinstance(ext, ContextFeatureExtractor):
+        return ext.transform_raw(table.raw, rows=table.rows, cols=table.cols,
+                                 frame_ids=table.frames, groups=table.groups)
+    return ext.transform_raw(table.raw)
 
 
 def train_model(table: CellTable, *, features: str | Sequence[str] = "all",
                 classifier: CellClassifier | None = None,
                 param_grid: Mapping[str, Sequence[Any]] | None = None,
-                extractor: FeatureExtractor | None = None) -> Pipeline:
+                extractor: FeatureExtractor | None = None,
+                context: str | Sequence[str] | None = None,
+                tune_smoothing: bool = False,
+                smoothing_grid: Mapping[str, Sequence[float]] | None = None,
+                context_candidates: Sequence[str | None] | None = None) -> Pipeline:
     """Fit the PCA bases and the classifier on a cell table; returns the fitted pipeline.
 
-    ``features`` selects the families used (a subset of those computed in ``table``).  With
-    ``param_grid`` the classifier's hyper-parameters are chosen by grouped cross-validation
-    (folds never split a set / video; needs >= 2 sets).
+    ``features`` selects the families used (a subset of those computed in ``table``); a
+    ``"+context"`` suffix (e.g. ``"all+context"``) or ``context="all"`` / a list of parts
+    appends :mod:`monoobs.context` features (not one of the paper's ten: per-frame
+    normalised copies, 4-neighbour differences, cell position) through a
+    :class:`monoobs.context.ContextFeatureExtractor`.  With ``param_grid`` the classifier's
+    hyper-parameters are chosen by grouped cross-validation (folds never split a set / video;
+    needs >= 2 sets).  With ``tune_smoothing`` the MRF weights are chosen on held-out scores
+    of the training sets (each set scored by a model fitted on the others:
+    :func:`tune_smoothing_weights`) and stored on the classifier as ``smoothing_``, which
+    :func:`predict_table` uses when ``smooth=True``.  With ``context_candidates`` (e.g.
+    ``[None, "position", "all"]``) the context parts are chosen first, by the grouped CV score
+    of ``classifier`` as given (:func:`select_context`); the choice and the scores are kept in
+    ``classifier.search_results_["context"]``.
     """
-    ext = extractor if extractor is not None else FeatureExtractor(features)
+    base, ctx_from_name = split_feature_spec(features)
+    context_scores = None
+    if context_candidates is not None:
+        context, context_scores = select_context(table, base, context_candidates,
+                                                 classifier if classifier is not None
+                                                 else CellClassifier())
+    elif context is None and ctx_from_name:
+        context = "all"
+    if extractor is not None:
+        ext = extractor
+    elif context is not None:
+        ext = ContextFeatureExtractor(base, context=context)
+    else:
+        ext = FeatureExtractor(base)
     fams = ext._validate_params()
     missing = [f for f in fams if f not in table.raw]
     if missing:
         raise ValueError(f"the cell table lacks the families {missing}")
     ext.fit_raw(table.raw)
-    X = ext.transform_raw(table.raw)
+    X = table_features(ext, table)
     keep = table.y != UNLABELLED
     if not keep.any():
         raise ValueError("no labelled cells to train on")
     clf = classifier if classifier is not None else CellClassifier()
     if param_grid:
-        search = grouped_search(X[keep], table.y[keep], table.groups[keep], dict(param_grid),
+        grid = resolve_grid(param_grid, X.shape[1])
+        search = grouped_search(X[keep], table.y[keep], table.groups[keep], grid,
                                 estimator=clf, n_splits=5)
         clf = search.best_estimator_
-        clf.search_results_ = {"best_params": search.best_params_,
+        clf.search_results_ = {"best_params": _jsonable_params(search.best_params_),
                                "best_score": float(search.best_score_)}
     else:
         clf.fit(X[keep], table.y[keep])
-    return Pipeline([("features", ext), ("classifier", clf)])
+    if context_scores is not None:
+        res = dict(getattr(clf, "search_results_", None) or {})
+        res["context"] = {"chosen": context, "cv_scores": context_scores}
+        clf.search_results_ = res
+    model = Pipeline([("features", ext), ("classifier", clf)])
+    if tune_smoothing:
+        clf.smoothing_ = tune_smoothing_weights(model, table, X=X, grid=smoothing_grid)
+    return model
+
+
+def select_context(table: CellTable, features: str | Sequence[str],
+                   candidates: Sequence[str | None], classifier: CellClassifier, *,
+                   n_splits: int = 5) -> tuple[str | None, dict[str, float]]:
+    """Pick context parts (``None`` = none) by grouped cross-validation on ``table``.
+
+    Each candidate's features are computed on all cells of each frame, then ``classifier``
+    (a clone, hyper-parameters as given) is scored with folds grouped by set / video; ties go
+    to the earlier candidate.  Returns ``(best, {candidate: mean score})``.
+    """
+    from sklearn.base import clone
+    from sklearn.model_selection import GroupKFold, cross_val_score
+
+    groups = table.groups
+    n_groups = len(np.unique(groups))
+    if n_groups < 2:
+        raise ValueError("choosing context by grouped CV needs at least 2 sets / videos")
+    keep = table.y != UNLABELLED
+    base = FeatureExtractor(features).fit_raw(table.raw)
+    X0 = base.transform_raw(table.raw)
+    scores: dict[str, float] = {}
+    best: str | None = None
+    best_score = -np.inf
+    for cand in candidates:
+        X = X0 if cand is None else np.hstack([X0, context_features(
+            X0, table.rows, table.cols, table.frames, groups=groups, parts=cand)])
+        sc = cross_val_score(clone(classifier), X[keep], table.y[keep], groups=groups[keep],
+                             cv=GroupKFold(min(n_splits, n_groups)))
+        scores[str(cand)] = float(np.mean(sc))
+        if scores[str(cand)] > best_score:
+            best, best_score = cand, scores[str(cand)]
+    return best, scores
+
+
+def resolve_grid(param_grid: Mapping[str, Sequence[Any]], n_features: int) -> dict[str, list[Any]]:
+    """A grid for :func:`monoobs.classify.grouped_search`; ``gamma_per_feature: [a, ...]`` becomes
+    ``gamma: [a / n_features, ...]`` (kernel widths in units of ``1 / n_features``, so one grid
+    suits feature sets of any width)."""
+    grid = {k: list(v) for k, v in param_grid.items()}
+    if "gamma_per_feature" in grid:
+        grid["gamma"] = [float(a) / n_features for a in grid.pop("gamma_per_feature")]
+    return grid
+
+
+def _jsonable_params(params: Mapping[str, Any]) -> dict[str, Any]:
+    return {k: (v if isinstance(v, str | int | float | bool) or v is None else str(v))
+            for k, v in params.items()}
+
+
+def tune_smoothing_weights(model: Pipeline, table: CellTable, *, X: np.ndarray | None = None,
+                           grid: Mapping[str, Sequence[float]] | None = None,
+                           every: int = 1) -> dict[str, Any]:
+    """MRF weights for ``model`` chosen on held-out scores of its training table.
+
+    Each set (video) of ``table`` is scored by a clone of the model's classifier fitted on the
+    *other* sets (same hyper-parameters; the feature extractor's PCA bases are the model's, fitted
+    on all training sets, which is label-free); :func:`monoobs.smooth.tune_weights` then picks the
+    ``spatial`` / ``temporal`` pair with the lowest pooled misclassification.  With one set the
+    weights are 0 (no held-out scores to tune on).  Returns ``{"spatial", "temporal",
+    "misclassification_pct", "table"}``.
+    """
+    from sklearn.base import clone
+
+    from monoobs.smooth import tune_weights
+
+    ext: FeatureExtractor = model.named_steps["features"]
+    clf: CellClassifier = model.named_steps["classifier"]
+    X = table_features(ext, table) if X is None else X
+    names = list(dict.fromkeys(table.groups.tolist()))
+    if len(names) < 2:
+        return {"spatial": 0.0, "temporal": 0.0, "misclassification_pct": None, "table": [],
+                "note": "one training set: nothing held out to tune on"}
+    labelled = table.y != UNLABELLED
+    videos = []
+    classes: list[int] = []
+    for name in names:
+        held = table.groups == name
+        fit_rows = labelled & ~held
+        other = clone(clf).fit(X[fit_rows], table.y[fit_rows])
+        classes = [int(c) for c in other.classes_]
+        idx = np.flatnonzero(held)
+        scores = other.decision_function(X[idx])
+        fr = np.unique(table.frames[idx], return_inverse=True)[1].ravel()
+        r, c = table.rows[idx], table.cols[idx]
+        sgrid = np.zeros((fr.max() + 1, r.max() + 1, c.max() + 1, scores.shape[1]))
+        sgrid[fr, r, c] = scores
+        truth = np.full(sgrid.shape[:3], UNLABELLED, dtype=np.int64)
+        truth[fr, r, c] = table.y[idx]
+        if not table.is_video.get(str(name), False):
+            videos += [(sgrid[i:i + 1], truth[i:i + 1]) for i in range(len(sgrid))]
+        else:
+            videos.append((sgrid, truth))
+    g = dict(grid or {})
+    thr = clf.unknown_threshold if clf.unknown_threshold not in (None, 0.0) else None
+    res = tune_weights(videos, classes,
+                       spatial=tuple(g.get("spatial", (0.0, 0.1, 0.25, 0.5, 1.0))),
+                       temporal=tuple(g.get("temporal", (0.0, 0.1, 0.25, 0.5))),
+                       unknown_threshold=thr)
+    return {"spatial": res["spatial"], "temporal": res["temporal"],
+            "misclassification_pct": res["misclassification_pct"], "table": res["table"]}
 
 
 def predict_table(model: Pipeline, table: CellTable, *, smooth: bool = False,
-                  spatial: float = 1.0, temporal: float = 0.5) -> np.ndarray:
+                  spatial: float | None = None, temporal: float | None = None) -> np.ndarray:
     """Per-cell predictions of a model on a cell table, optionally MRF-smoothed.
 
     Smoothing runs per set: over the 4-neighbour grid of each frame, and across consecutive
     sampled frames only where the set is one video (``is_video``); still images of a set are
-    smoothed one by one.
+    smoothed one by one.  The weights default to those tuned at training
+    (``classifier.smoothing_``, see :func:`train_model`), else ``spatial=1.0, temporal=0.5``.
     """
     ext: FeatureExtractor = model.named_steps["features"]
     clf: CellClassifier = model.named_steps["classifier"]
-    X = ext.transform_raw(table.raw)
+    X = table_features(ext, table)
     if not smooth:
         return clf.predict(X)
+    tuned = getattr(clf, "smoothing_", None) or {}
+    spatial = float(tuned.get("spatial", 1.0)) if spatial is None else spatial
+    temporal = float(tuned.get("temporal", 0.5)) if temporal is None else temporal
     scores = clf.decision_function(X)
     pred = np.empty(len(X), dtype=np.int64)
     thr = clf.unknown_threshold if clf.unknown_threshold not in (None, 0.0) else None
@@ -140,9 +350,13 @@ def predict_table(model: Pipeline, table: CellTable, *, smooth: bool = False,
 
 
 def evaluate_table(model: Pipeline, table: CellTable, *, every: int = 50, smooth: bool = False,
-                   majority_label: int | None = None) -> dict[str, Evaluation]:
-    """Evaluation per set (``{set name: Evaluation}``) by the paper's metric."""
-    pred = predict_table(model, table, smooth=smooth)
+                   majority_label: int | None = None, spatial: float | None = None,
+                   temporal: float | None = None,
+                   pred: np.ndarray | None = None) -> dict[str, Evaluation]:
+    """Evaluation per set (``{set name: Evaluation}``) by the paper's metric (``pred``:
+    precomputed :func:`predict_table` output, to score it without predicting again)."""
+    if pred is None:
+        pred = predict_table(model, table, smooth=smooth, spatial=spatial, temporal=temporal)
     out = {}
     for g in dict.fromkeys(table.groups.tolist()):
         m = table.groups == g
@@ -178,6 +392,9 @@ def save_cell_model(model: Pipeline, path: str | os.PathLike[str], *, table: Cel
         "training_cells": int(len(y)),
         "training_label_counts": {str(int(k)): int(v) for k, v in zip(*np.unique(y, return_counts=True), strict=True)},
         "search": getattr(clf, "search_results_", None),
+        "context": list(getattr(ext, "context_parts_", ()) or []) or None,
+        "smoothing": {k: v for k, v in (getattr(clf, "smoothing_", None) or {}).items()
+                      if k != "table"} or None,
         **dict(extra or {}),
     }
     return save_model(model, path, metadata=meta, feature_names=list(ext.get_feature_names_out()))

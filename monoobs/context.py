@@ -1,0 +1,259 @@
+"""Context features: what a cell's features say *relative to its frame and its neighbours*.
+
+Not one of the paper's ten families (Kumar & Mansur classify each 80x80 region on its own,
+and name that as a limitation in section V).  The per-cell features of a synthetic or real
+indoor frame shift with the scene's lighting, wall colour and texture, so a value that means
+"object" in one video means "wall" in another; most of that shift is shared by all the cells of
+a frame.  Three vectorised blocks, computed on the rows of each frame (cells of one frame share
+``(group, frame)``):
+
+``frame``
+    each feature minus the frame's median of that feature over its cells (per-frame
+    normalisation: a cell that stands out from its own frame);
+``neighbour``
+    each feature minus the mean over the cell's 4-neighbours that exist in the frame (0 for a
+    cell without neighbours): local contrast, e.g. a box face against the wall behind it;
+``position``
+    the cell's normalised row (0 top .. 1 bottom) and its distance from the vertical centre
+    line (0 centre .. 1 left/right edge): where obstacles stand in a forward-looking frame.
+
+``context_features(X, rows, cols, frame_ids, groups=...)`` returns the blocks appended to nothing
+(callers ``hstack`` them to ``X``); :class:`ContextFeatureExtractor` is a
+:class:`monoobs.extract.FeatureExtractor` whose output is ``[X, context(X)]``, so a model stays a
+``Pipeline([("features", ...), ("classifier", CellClassifier)])`` and its file records the
+context columns by name (``ctx_frame__<name>``, ``ctx_nbr__<name>``, ``ctx_row``, ``ctx_col``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+from sklearn.utils.validation import check_is_fitted
+
+from monoobs.extract import FeatureExtractor, FrameInput, _iter_inputs, raw_cell_features
+from monoobs.grid import grid_shape
+
+#: the context blocks, in output order
+CONTEXT_PARTS: tuple[str, ...] = ("frame", "neighbour", "position")
+_PREFIX = {"frame": "ctx_frame__", "neighbour": "ctx_nbr__"}
+
+
+def resolve_parts(parts: str | Sequence[str]) -> tuple[str, ...]:
+    """Context parts from ``"all"``, a comma-separated string or a list (order of
+    :data:`CONTEXT_PARTS` kept).
+
+    Raises
+    ------
+    ValueError
+        For an unknown or empty selection.
+    """
+    if isinstance(parts, str):
+        names = list(CONTEXT_PARTS) if parts == "all" else [p.strip() for p in parts.split(",") if p.strip()]
+    else:
+        names = list(parts)
+    bad = [p for p in names if p not in CONTEXT_PARTS]
+    if bad:
+        raise ValueError(f"unknown context parts {bad}; expected some of {', '.join(CONTEXT_PARTS)}")
+    if not names:
+        raise ValueError("no context part selected")
+    return tuple(p for p in CONTEXT_PARTS if p in names)
+
+
+def context_names(base_names: Sequence[str], parts: str | Sequence[str] = CONTEXT_PARTS) -> list[str]:
+    """Column names of :func:`context_features` for features named ``base_names``."""
+    out: list[str] = []
+    for p in resolve_parts(parts):
+        if p == "position":
+            out += ["ctx_row", "ctx_col"]
+        else:
+            out += [f"{_PREFIX[p]}{n}" for n in base_names]
+    return out
+
+
+def context_features(X: ArrayLike, rows: ArrayLike, cols: ArrayLike, frame_ids: ArrayLike, *,
+                     groups: ArrayLike | None = None,
+                     parts: str | Sequence[str] = CONTEXT_PARTS,
+                     grid: tuple[int, int] | None = None) -> np.ndarray:
+    """Context blocks for per-cell rows of any number of frames (and videos).
+
+    Parameters
+    ----------
+    X : ndarray, shape (n_cells, n_features)
+        Per-cell features (e.g. :meth:`FeatureExtractor.transform_raw`).  Compute context on
+        *all* cells of a frame, labelled or not, before dropping unlabelled rows.
+    rows, cols : int arrays, shape (n_cells,)
+        Grid position of each cell.
+    frame_ids : array, shape (n_cells,)
+        Frame of each cell; with ``groups``, a frame is ``(group, frame)``.
+    groups : array, shape (n_cells,), optional
+        Video / set of each cell (frames of different videos never mix).
+    parts : "all", str or sequence of str
+        Blocks among :data:`CONTEXT_PARTS`, output in that order.
+    grid : (n_rows, n_cols), optional
+        Grid shape for the position block (default: the largest row / column + 1 of each
+        frame's cells).
+
+    Returns
+    -------
+    ndarray, shape (n_cells, k): per part, ``n_features`` columns (frame, neighbour) or 2
+    (position), as named by :func:`context_names`.
+
+    Raises
+    ------
+    ValueError
+        Mismatched lengths, negative positions, or two rows on one (frame, row, col).
+    """
+    X = np.asarray(X, dtype=np.float64)
+    frame_ids = np.asarray(frame_ids)
+    groups = None if groups is None else np.asarray(groups)
+    if X.ndim != 2:
+        raise ValueError(f"X must be (n_cells, n_features), got shape {X.shape}")
+    rows = np.asarray(rows, dtype=np.int64)
+    cols = np.asarray(cols, dtype=np.int64)
+    n, d = X.shape
+    if not (len(rows) == len(cols) == len(frame_ids) == n):
+        raise ValueError("X, rows, cols and frame_ids must have the same length")
+    if groups is not None and len(groups) != n:
+        raise ValueError(f"groups has {len(groups)} rows but X has {n}")
+    if n and (rows.min() < 0 or cols.min() < 0):
+        raise ValueError("rows and cols must be >= 0")
+    sel = resolve_parts(parts)
+    if n == 0:
+        return np.zeros((0, len(context_names([""] * d, sel))))
+    # one integer id per (group, frame)
+    if groups is None:
+        _, fi = np.unique(np.asarray(frame_ids), return_inverse=True)
+    else:
+        _, gi = np.unique(np.asarray(groups).astype(str), return_inverse=True)
+        _, ff = np.unique(np.asarray(frame_ids), return_inverse=True)
+        _, fi = np.unique(gi.ravel() * (int(ff.max()) + 1) + ff.ravel(), return_inverse=True)
+    fi = fi.ravel()
+    n_frames = int(fi.max()) + 1
+    nr, nc = int(rows.max()) + 1, int(cols.max()) + 1
+    flat = (fi * nr + rows) * nc + cols
+    if len(np.unique(flat)) != n:
+        raise ValueError("two rows share one (frame, row, col): mixed videos? pass groups")
+    present = np.zeros((n_frames, nr, nc), dtype=bool)
+    present[fi, rows, cols] = True
+    out: list[np.ndarray] = []
+    if "frame" in sel or "neighbour" in sel:
+        cube = np.full((n_frames, nr, nc, d), np.nan)
+        cube[fi, rows, cols] = X
+    if "frame" in sel:
+        med = np.nanmedian(cube.reshape(n_frames, nr * nc, d), axis=1)  # (frames, d)
+        out.append(X - med[fi])
+    if "neighbour" in sel:
+        total = np.zeros_like(cube)
+        count = np.zeros((n_frames, nr, nc, 1))
+        val = np.nan_to_num(cube, nan=0.0)
+        pres = present[..., None].astype(np.float64)
+        total[:, 1:] += val[:, :-1]
+        count[:, 1:] += pres[:, :-1]
+        total[:, :-1] += val[:, 1:]
+        count[:, :-1] += pres[:, 1:]
+        total[:, :, 1:] += val[:, :, :-1]
+        count[:, :, 1:] += pres[:, :, :-1]
+        total[:, :, :-1] += val[:, :, 1:]
+        count[:, :, :-1] += pres[:, :, 1:]
+        mean = np.divide(total, count, out=np.zeros_like(total), where=count > 0)
+        nb = mean[fi, rows, cols]
+        has = count[fi, rows, cols, 0] > 0
+        out.append(np.where(has[:, None], X - nb, 0.0))
+    if "position" in sel:
+        if grid is not None:
+            gr = np.full(n, int(grid[0]))
+            gc = np.full(n, int(grid[1]))
+        else:
+            fr_rows = np.zeros(n_frames, dtype=np.int64)
+            fr_cols = np.zeros(n_frames, dtype=np.int64)
+            np.maximum.at(fr_rows, fi, rows + 1)
+            np.maximum.at(fr_cols, fi, cols + 1)
+            gr, gc = fr_rows[fi], fr_cols[fi]
+        r = np.divide(rows, gr - 1, out=np.zeros(n), where=gr > 1)
+        half = (gc - 1) / 2.0
+        c = np.divide(np.abs(cols - half), half, out=np.zeros(n), where=half > 0)
+        out.append(np.stack([r, c], axis=1))
+    return np.concatenate(out, axis=1)
+
+
+def table_context(X: np.ndarray, table: Any, parts: str | Sequence[str] = CONTEXT_PARTS) -> np.ndarray:
+    """:func:`context_features` for the rows of a :class:`monoobs.training.CellTable`."""
+    return context_features(X, table.rows, table.cols, table.frames, groups=table.groups,
+                            parts=parts)
+
+
+class ContextFeatureExtractor(FeatureExtractor):
+    """A :class:`FeatureExtractor` whose rows are ``[features, context(features)]``.
+
+    Parameters
+    ----------
+    features, cell_size, edge, n_components, random_state
+        As for :class:`FeatureExtractor` (the base per-cell features).
+    context : "all", str or sequence of str, default "all"
+        Context parts (:data:`CONTEXT_PARTS`).
+
+    Frames come whole (a frame's rows are its grid cells, row-major), so :meth:`transform`,
+    :meth:`transform_frame` and :meth:`fit_transform` know every cell's position.  Precomputed
+    raw blocks carry no positions: :meth:`transform_raw` needs ``rows``, ``cols`` and
+    ``frame_ids`` (and ``groups`` for several videos), e.g. from a ``CellTable``.
+    """
+
+    def __init__(self, features: str | Sequence[str] = "all", *, cell_size: int = 80,
+                 edge: Any = "drop", n_components: int = 8, random_state: int = 0,
+                 context: str | Sequence[str] = "all") -> None:
+        super().__init__(features, cell_size=cell_size, edge=edge, n_components=n_components,
+                         random_state=random_state)
+        self.context = context
+
+    def fit_raw(self, raw: dict[str, np.ndarray]) -> ContextFeatureExtractor:
+        super().fit_raw(raw)
+        self.context_parts_ = resolve_parts(self.context)
+        base = [str(v) for v in self.feature_names_out_]
+        self.n_base_features_ = len(base)
+        self.feature_names_out_ = np.asarray(base + context_names(base, self.context_parts_),
+                                             dtype=object)
+        self.n_features_out_ = len(self.feature_names_out_)
+        return self
+
+    def transform_base(self, raw: dict[str, np.ndarray]) -> np.ndarray:
+        """The base feature rows (without context) from raw blocks."""
+        return super().transform_raw(raw)
+
+    def transform_raw(self, raw: dict[str, np.ndarray], *, rows: np.ndarray | None = None,
+                      cols: np.ndarray | None = None, frame_ids: np.ndarray | None = None,
+                      groups: np.ndarray | None = None) -> np.ndarray:
+        check_is_fitted(self, "context_parts_")
+        if rows is None or cols is None or frame_ids is None:
+            raise ValueError("ContextFeatureExtractor.transform_raw needs rows, cols and frame_ids "
+                             "of the cells (context is computed within each frame)")
+        X = super().transform_raw(raw)
+        return np.hstack([X, context_features(X, rows, cols, frame_ids, groups=groups,
+                                              parts=self.context_parts_)])
+
+    def _frame_meta(self, frame: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        g = grid_shape(frame.shape[0], frame.shape[1], cell_size=int(self.cell_size),
+                       edge=self.edge)
+        r, c = np.divmod(np.arange(g.rows * g.cols), g.cols)
+        return r, c
+
+    def transform_frame(self, frame: np.ndarray, prev: np.ndarray | None = None) -> np.ndarray:
+        check_is_fitted(self, "context_parts_")
+        raw = raw_cell_features(frame, prev, families=self.families_, cell_size=self.cell_size,
+                                edge=self.edge)
+        r, c = self._frame_meta(np.asarray(frame))
+        return self.transform_raw(raw, rows=r, cols=c, frame_ids=np.zeros(len(r), np.int64))
+
+    def transform(self, X: Iterable[FrameInput]) -> np.ndarray:
+        check_is_fitted(self, "context_parts_")
+        return np.concatenate([self.transform_frame(f, p) for f, p in _iter_inputs(X)], axis=0)
+
+    def fit(self, X: Iterable[FrameInput], y: Any = None) -> ContextFeatureExtractor:
+        return self.fit_raw(self.raw_blocks(X))
+
+    def fit_transform(self, X: Iterable[FrameInput], y: Any = None, **fit_params: Any) -> np.ndarray:
+        frames = list(_iter_inputs(X))
+        self.fit_raw(self.raw_blocks(frames))
+        return np.concatenate([self.transform_frame(f, p) for f, p in frames], axis=0)

@@ -1,0 +1,136 @@
+"""monoobs.training: cell tables (labels, object fractions, relabelling), context models,
+tuned smoothing, model files; monoobs.experiment.synth_sets with extra training videos."""
+
+import json
+
+import numpy as np
+import pytest
+
+from monoobs.classify import CellClassifier
+from monoobs.context import ContextFeatureExtractor
+from monoobs.dataset import read_labelled_set
+from monoobs.extract import FeatureExtractor
+from monoobs.training import (
+    cell_table,
+    evaluate_table,
+    load_cell_model,
+    predict_table,
+    resolve_grid,
+    save_cell_model,
+    split_feature_spec,
+    train_model,
+)
+
+
+@pytest.fixture(scope="module")
+def sets(tmp_path_factory):
+    from monoobs import synth
+
+    root = tmp_path_factory.mktemp("train_sets")
+    synth.generate(root / "a", frames=41, seed=3, size=(320, 240), every=5)
+    synth.generate(root / "b", frames=41, seed=4, size=(320, 240), every=10, scene="room")
+    return [read_labelled_set(root / "a"), read_labelled_set(root / "b")]
+
+
+@pytest.fixture(scope="module")
+def table(sets):
+    return cell_table(sets, FeatureExtractor(["brightness", "entropy", "hessian"]))
+
+
+def test_cell_table_labels_and_fractions(sets, table):
+    ys = np.concatenate([it.cell_labels().ravel() for s in sets for it in s])
+    np.testing.assert_array_equal(table.y, ys)
+    obj = table.y == 3
+    assert obj.any() and np.all(table.object_fraction[obj] > 0)
+    assert np.all(table.object_fraction[~obj] == 0)
+    assert np.all(table.background[table.y != 255] <= 2)
+    np.testing.assert_array_equal(table.relabel(0.0).y, table.y)
+    for thr in (0.1, 0.5):
+        want = np.concatenate([it.cell_labels(object_min_fraction=thr).ravel()
+                               for s in sets for it in s])
+        np.testing.assert_array_equal(table.relabel(thr).y, want)
+    assert (table.relabel(0.5).y == 3).sum() < obj.sum()
+    direct = cell_table(sets[:1], FeatureExtractor("brightness"), object_min_fraction=0.1)
+    np.testing.assert_array_equal(direct.y, table.relabel(0.1).y[: len(direct)])
+    sub = table.subset(table.groups == "b")
+    assert len(sub.object_fraction) == len(sub) == (table.groups == "b").sum()
+    with pytest.raises(ValueError, match="object_min_fraction"):
+        table.relabel(1.0)
+
+
+def test_context_model_pipeline_and_model_file(sets, table, tmp_path):
+    assert split_feature_spec("all+context") == ("all", True)
+    assert split_feature_spec("bss") == ("bss", False)
+    model = train_model(table, features="brightness,entropy+context",
+                        classifier=CellClassifier(kernel="rbf"))
+    ext = model.named_steps["features"]
+    assert isinstance(ext, ContextFeatureExtractor) and list(model.named_steps) == ["features", "classifier"]
+    names = list(ext.get_feature_names_out())
+    assert names[:3] == ["brightness_mean", "brightness_std", "entropy"]
+    assert "ctx_nbr__entropy" in names and names[-2:] == ["ctx_row", "ctx_col"]
+    pred = predict_table(model, table)
+    # the per-frame path (what `monoobs predict` runs) gives the same labels
+    item = next(iter(sets[1]))
+    X = ext.transform_frame(item.image(), item.prev())
+    first_b = np.flatnonzero(table.groups == "b")[: len(X)]
+    np.testing.assert_array_equal(model.named_steps["classifier"].predict(X), pred[first_b])
+    out = save_cell_model(model, tmp_path / "m.model", table=table, sets=["a", "b"])
+    loaded = load_cell_model(out)
+    meta = loaded.model_header_["metadata"]
+    assert meta["context"] == ["frame", "neighbour", "position"]
+    assert loaded.model_header_["feature_names"] == names
+    np.testing.assert_array_equal(predict_table(loaded, table), pred)
+
+
+def test_context_changes_what_the_model_sees(table):
+    plain = train_model(table, features="brightness", classifier=CellClassifier(kernel="rbf"))
+    ctx = train_model(table, features="brightness", context="position",
+                      classifier=CellClassifier(kernel="rbf"))
+    assert plain.named_steps["classifier"].n_features_in_ == 2
+    assert ctx.named_steps["classifier"].n_features_in_ == 4
+
+
+def test_grid_in_feature_units_and_tuned_smoothing(table):
+    assert resolve_grid({"gamma_per_feature": [0.5, 2], "C": [1]}, 4) == {"C": [1], "gamma": [0.125, 0.5]}
+    model = train_model(table, features="brightness,entropy",
+                        classifier=CellClassifier(kernel="rbf"),
+                        param_grid={"gamma_per_feature": [1.0], "C": [1.0, 3.0]},
+                        tune_smoothing=True,
+                        smoothing_grid={"spatial": [0.0, 0.5], "temporal": [0.0, 0.25]})
+    clf = model.named_steps["classifier"]
+    assert clf.search_results_["best_params"]["C"] in (1.0, 3.0)
+    assert clf.gamma == pytest.approx(1 / 3)
+    sm = clf.smoothing_
+    assert sm["spatial"] in (0.0, 0.5) and sm["temporal"] in (0.0, 0.25) and len(sm["table"]) == 4
+    # smooth=True uses the tuned weights; explicit weights override them
+    tuned = predict_table(model, table, smooth=True)
+    explicit = predict_table(model, table, smooth=True, spatial=sm["spatial"], temporal=sm["temporal"])
+    np.testing.assert_array_equal(tuned, explicit)
+    none = predict_table(model, table, smooth=True, spatial=0.0, temporal=0.0)
+    np.testing.assert_array_equal(none, predict_table(model, table))
+    evs = evaluate_table(model, table, every=1, pred=none)
+    assert set(evs) == {"a", "b"}
+
+
+def test_synth_sets_extra_training_videos(tmp_path):
+    from monoobs.experiment import synth_sets
+
+    train, test = synth_sets(tmp_path, n_videos=2, n_train=1, frames=3, every=2, train_every=1,
+                             seed=5, size=(160, 120), extra_train=2, extra_train_every=3)
+    assert [p.name for p in train] == ["train-1-corridor", "train-x1-corridor", "train-x2-room"]
+    assert [p.name for p in test] == ["test-2-room"]
+    seeds = [json.loads((p / "manifest.json").read_text())["seed"] for p in train + test]
+    assert seeds == [5, 7, 8, 6]  # extra videos never reuse a test seed
+    assert json.loads((train[1] / "manifest.json").read_text())["every"] == 3
+
+
+def test_context_chosen_by_grouped_cv(table):
+    clf = CellClassifier(kernel="rbf")
+    model = train_model(table, features="brightness", classifier=clf,
+                        context_candidates=[None, "position"])
+    res = model.named_steps["classifier"].search_results_["context"]
+    assert set(res["cv_scores"]) == {"None", "position"}
+    want = "position" if res["cv_scores"]["position"] > res["cv_scores"]["None"] else None
+    assert res["chosen"] == want
+    ext = model.named_steps["features"]
+    assert isinstance(ext, ContextFeatureExtractor) == (want is not None)
