@@ -118,6 +118,7 @@ def main() -> None:
                                 classifier=CellClassifier(**spec.get("clf", {})),
                                 param_grid=spec.get("grid"),
                                 context=spec.get("context_parts"),
+                                context_candidates=spec.get("context_candidates"),
                                 tune_smoothing=spec.get("tune_smoothing", "smoothing" not in spec))
             fit_s = time.time() - t0
             clf = model.named_steps["classifier"]
@@ -165,10 +166,12 @@ def main() -> None:
         "sigmoid SVMs, max vote, unknown when neither claims a cell), gamma, coef0 and C by "
         "cross-validation grouped by video over the two training videos "
         f"(`DEFAULT_GRID` = `{DEFAULT_GRID}`, gamma in units of 1/n_features). "
-        f"**{best_name}** is not the paper's scheme: the ten families plus "
-        "`monoobs.context` features (per-frame median-centred copies, 4-neighbour differences, "
-        "cell position), RBF SVMs with balanced class weights (grid in the same units), MRF "
-        "weights tuned on held-out scores of the training videos.")
+        f"**{best_name}** is not the paper's scheme: the ten families plus the "
+        "`monoobs.context` parts (per-frame median-centred copies, 4-neighbour differences, "
+        "cell position) that grouped CV on the training videos picks among none / position / "
+        "neighbour+position / all three (the choice is printed in section 2), RBF SVMs with "
+        "balanced class weights (C, gamma by grouped CV in the same units), MRF weights tuned "
+        "on held-out scores of the training videos.")
     say("")
     say(table_markdown(table))
     say("Object recall (objects found / true objects; missing an obstacle is the dangerous error):")
@@ -268,10 +271,14 @@ def main() -> None:
     real_names = ["nyuv2-test-4", "nyuv2-sample", "ade20k-sample"]
     real_sets = [read_labelled_set(DATA / n) for n in real_names if (DATA / n).is_dir()]
     if real_sets:
-        _real_section(say, out_json, real_sets, {
-            "synthetic-trained All (sigmoid, CV)": extra["meta"]["All"]["model"],
-            f"synthetic-trained {best_name}": extra["meta"][best_name]["model"],
-        }, majority)
+        try:
+            _real_section(say, out_json, real_sets, {
+                "synthetic-trained All (sigmoid, CV)": extra["meta"]["All"]["model"],
+                f"synthetic-trained {best_name}": extra["meta"][best_name]["model"],
+            }, majority)
+        except Exception as exc:  # noqa: BLE001 - keep the synthetic sections written
+            say(f"(real-frame section failed: {type(exc).__name__}: {exc})")
+            say("")
     else:
         say("No real labelled sets found in `../shared/data`.")
         say("")
@@ -374,8 +381,9 @@ def _mrmr_section(say, out_json, train, test) -> None:
 
 
 def _own_majority(ev):
-    ev.majority_label = None
-    return ev
+    import dataclasses
+
+    return dataclasses.replace(ev, majority_label=None)
 
 
 def _json(o):
