@@ -42,7 +42,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description="Train the paper's per-class SVMs (max vote, unknown) on the "
                                    "cells of one or more labelled sets (images/, masks/).")
     t.add_argument("sets", nargs="+", metavar="SET", help="labelled set folders")
-    t.add_argument("--features", default="all", help="all, fd, bss, brightness or families (comma-separated)")
+    t.add_argument("--features", default="all",
+                   help="all, fd, bss, brightness or families (comma-separated); a '+context' "
+                        "suffix adds the monoobs.context features (position, frame, neighbours)")
     t.add_argument("--out", required=True, metavar="MODEL", help="model file to write")
     t.add_argument("--kernel", default="sigmoid", choices=("sigmoid", "rbf", "linear"))
     t.add_argument("--C", type=float, default=1.0)
@@ -128,16 +130,17 @@ def run_train(args: argparse.Namespace) -> int:
     from monoobs.classify import CellClassifier
     from monoobs.experiment import DEFAULT_GRID
     from monoobs.extract import FeatureExtractor, resolve_families
-    from monoobs.training import save_cell_model, train_model
+    from monoobs.training import save_cell_model, split_feature_spec, train_model
 
-    resolve_families(args.features)
+    base_features, _ = split_feature_spec(args.features)
+    resolve_families(base_features)
     out = Path(args.out)
     if out.is_dir():
         raise CLIError(f"--out {out}: is a folder, expected a model file path")
     if args.search and len(args.sets) < 2:
         raise CLIError("--search needs at least 2 sets (folds are grouped by set)")
     sets = _read_sets(args.sets)
-    table = _table(sets, FeatureExtractor(args.features), args.quiet)
+    table = _table(sets, FeatureExtractor(base_features), args.quiet)
     clf = CellClassifier(kernel=args.kernel, C=args.C, gamma=args.gamma, coef0=args.coef0,
                          class_weight=None if args.class_weight == "none" else "balanced",
                          mode=args.mode, unknown_threshold=args.unknown_threshold)

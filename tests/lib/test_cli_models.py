@@ -125,3 +125,17 @@ def test_experiment_tiny(tmp_path, capsys):
     assert "| Dataset | Base% | Majority% |" in (out / "results.md").read_text()
     assert main(["experiment", "--out", str(out), "--videos", "2", "--train", "2"]) == 2
     assert np.isfinite(res["table"]["pooled"]["majority_baseline_pct"])
+
+
+def test_train_with_context_features(sets, tmp_path, capsys):
+    out = tmp_path / "ctx.model"
+    assert main(["train", str(sets / "a"), "--features", "entropy,moments+context", "--out", str(out),
+                 "--kernel", "rbf", "--quiet"]) == 0
+    capsys.readouterr()
+    assert main(["evaluate", str(out), str(sets / "b"), "--json", "--every", "10"]) == 0
+    obj = json.loads(capsys.readouterr().out)
+    assert obj["sets"][0]["n"] == 5 * 12
+    csv = tmp_path / "c.csv"
+    assert main(["predict", str(out), str(sets / "b" / "video.mp4"), "--every", "20", "--out",
+                 str(csv), "--quiet"]) == 0
+    assert len(csv.read_text().splitlines()) == 1 + 3 * 12
