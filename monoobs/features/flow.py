@@ -39,6 +39,7 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
+from monoobs.features._checks import grid_dims
 from monoobs.grid import DEFAULT_CELL_SIZE
 
 __all__ = ["FLOW_COLUMNS", "default_step", "grid_points", "grid_flow", "divergence",
@@ -62,19 +63,10 @@ def default_step(cell_size: int) -> int:
 
 
 def _check_frame(frame: np.ndarray, cell_size: int, step: int) -> tuple[int, int]:
-    if frame.ndim != 2:
-        raise ValueError(f"frame must be 2-D grayscale, got shape {frame.shape}")
-    if cell_size <= 0:
-        raise ValueError(f"cell_size must be positive, got {cell_size}")
-    h, w = frame.shape
-    if h == 0 or w == 0 or h % cell_size or w % cell_size:
-        raise ValueError(
-            f"frame is {w}x{h}: height and width must be positive multiples of "
-            f"cell_size={cell_size} (crop with monoobs.grid.crop_to_grid)"
-        )
+    dims = grid_dims(frame, cell_size)
     if step < 1 or cell_size % step:
         raise ValueError(f"step must be a positive divisor of cell_size={cell_size}, got {step}")
-    return h // cell_size, w // cell_size
+    return dims
 
 
 def _as_uint8(frame: np.ndarray) -> np.ndarray:

@@ -45,6 +45,7 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
+from monoobs.features._checks import float_frame as _check_frame
 from monoobs.grid import DEFAULT_CELL_SIZE, cell_stack
 
 __all__ = [
@@ -66,24 +67,6 @@ _CHUNK_PIXELS = 65536  # pixels per chunk of work: temporaries stay in cache
 # --------------------------------------------------------------------------------------------
 # Shared helpers
 # --------------------------------------------------------------------------------------------
-
-def _check_frame(frame: np.ndarray, cell_size: int) -> np.ndarray:
-    """The frame as a 2-D ``float32`` array, or ``ValueError`` naming what was expected."""
-    frame = np.asarray(frame)
-    if frame.ndim != 2:
-        raise ValueError(f"frame must be 2-D grayscale, got shape {frame.shape}")
-    if cell_size <= 0:
-        raise ValueError(f"cell_size must be positive, got {cell_size}")
-    h, w = frame.shape
-    if h == 0 or w == 0 or h % cell_size or w % cell_size:
-        raise ValueError(
-            f"frame is {w}x{h}: height and width must be positive multiples of "
-            f"cell_size={cell_size} (crop with monoobs.grid.crop_to_grid)"
-        )
-    frame = frame.astype(np.float32, copy=False)
-    if not np.isfinite(frame).all():
-        raise ValueError("frame holds NaN or infinite values")
-    return frame
 
 
 def _check_positive(**values: int) -> None:

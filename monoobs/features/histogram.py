@@ -25,6 +25,7 @@ import cv2
 import numpy as np
 import scipy.signal
 
+from monoobs.features._checks import grid_dims as _check_frame
 from monoobs.grid import DEFAULT_CELL_SIZE
 
 __all__ = [
@@ -45,21 +46,6 @@ __all__ = [
 # --------------------------------------------------------------------------------------------
 # Shared: frame checks and the per-cell histogram
 # --------------------------------------------------------------------------------------------
-
-def _check_frame(frame: np.ndarray, cell_size: int) -> tuple[int, int]:
-    """``(rows, cols)`` of the grid, or ``ValueError`` naming what was expected."""
-    frame = np.asarray(frame)
-    if frame.ndim != 2:
-        raise ValueError(f"frame must be 2-D grayscale, got shape {frame.shape}")
-    if cell_size <= 0:
-        raise ValueError(f"cell_size must be positive, got {cell_size}")
-    h, w = frame.shape
-    if h == 0 or w == 0 or h % cell_size or w % cell_size:
-        raise ValueError(
-            f"frame is {w}x{h}: height and width must be positive multiples of "
-            f"cell_size={cell_size} (crop with monoobs.grid.crop_to_grid)"
-        )
-    return h // cell_size, w // cell_size
 
 
 def _levels(frame: np.ndarray) -> np.ndarray:

@@ -38,6 +38,7 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
+from monoobs.features._checks import grid_dims as _check_frame
 from monoobs.grid import DEFAULT_CELL_SIZE
 
 __all__ = ["MOMENT_ORDERS", "moment_masks", "texture_moment_images", "texture_features",
@@ -85,20 +86,6 @@ def moment_masks(window: int = DEFAULT_WINDOW) -> np.ndarray:
     _check_window(window)
     x = np.linspace(-1.0, 1.0, window)
     return np.stack([np.outer(x**q, x**p) for p, q in MOMENT_ORDERS]) / window**2
-
-
-def _check_frame(frame: np.ndarray, cell_size: int) -> tuple[int, int]:
-    if frame.ndim != 2:
-        raise ValueError(f"frame must be 2-D grayscale, got shape {frame.shape}")
-    if cell_size <= 0:
-        raise ValueError(f"cell_size must be positive, got {cell_size}")
-    h, w = frame.shape
-    if h == 0 or w == 0 or h % cell_size or w % cell_size:
-        raise ValueError(
-            f"frame is {w}x{h}: height and width must be positive multiples of "
-            f"cell_size={cell_size} (crop with monoobs.grid.crop_to_grid)"
-        )
-    return h // cell_size, w // cell_size
 
 
 _scratch = threading.local()

@@ -1,0 +1,30 @@
+"""Input checks shared by the feature modules (the contract in ``monoobs.features``)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def grid_dims(frame: np.ndarray, cell_size: int) -> tuple[int, int]:
+    """``(rows, cols)`` of the grid over a 2-D frame, or ``ValueError`` naming what was expected."""
+    frame = np.asarray(frame)
+    if frame.ndim != 2:
+        raise ValueError(f"frame must be 2-D grayscale, got shape {frame.shape}")
+    if cell_size <= 0:
+        raise ValueError(f"cell_size must be positive, got {cell_size}")
+    h, w = frame.shape
+    if h == 0 or w == 0 or h % cell_size or w % cell_size:
+        raise ValueError(
+            f"frame is {w}x{h}: height and width must be positive multiples of "
+            f"cell_size={cell_size} (crop with monoobs.grid.crop_to_grid)"
+        )
+    return h // cell_size, w // cell_size
+
+
+def float_frame(frame: np.ndarray, cell_size: int) -> np.ndarray:
+    """The frame as a finite 2-D ``float32`` array on the grid, or ``ValueError``."""
+    grid_dims(frame, cell_size)
+    out = np.asarray(frame).astype(np.float32, copy=False)
+    if not np.isfinite(out).all():
+        raise ValueError("frame holds NaN or infinite values")
+    return out
