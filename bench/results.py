@@ -235,9 +235,15 @@ def main() -> None:
         f"{args.videos + args.extra_train}, never a test seed), the extra ones sampled every "
         f"{args.extra_train_every}th frame: {n_wide} labelled cells from "
         f"{2 + args.extra_train} scenes (about twice the cells of section 1, four times the "
-        "scenes). Hyper-parameters as in section 2, MRF weights those tuned in section 1.")
+        "scenes). Hyper-parameters as in section 2 (Brightness: its own section-1 choice), MRF "
+        "weights those tuned in section 1.")
     say("")
+    b_search = extra["meta"]["Brightness"]["search"] or {}
+    w_b = extra["meta"]["Brightness"]["smoothing"] or {}
     diverse: dict[str, dict] = {
+        "Brightness, sigmoid (CV params)": {
+            "features": "brightness", "clf": dict(b_search.get("best_params") or {}),
+            "smoothing": (w_b.get("spatial", 0.0), w_b.get("temporal", 0.0))},
         "All, sigmoid (CV params)": {"clf": dict(sig_params), "smoothing": weights_all},
         f"{best_name} (same params)": {**best_spec, "smoothing": weights_best,
                                         "clf": {**rbf, "class_weight": "balanced"}},
