@@ -8,6 +8,7 @@ package is imported lazily so the library CLI works without the web dependencies
 from __future__ import annotations
 
 import argparse
+import contextlib
 import secrets
 import sys
 from pathlib import Path
@@ -115,8 +116,9 @@ def _settings(args: argparse.Namespace):
     return Settings()
 
 
-def _open(args: argparse.Namespace, *, migrate: bool = True):
-    """Settings and a session on the (migrated) database."""
+@contextlib.contextmanager
+def _opened(args: argparse.Namespace, *, migrate: bool = True):
+    """``(settings, session)`` on the (migrated) database; closed and disposed on exit."""
     from app.db import make_engine, make_session_factory
     from app.migrate import upgrade
 
@@ -124,7 +126,12 @@ def _open(args: argparse.Namespace, *, migrate: bool = True):
     if migrate:
         upgrade(settings)
     engine = make_engine(settings)
-    return settings, engine, make_session_factory(engine)()
+    session = make_session_factory(engine)()
+    try:
+        yield settings, session
+    finally:
+        session.close()
+        engine.dispose()
 
 
 def _app_errors():
@@ -160,12 +167,8 @@ def run_user_add(args: argparse.Namespace) -> int:
             raise CLIError("no password on stdin")
     else:
         password = secrets.token_urlsafe(12)
-    settings, engine, session = _open(args)
-    try:
+    with _opened(args) as (settings, session):
         user = _run_service(user_svc.create_user, session, args.name, args.role, password)
-    finally:
-        session.close()
-        engine.dispose()
     print(f"created {user.role} {user.name!r}")
     if generated:
         print(f"password (shown once): {password}")
@@ -175,13 +178,9 @@ def run_user_add(args: argparse.Namespace) -> int:
 def run_token_create(args: argparse.Namespace) -> int:
     from app.services import users as user_svc
 
-    settings, engine, session = _open(args)
-    try:
+    with _opened(args) as (settings, session):
         user = _run_service(user_svc.require_by_name, session, args.name)
         token = _run_service(user_svc.create_token, session, user, args.label)
-    finally:
-        session.close()
-        engine.dispose()
     print(token)
     return 0
 
@@ -189,13 +188,9 @@ def run_token_create(args: argparse.Namespace) -> int:
 def run_project_create(args: argparse.Namespace) -> int:
     from app.services import projects as project_svc
 
-    settings, engine, session = _open(args)
-    try:
+    with _opened(args) as (settings, session):
         p = _run_service(project_svc.create_project, session, args.name, every=args.every,
                          overlap=args.overlap, cell_size=args.cell_size, blind=not args.open)
-    finally:
-        session.close()
-        engine.dispose()
     print(f"created project {p.name!r} (id {p.id})")
     return 0
 
@@ -204,16 +199,12 @@ def run_project_add_member(args: argparse.Namespace) -> int:
     from app.services import projects as project_svc
     from app.services import users as user_svc
 
-    settings, engine, session = _open(args)
-    try:
+    with _opened(args) as (settings, session):
         project = _run_service(project_svc.get_by_name, session, args.project)
         for name in args.users:
             user = _run_service(user_svc.require_by_name, session, name)
             _run_service(project_svc.add_member, session, project, user)
             print(f"added {name!r} to {project.name!r}")
-    finally:
-        session.close()
-        engine.dispose()
     return 0
 
 
@@ -223,16 +214,12 @@ def run_project_add_video(args: argparse.Namespace) -> int:
 
     if not args.source.exists():
         raise CLIError(f"{args.source}: no such file or folder")
-    settings, engine, session = _open(args)
-    try:
+    with _opened(args) as (settings, session):
         project = _run_service(project_svc.get_by_name, session, args.project)
         v = _run_service(video_svc.ingest_folder, session, settings, project, args.source,
                          display_name=args.source.name, every=args.every,
                          kind="images" if args.source.is_dir() else "video")
         n = len(video_svc.video_frames(session, v))
-    finally:
-        session.close()
-        engine.dispose()
     print(f"added video {v.id} ({v.frame_count} frames, {n} sampled) to {args.project!r}")
     return 0
 
@@ -241,14 +228,10 @@ def run_project_import_set(args: argparse.Namespace) -> int:
     from app.services import export as export_svc
     from app.services import projects as project_svc
 
-    settings, engine, session = _open(args)
-    try:
+    with _opened(args) as (settings, session):
         project = _run_service(project_svc.get_by_name, session, args.project)
         v = _run_service(export_svc.import_labelled_set, session, settings, project, args.set_dir,
                          annotator_name=args.annotator)
-    finally:
-        session.close()
-        engine.dispose()
     print(f"imported {v.frame_count} frames of {args.set_dir} as video {v.id}, "
           f"labels by {args.annotator!r}")
     return 0
@@ -259,16 +242,12 @@ def run_project_export_masks(args: argparse.Namespace) -> int:
     from app.services import projects as project_svc
     from app.services import users as user_svc
 
-    settings, engine, session = _open(args)
-    try:
+    with _opened(args) as (settings, session):
         project = _run_service(project_svc.get_by_name, session, args.project)
         who = None if args.consensus else _run_service(user_svc.require_by_name, session,
                                                        args.annotator)
         n = _run_service(export_svc.write_mask_set, session, settings, project, args.out,
                          annotator=who, consensus=args.consensus)
-    finally:
-        session.close()
-        engine.dispose()
     print(f"wrote {n} masks to {args.out}")
     return 0
 
