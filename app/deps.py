@@ -43,11 +43,10 @@ def _bearer(request: Request) -> str | None:
 
 
 def _session_user(request: Request, session: Session) -> User | None:
-    uid = request.scope.get("session", {}).get("uid")
-    if not isinstance(uid, int):
-        return None
-    user = session.get(User, uid)
-    return user if user is not None and user.is_active else None
+    """The user of the cookie's session row, if it is live (not logged out, expired, or of a
+    deactivated user); the signed cookie alone is not enough."""
+    sid = request.scope.get("session", {}).get("sid")
+    return user_svc.user_for_session(session, sid) if sid is not None else None
 
 
 async def current_user(request: Request, session: SessionDep) -> User:

@@ -47,9 +47,25 @@ class TokenCreate(BaseModel):
     name: Annotated[str, Field(max_length=64, pattern=r"^[\w .-]*$")] = ""
 
 
+class UserUpdate(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    is_active: bool = Field(description="false: deactivate (revokes every session and token "
+                                        "of the user at once); true: allow log-in again")
+
+
 class TokenOut(BaseModel):
     token: str
     user: str
+
+
+class TokenInfo(BaseModel):
+    """An API token as listed (never the token itself, which is shown only once)."""
+
+    id: int
+    user: str
+    name: str
+    created_at: datetime
+    revoked_at: datetime | None
 
 
 class ProjectCreate(BaseModel):

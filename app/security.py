@@ -55,6 +55,11 @@ def hash_token(token: str) -> str:
     return hashlib.sha256(token.encode("utf-8")).hexdigest()
 
 
+def new_session_id() -> str:
+    """The random id a session cookie carries (the database keeps its sha256)."""
+    return secrets.token_urlsafe(32)
+
+
 def new_csrf_token() -> str:
     return secrets.token_urlsafe(32)
 

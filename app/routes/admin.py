@@ -1,15 +1,17 @@
-"""Admin pages: users, projects, members and frame assignment."""
+"""Admin pages: users (create, deactivate), API tokens (revoke), projects, members and frame
+assignment."""
 
 from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Form, Request
+from fastapi import APIRouter, Form, Path, Request
 from fastapi.responses import RedirectResponse, Response
 
 from app.deps import AdminPageDep, SessionDep, check_form_csrf
 from app.errors import AppError
 from app.routes.common import Id
+from app.schemas import Name
 from app.services import projects as project_svc
 from app.services import users as user_svc
 from app.services import videos as video_svc
@@ -22,6 +24,7 @@ def _users_page(request, session, error=None, status=200, created=None) -> Respo
     from app.templating import render
 
     return render(request, "admin_users.html", {"users": user_svc.list_users(session),
+                                                "sessions": user_svc.live_session_counts(session),
                                                 "error": error, "created": created},
                   status_code=status)
 
@@ -41,6 +44,46 @@ def create_user(request: Request, session: SessionDep, _admin: AdminPageDep,
     except AppError as exc:
         return _users_page(request, session, exc.detail, exc.status)
     return _users_page(request, session, created=user.name, status=201)
+
+
+@router.post("/users/{name}/active")
+def set_user_active(name: Annotated[Name, Path()], request: Request, session: SessionDep,
+                    admin: AdminPageDep, active: Text = "", csrf_token: Text = "") -> Response:
+    """``active=0`` deactivates (revokes the user's sessions and tokens), ``active=1`` re-enables."""
+    check_form_csrf(request, csrf_token)
+    try:
+        if active not in ("0", "1"):
+            from app.errors import Invalid
+
+            raise Invalid("active must be 0 or 1")
+        user_svc.set_active(session, user_svc.require_by_name(session, name), active == "1",
+                            by=admin)
+    except AppError as exc:
+        return _users_page(request, session, exc.detail, exc.status)
+    return RedirectResponse("/admin/users", status_code=303)
+
+
+def _tokens_page(request, session, error=None, status=200) -> Response:
+    from app.templating import render
+
+    return render(request, "admin_tokens.html", {"tokens": user_svc.list_tokens(session),
+                                                 "error": error}, status_code=status)
+
+
+@router.get("/tokens")
+def tokens_page(request: Request, session: SessionDep, _admin: AdminPageDep) -> Response:
+    return _tokens_page(request, session)
+
+
+@router.post("/tokens/{token_id}/revoke")
+def revoke_token(token_id: Id, request: Request, session: SessionDep, _admin: AdminPageDep,
+                 csrf_token: Text = "") -> Response:
+    check_form_csrf(request, csrf_token)
+    try:
+        user_svc.revoke_token(session, user_svc.require_token(session, token_id))
+    except AppError as exc:
+        return _tokens_page(request, session, exc.detail, exc.status)
+    return RedirectResponse("/admin/tokens", status_code=303)
 
 
 def _projects_page(request, session, admin, error=None, status=200) -> Response:

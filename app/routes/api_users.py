@@ -1,12 +1,26 @@
-"""Users, the caller, and API tokens."""
+"""Users, the caller, and API tokens (create, list, revoke)."""
 
 from __future__ import annotations
 
-from fastapi import APIRouter
+from typing import Annotated
+
+from fastapi import APIRouter, Path, Query, Response
 
 from app.deps import AdminDep, CurrentUserDep, SessionDep
 from app.errors import Forbidden
-from app.schemas import PROBLEMS, Problem, TokenCreate, TokenOut, UserCreate, UserOut
+from app.models import ApiToken
+from app.routes.common import Id
+from app.schemas import (
+    PROBLEMS,
+    Name,
+    Problem,
+    TokenCreate,
+    TokenInfo,
+    TokenOut,
+    UserCreate,
+    UserOut,
+    UserUpdate,
+)
 from app.services import users as user_svc
 
 router = APIRouter(prefix="/api", tags=["users"], responses=PROBLEMS)
@@ -38,3 +52,34 @@ def create_token(body: TokenCreate, session: SessionDep, user: CurrentUserDep) -
             raise Forbidden("only admins create tokens for other users")
         target = user_svc.require_by_name(session, body.user)
     return TokenOut(token=user_svc.create_token(session, target, body.name), user=target.name)
+
+
+@router.patch("/users/{name}", response_model=UserOut,
+              responses={404: {"model": Problem}, 409: {"model": Problem}})
+def update_user(name: Annotated[Name, Path()], body: UserUpdate, session: SessionDep,
+                admin: AdminDep) -> UserOut:
+    """``{"is_active": false}`` deactivates the user: their sessions and API tokens stop
+    working at once (and stay revoked if the user is activated again)."""
+    user = user_svc.require_by_name(session, name)
+    return UserOut.model_validate(user_svc.set_active(session, user, body.is_active, by=admin))
+
+
+def token_info(token: ApiToken) -> TokenInfo:
+    return TokenInfo(id=token.id, user=token.user.name, name=token.name,
+                     created_at=token.created_at, revoked_at=token.revoked_at)
+
+
+@router.get("/tokens", response_model=list[TokenInfo], responses={404: {"model": Problem}})
+def list_tokens(session: SessionDep, _admin: AdminDep,
+                user: Annotated[Name | None, Query()] = None) -> list[TokenInfo]:
+    """Every API token (revoked ones too, newest first), or only ``user``'s."""
+    owner = user_svc.require_by_name(session, user) if user is not None else None
+    return [token_info(t) for t in user_svc.list_tokens(session, owner)]
+
+
+@router.delete("/tokens/{token_id}", status_code=204, response_class=Response,
+               responses={404: {"model": Problem}})
+def revoke_token(token_id: Id, session: SessionDep, _admin: AdminDep) -> Response:
+    """Revoke a token: requests carrying it get 401 from now on (revoking twice is a no-op)."""
+    user_svc.revoke_token(session, user_svc.require_token(session, token_id))
+    return Response(status_code=204)

@@ -54,13 +54,21 @@ async def login(request: Request, session: SessionDep,
                                               "error": "wrong user name or password",
                                               "username": username}, status_code=400)
     limiter.reset(keys[:1])
+    previous = request.session.get("sid")
+    if previous is not None:  # a session this browser held before is not left live
+        await run_in_threadpool(user_svc.end_session, session, previous)
+    sid = await run_in_threadpool(user_svc.start_session, session, user,
+                                  request.app.state.settings.session_max_age)
     request.session.clear()  # no session fixation
-    request.session.update(uid=user.id, csrf=new_csrf_token())
+    request.session.update(sid=sid, csrf=new_csrf_token())
     return RedirectResponse(_safe_next(next), status_code=303)
 
 
 @router.post("/logout")
-async def logout(request: Request, csrf_token: Annotated[str, Form(max_length=200)] = "") -> Response:
+def logout(request: Request, session: SessionDep,
+           csrf_token: Annotated[str, Form(max_length=200)] = "") -> Response:
+    """Revoke the session server-side (a copy of the cookie stops working too), then clear it."""
     check_form_csrf(request, csrf_token)
+    user_svc.end_session(session, request.session.get("sid"))
     request.session.clear()
     return RedirectResponse("/login", status_code=303)

@@ -3,19 +3,21 @@
 from __future__ import annotations
 
 import re
+from datetime import timedelta
 
-from sqlalchemy import bindparam, select
+from sqlalchemy import bindparam, delete, select, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from app.db import write_transaction
 from app.errors import Conflict, Invalid, NotFound
-from app.models import ROLES, ApiToken, User
+from app.models import ROLES, ApiToken, User, UserSession, utcnow
 from app.security import (
     burn_password_time,
     hash_password,
     hash_token,
     new_api_token,
+    new_session_id,
     verify_password,
 )
 
@@ -95,11 +97,109 @@ def create_token(session: Session, user: User, name: str = "") -> str:
 
 
 def user_for_token(session: Session, token: str) -> User | None:
-    """The active user holding ``token`` (one indexed query on the token's hash)."""
+    """The active user holding ``token``, unless it was revoked (one indexed query)."""
     if not token or len(token) > 200:
         return None
     return session.scalar(_BY_TOKEN, {"h": hash_token(token)})
 
 
 _BY_TOKEN = (select(User).join(ApiToken, ApiToken.user_id == User.id)
-             .where(ApiToken.token_hash == bindparam("h"), User.is_active.is_(True)))
+             .where(ApiToken.token_hash == bindparam("h"), ApiToken.revoked_at.is_(None),
+                    User.is_active.is_(True)))
+
+
+def list_tokens(session: Session, user: User | None = None) -> list[ApiToken]:
+    """Every token (revoked ones too), newest first; only ``user``'s when given."""
+    q = select(ApiToken).join(User, ApiToken.user_id == User.id).order_by(ApiToken.id.desc())
+    if user is not None:
+        q = q.where(ApiToken.user_id == user.id)
+    return list(session.scalars(q))
+
+
+def require_token(session: Session, token_id: int) -> ApiToken:
+    token = session.get(ApiToken, token_id)
+    if token is None:
+        raise NotFound(f"no API token with id {token_id}")
+    return token
+
+
+def revoke_token(session: Session, token: ApiToken) -> ApiToken:
+    """Revoke ``token`` at once (already revoked: unchanged)."""
+    with write_transaction(session):
+        token = session.merge(token)
+        if token.revoked_at is None:
+            token.revoked_at = utcnow()
+    return token
+
+
+# -- browser sessions -------------------------------------------------------------------------
+def start_session(session: Session, user: User, max_age: int) -> str:
+    """A new session row for ``user``; returns the id for the cookie (only its hash is stored).
+
+    The user's expired and revoked sessions are deleted on the way (the table stays small).
+    """
+    sid = new_session_id()
+    now = utcnow()
+    with write_transaction(session):
+        session.execute(delete(UserSession).where(
+            UserSession.user_id == user.id,
+            (UserSession.expires_at <= now) | UserSession.revoked_at.is_not(None)))
+        session.add(UserSession(user_id=user.id, token_hash=hash_token(sid), created_at=now,
+                                expires_at=now + timedelta(seconds=max_age)))
+    return sid
+
+
+_BY_SESSION = (select(User).join(UserSession, UserSession.user_id == User.id)
+               .where(UserSession.token_hash == bindparam("h"), UserSession.revoked_at.is_(None),
+                      UserSession.expires_at > bindparam("now", type_=UserSession.expires_at.type),
+                      User.is_active.is_(True)))
+
+
+def user_for_session(session: Session, sid: object) -> User | None:
+    """The active user of a live (not revoked, not expired) session (one indexed query)."""
+    if not isinstance(sid, str) or not sid or len(sid) > 200:
+        return None
+    return session.scalar(_BY_SESSION, {"h": hash_token(sid), "now": utcnow()})
+
+
+def end_session(session: Session, sid: object) -> None:
+    """Revoke one session (log-out); unknown or already revoked ids are ignored."""
+    if not isinstance(sid, str) or not sid or len(sid) > 200:
+        return
+    with write_transaction(session):
+        session.execute(update(UserSession)
+                        .where(UserSession.token_hash == hash_token(sid),
+                               UserSession.revoked_at.is_(None))
+                        .values(revoked_at=utcnow()))
+
+
+def live_session_counts(session: Session) -> dict[int, int]:
+    """``{user_id: number of live sessions}``."""
+    from sqlalchemy import func
+
+    rows = session.execute(select(UserSession.user_id, func.count())
+                           .where(UserSession.revoked_at.is_(None),
+                                  UserSession.expires_at > utcnow())
+                           .group_by(UserSession.user_id))
+    return {uid: n for uid, n in rows}
+
+
+def set_active(session: Session, user: User, active: bool, *, by: User | None = None) -> User:
+    """Activate or deactivate ``user``.  Deactivating revokes all their sessions and API tokens
+    in the same transaction, so nothing they hold works any more, even after re-activation
+    (they log in again and get new tokens).  ``by``: the admin doing it, who may not
+    deactivate themselves (the CLI passes ``None``)."""
+    if not active and by is not None and by.id == user.id:
+        raise Conflict("you cannot deactivate your own account")
+    now = utcnow()
+    with write_transaction(session):
+        user = session.merge(user)
+        if not active:
+            session.execute(update(UserSession)
+                            .where(UserSession.user_id == user.id, UserSession.revoked_at.is_(None))
+                            .values(revoked_at=now))
+            session.execute(update(ApiToken)
+                            .where(ApiToken.user_id == user.id, ApiToken.revoked_at.is_(None))
+                            .values(revoked_at=now))
+        user.is_active = active
+    return user

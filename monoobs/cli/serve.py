@@ -1,4 +1,5 @@
-"""``monoobs serve``, ``db upgrade``, ``user add``, ``token create``, ``project ...``: the web app.
+"""``monoobs serve``, ``db upgrade``, ``user add|deactivate|activate``, ``token create|list|revoke``,
+``project ...``: the web app.
 
 Every command takes ``--data DIR`` (default ``$MONOOBS_DATA_DIR`` or ``./monoobs-data``); the
 database is the SQLite file in it unless ``MONOOBS_DATABASE_URL`` names another.  The app
@@ -55,6 +56,14 @@ def register(sub: argparse._SubParsersAction) -> None:
                      help="read the password from the first line of stdin")
     _data_arg(add)
     add.set_defaults(func=run_user_add)
+    for verb, text in (("deactivate", "stop an account at once: its browser sessions and API "
+                                      "tokens are revoked, log-in is refused"),
+                       ("activate", "allow a deactivated account to log in again (its old "
+                                    "sessions and tokens stay revoked)")):
+        ua = user.add_parser(verb, help=text, description=text[0].upper() + text[1:] + ".")
+        ua.add_argument("name")
+        _data_arg(ua)
+        ua.set_defaults(func=run_user_set_active, active=verb == "activate")
 
     token = sub.add_parser("token", help="API tokens").add_subparsers(dest="token_cmd",
                                                                      metavar="COMMAND")
@@ -63,6 +72,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     tc.add_argument("--label", default="cli", help="a note stored with the token")
     _data_arg(tc)
     tc.set_defaults(func=run_token_create)
+    tl = token.add_parser("list", help="list API tokens (id, user, label, created, revoked)")
+    tl.add_argument("name", nargs="?", help="only this user's tokens")
+    _data_arg(tl)
+    tl.set_defaults(func=run_token_list)
+    tr = token.add_parser("revoke", help="revoke API tokens by id (see token list); requests "
+                                         "carrying them are refused at once")
+    tr.add_argument("ids", nargs="+", type=int, metavar="ID")
+    _data_arg(tr)
+    tr.set_defaults(func=run_token_revoke)
 
     proj = sub.add_parser("project", help="projects (headless set-up)").add_subparsers(
         dest="project_cmd", metavar="COMMAND")
@@ -182,6 +200,44 @@ def run_token_create(args: argparse.Namespace) -> int:
         user = _run_service(user_svc.require_by_name, session, args.name)
         token = _run_service(user_svc.create_token, session, user, args.label)
     print(token)
+    return 0
+
+
+def run_user_set_active(args: argparse.Namespace) -> int:
+    from app.services import users as user_svc
+
+    with _opened(args) as (settings, session):
+        user = _run_service(user_svc.require_by_name, session, args.name)
+        _run_service(user_svc.set_active, session, user, args.active)
+    if args.active:
+        print(f"activated {args.name!r} (log in again; old sessions and tokens stay revoked)")
+    else:
+        print(f"deactivated {args.name!r}: its sessions and API tokens are revoked")
+    return 0
+
+
+def run_token_list(args: argparse.Namespace) -> int:
+    from app.services import users as user_svc
+
+    with _opened(args) as (settings, session):
+        owner = _run_service(user_svc.require_by_name, session, args.name) if args.name else None
+        rows = [(t.id, t.user.name, t.name, t.created_at, t.revoked_at)
+                for t in user_svc.list_tokens(session, owner)]
+    print(f"{'id':>5}  {'user':<20} {'label':<20} {'created':<20} revoked")
+    for tid, user, label, created, revoked in rows:
+        print(f"{tid:>5}  {user:<20} {label or '-':<20} {created:%Y-%m-%d %H:%M:%S}  "
+              f"{'-' if revoked is None else f'{revoked:%Y-%m-%d %H:%M:%S}'}")
+    return 0
+
+
+def run_token_revoke(args: argparse.Namespace) -> int:
+    from app.services import users as user_svc
+
+    with _opened(args) as (settings, session):
+        tokens = [_run_service(user_svc.require_token, session, i) for i in args.ids]
+        for t in tokens:
+            _run_service(user_svc.revoke_token, session, t)
+            print(f"revoked token {t.id} of {t.user.name!r}")
     return 0
 
 

@@ -372,6 +372,15 @@ def test_touch_drag_paints(alice_touch):
 
 
 def test_after_logging_in_again_retry_saves_with_the_new_csrf_token(alice, site):
+    # a session of this context's own first: log-out revokes it server-side, and the stored
+    # one is shared by the other tests
+    ctx = alice.ann.page.context
+    ctx.clear_cookies()
+    alice.ann.page.goto("/login")
+    alice.ann.page.fill("input[name=username]", site.alice.name)
+    alice.ann.page.fill("input[name=password]", site.alice.password)
+    alice.ann.page.locator("form button[type=submit]").first.click()
+    alice.ann.page.wait_for_url(lambda u: "/login" not in u)
     ann = alice.open(0)
     # log out and in again in another tab: the session, and its CSRF token, are new
     other = ann.page.context.new_page()
