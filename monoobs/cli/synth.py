@@ -46,6 +46,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="write images/masks for frames 0, K, 2K, ... (default 50)")
     p.add_argument("--scene", default="corridor", metavar="corridor|room",
                    help="scene kind (default corridor)")
+    p.add_argument("--building", default=None, metavar="B",
+                   help="building seed: sets with the same B share wall/floor/ceiling materials "
+                        "and colours (default: each set its own)")
     p.add_argument("--fps", default="25", metavar="FPS", help="frame rate (default 25, as in the paper)")
     p.add_argument("--all-masks", action="store_true", help="also write every frame's mask to all_masks/")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -59,6 +62,7 @@ def run(args: argparse.Namespace) -> int:
     frames = _int("frames", args.frames, 1)
     seed = _int("seed", args.seed, 0)
     every = _int("every", args.every, 1)
+    building = None if args.building is None else _int("building", args.building, 0)
     size = parse_size(args.size)
     try:
         fps = float(args.fps)
@@ -88,7 +92,8 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         m = generate(out, frames=frames, seed=seed, size=size, every=every, scene=args.scene,
-                     fps=fps, all_masks=args.all_masks, progress=progress)
+                     fps=fps, all_masks=args.all_masks, building=building,
+                     progress=progress)
     except FileExistsError as exc:
         raise CLIError(str(exc)) from None
     finally:

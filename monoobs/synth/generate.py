@@ -50,6 +50,7 @@ class Manifest:
     prev: str = PREV_RULE
     poses: dict[str, dict[str, Any]] = field(default_factory=dict)
     scene_params: dict[str, Any] = field(default_factory=dict)
+    building: int | None = None
 
     def __post_init__(self) -> None:
         # JSON-normal form, so that a loaded manifest equals the one generate() returned
@@ -142,7 +143,7 @@ def check_target(out: Path) -> None:
 
 def generate(out_dir: str | os.PathLike[str], *, frames: int = 250, seed: int = 0,
              size: tuple[int, int] = (640, 480), every: int = 50, scene: str = "corridor",
-             fps: float = 25.0, all_masks: bool = False,
+             fps: float = 25.0, all_masks: bool = False, building: int | None = None,
              progress: Callable[[int, int], None] | None = None) -> Manifest:
     """Render a synthetic indoor video with exact labels into ``out_dir``.
 
@@ -160,6 +161,9 @@ def generate(out_dir: str | os.PathLike[str], *, frames: int = 250, seed: int = 
     frames, seed, size, every, scene, fps, all_masks
         Length, the seed (scene, walk and noise), (width, height), the sampling step, the
         scene kind (``"corridor"`` or ``"room"``), frame rate, whether to write every mask.
+    building : int, optional
+        The building's seed: sets made with the same ``building`` share wall, floor and
+        ceiling materials and colours (see :func:`monoobs.synth.scene.make_scene`).
     progress : callable, optional
         ``progress(done, total)`` after each rendered frame.
 
@@ -178,13 +182,16 @@ def generate(out_dir: str | os.PathLike[str], *, frames: int = 250, seed: int = 
     frames, every, seed = int(frames), int(every), int(seed)
     if seed < 0:
         raise ValueError(f"seed must be >= 0, got {seed}")
+    if building is not None and (int(building) != building or building < 0):
+        raise ValueError(f"building must be an integer >= 0, got {building!r}")
     w, h = (int(v) for v in size)
     out = Path(out_dir)
     check_target(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
     try:
-        manifest = _render_set(tmp, frames, seed, (w, h), every, scene, float(fps), all_masks, progress)
+        manifest = _render_set(tmp, frames, seed, (w, h), every, scene, float(fps), all_masks, progress,
+                               None if building is None else int(building))
         _swap_in(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -205,10 +212,11 @@ def _swap_in(tmp: Path, out: Path) -> None:
 
 def _render_set(root: Path, frames: int, seed: int, size: tuple[int, int], every: int, kind: str,
                 fps: float, all_masks: bool,
-                progress: Callable[[int, int], None] | None) -> Manifest:
+                progress: Callable[[int, int], None] | None,
+                building: int | None = None) -> Manifest:
     for sub in ("images", "prev", "masks") + (("all_masks",) if all_masks else ()):
         (root / sub).mkdir()
-    scene = make_scene(seed, kind)
+    scene = make_scene(seed, kind, building=building)
     scene.texel_density = texel_density_for(size)
     renderer = Renderer(scene, size)
     poses = camera_path(scene, frames + 1, fps, seed, start=-1)  # poses[i + 1] is frame i
@@ -243,6 +251,7 @@ def _render_set(root: Path, frames: int, seed: int, size: tuple[int, int], every
         intrinsics={"f": K.f, "cx": K.cx, "cy": K.cy},
         poses={str(i): poses[i + 1].to_dict() for i in indices},
         scene_params=scene.describe(),
+        building=building,
     )
     manifest.save(root / MANIFEST)
     return manifest

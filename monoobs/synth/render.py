@@ -109,6 +109,9 @@ def _box_faces(lo: tuple[float, float, float], hi: tuple[float, float, float], l
 
 
 _ROOM_LABELS = (WALL, WALL, FLOOR, CEILING, WALL, WALL)
+#: in a building's scenes, obstacles of one material come in this many looks (the building's
+#: props: the paper's obstacle courses rearranged one lab's boxes, chairs and bins)
+N_PROPS = 4
 
 
 class SceneModel:
@@ -177,12 +180,27 @@ class SceneModel:
             big = cache.get(key)
             if big is None or big.shape[0] < h or big.shape[1] < w:
                 p_ext = max(h, w, 8)
-                rng = np.random.Generator(np.random.PCG64([scene.seed, *key]))
+                if scene.palette_seed is None:
+                    rng = np.random.Generator(np.random.PCG64([scene.seed, *key]))
+                else:  # one building: its props (N_PROPS of each material) are rearranged
+                    rng = np.random.Generator(np.random.PCG64(
+                        [scene.palette_seed, 6, key[2], key[1] % N_PROPS]))
                 big = textures.make_texture(s.material, rng, max(h, p_ext), max(w, p_ext), dens)
                 cache[key] = big
-            return big[:h, :w].copy()
+            tex = big[:h, :w].copy()
+            # worn, shadowed edges where faces meet (a bevel / contact line, 1.5 cm)
+            e = max(int(round(0.015 * dens)), 1)
+            if h > 2 * e and w > 2 * e:
+                for sl in ((slice(0, e), slice(None)), (slice(h - e, h), slice(None)),
+                           (slice(None), slice(0, e)), (slice(None), slice(w - e, w))):
+                    tex[sl] *= 0.72
+            return tex
         rng = np.random.Generator(np.random.PCG64([scene.seed, *key]))
-        tex = textures.make_texture(s.material, rng, h, w, dens)
+        if scene.palette_seed is None:
+            tex = textures.make_texture(s.material, rng, h, w, dens)
+        else:  # one building: each class of surface has the building's colour and pattern
+            prng = np.random.Generator(np.random.PCG64([scene.palette_seed, 5, int(s.label)]))
+            tex = textures.make_texture(s.material, prng, h, w, dens)
         if s.kind == "room" and s.label == WALL:
             self._paint_wall(tex, s, rng)
         return tex

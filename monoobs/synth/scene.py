@@ -151,6 +151,9 @@ class Scene:
     path: PathSpec | None = None
     seed: int = 0
     texel_density: float = 128.0
+    #: the building's seed when the scene is one of a building's (shared wall / floor / ceiling
+    #: materials and colours); ``None``: the scene's own palette (from ``seed``)
+    palette_seed: int | None = None
     _cache: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -346,7 +349,8 @@ def _lights_row(rng: np.random.Generator, x: float, height: float, length: float
     return [Light(x, height, start + i * spacing, size, power) for i in range(n)]
 
 
-def make_scene(seed: int, kind: str = "corridor", *, texel_density: float = 128.0) -> Scene:
+def make_scene(seed: int, kind: str = "corridor", *, texel_density: float = 128.0,
+               building: int | None = None) -> Scene:
     """A random corridor or room for ``seed`` (deterministic: ``numpy`` PCG64 only).
 
     Parameters
@@ -356,6 +360,14 @@ def make_scene(seed: int, kind: str = "corridor", *, texel_density: float = 128.
     kind : {"corridor", "room"}
     texel_density : float
         Texture texels per metre (128 suits 640x480 frames; see ``generate.texel_density_for``).
+    building : int, optional
+        A building's seed: scenes of one building share their wall, floor and ceiling materials
+        and colours (as the paper's nine videos were all shot in the corridors of one or two
+        buildings) and their props (each obstacle material comes in a few looks, see
+        ``render.N_PROPS``, as the paper's obstacle courses rearranged one lab's boxes and
+        chairs), while ``seed`` still decides the layout, which obstacles stand where, their
+        materials, the lighting level and the walk.  ``None`` (default): the scene has its own palette, and
+        the scene is exactly what it was before this option existed.
 
     Raises
     ------
@@ -369,6 +381,12 @@ def make_scene(seed: int, kind: str = "corridor", *, texel_density: float = 128.
     rng = np.random.Generator(np.random.PCG64([int(seed), 1 if kind == "corridor" else 2]))
     scene = _make_corridor(int(seed), rng) if kind == "corridor" else _make_room(int(seed), rng)
     scene.texel_density = float(texel_density)
+    if building is not None:
+        if int(building) < 0:
+            raise ValueError(f"building must be >= 0, got {building}")
+        brng = np.random.Generator(np.random.PCG64([int(building), 3]))
+        scene.wall_material, scene.floor_material, scene.ceiling_material = _materials(brng)
+        scene.palette_seed = int(building)
     return scene
 
 

@@ -208,6 +208,29 @@ def acoustic(rng: np.random.Generator, h: int, w: int, dens: float) -> Texture:
 
 
 # -- object materials -------------------------------------------------------------------------
+def _labels(rng: np.random.Generator, g: np.ndarray, dens: float, n_max: int) -> np.ndarray:
+    """Stick up to ``n_max`` labels / stickers / printed panels (with text-like bars) on ``g``.
+
+    Real props carry print, stickers and shipping labels: detail of their own, at other
+    luminances than the surface, which walls do not have.
+    """
+    h, w = g.shape
+    for _ in range(int(rng.integers(0, n_max + 1))):
+        lh = int((0.06 + 0.16 * rng.random()) * dens)
+        lw = int((0.08 + 0.22 * rng.random()) * dens)
+        if lh < 3 or lw < 3 or lh >= h or lw >= w:
+            continue
+        y0, x0 = int(rng.integers(0, h - lh)), int(rng.integers(0, w - lw))
+        lum = float(0.15 + 0.8 * rng.random())
+        g[y0:y0 + lh, x0:x0 + lw] = lum
+        ink = 0.1 if lum > 0.5 else 0.85
+        for k in range(int(rng.integers(1, 5))):
+            by = y0 + 1 + int((k + 0.5) * lh / 5)
+            bw = int(lw * (0.3 + 0.6 * rng.random()))
+            g[by:by + max(lh // 10, 1), x0 + 1:x0 + 1 + bw] = ink
+    return g
+
+
 def cardboard(rng: np.random.Generator, h: int, w: int, dens: float) -> Texture:
     """Corrugated cardboard: tan, fibrous, with a strip of packing tape."""
     lum = _lum(rng, 0.35, 0.75)
@@ -218,6 +241,7 @@ def cardboard(rng: np.random.Generator, h: int, w: int, dens: float) -> Texture:
     tape_y = (0.3 + 0.4 * rng.random()) * h
     tape = np.abs(yy - tape_y) < 0.025 * dens
     g = np.where(tape, g * (1.15 + 0.1 * rng.random()), g)
+    g = _labels(rng, g.astype(np.float32), dens, 3)
     return _tint(g.astype(np.float32), base)
 
 
@@ -227,8 +251,9 @@ def plastic(rng: np.random.Generator, h: int, w: int, dens: float) -> Texture:
     base = _colour(rng, lum, 0.1 + 0.4 * rng.random())
     _, yy = _coords(h, w)
     ribs = _grid_lines(yy, (0.05 + 0.1 * rng.random()) * dens, 2.0) if rng.random() < 0.5 else 0.0
-    g = lum * (1.0 + 0.03 * fbm(rng, h, w, 0.2 * dens, 3) - 0.12 * ribs)
-    return _tint(np.asarray(g, np.float32), base)
+    flat = lum * (1.0 + 0.03 * fbm(rng, h, w, 0.2 * dens, 3) - 0.12 * ribs)
+    g = _labels(rng, np.broadcast_to(np.asarray(flat, np.float32), (h, w)).copy(), dens, 2)
+    return _tint(g, base)
 
 
 def fabric(rng: np.random.Generator, h: int, w: int, dens: float) -> Texture:
@@ -239,6 +264,9 @@ def fabric(rng: np.random.Generator, h: int, w: int, dens: float) -> Texture:
     p = 0.004 * dens + 1.2
     weave = np.sin(2 * np.pi * xx / p) * np.sin(2 * np.pi * yy / p)
     g = lum * (1.0 + 0.10 * weave + 0.12 * fbm(rng, h, w, 0.02 * dens, 3))
+    seams = np.maximum(_grid_lines(xx, (0.2 + 0.2 * rng.random()) * dens, 1.5),
+                       _grid_lines(yy, (0.2 + 0.2 * rng.random()) * dens, 1.5))
+    g = g * (1.0 - 0.35 * seams)  # stitched panels and piping
     return _tint(g.astype(np.float32), base)
 
 
@@ -249,6 +277,13 @@ def metal(rng: np.random.Generator, h: int, w: int, dens: float) -> Texture:
     streak = cv2.resize(rng.random((h, 1 + w // 64), dtype=np.float32), (w, h),
                         interpolation=cv2.INTER_LINEAR)
     g = lum * (1.0 + 0.08 * (streak - 0.5) + 0.04 * fbm(rng, h, w, 0.3 * dens, 2))
+    xx, yy = _coords(h, w)
+    period = (0.25 + 0.2 * rng.random()) * dens  # drawer fronts / panel seams
+    g = g * (1.0 - 0.45 * _grid_lines(yy, period, 1.5))
+    rows = (yy % period > 0.45 * period) & (yy % period < 0.55 * period)
+    handles = rows & (np.abs((xx % (0.5 * dens)) - 0.25 * dens) < 0.06 * dens)
+    g = np.where(handles, 0.25 * g + 0.6, g)  # a bright handle per drawer
+    g = _labels(rng, g.astype(np.float32), dens, 1)
     return _tint(g.astype(np.float32), base)
 
 

@@ -186,6 +186,37 @@ def test_same_seed_same_bytes_different_seed_different_layout():
     assert (room7.width, room7.length) != (room8.width, room8.length)
 
 
+def _wall_colour(scene: Scene) -> np.ndarray:
+    """Mean colour of the wall pixels of the first frame (no objects in the way counted)."""
+    rgb, mask, _ = Renderer(scene, (160, 120)).render(synth.camera_path(scene, 1, 25.0, scene.seed)[0])
+    return rgb[mask == WALL].reshape(-1, 3).mean(axis=0)
+
+
+def test_one_building_shares_its_palette_not_its_layout():
+    a = synth.make_scene(3, "corridor", texel_density=32, building=11)
+    b = synth.make_scene(4, "corridor", texel_density=32, building=11)
+    c = synth.make_scene(4, "corridor", texel_density=32, building=12)
+    assert a.palette_seed == b.palette_seed == 11
+    assert (a.wall_material, a.floor_material, a.ceiling_material) == (
+        b.wall_material, b.floor_material, b.ceiling_material)
+    assert a.describe()["obstacles"] != b.describe()["obstacles"]  # its own layout
+    # the layout and the walk are the seed's whatever the building
+    plain = synth.make_scene(4, "corridor", texel_density=32)
+    assert plain.palette_seed is None
+    assert b.describe()["obstacles"] == c.describe()["obstacles"] == plain.describe()["obstacles"]
+    # walls of one building have one colour (up to lighting); other buildings differ
+    ca, cb = _wall_colour(a), _wall_colour(b)
+    chroma = lambda v: v / v.sum()  # noqa: E731  (lighting scales brightness, keeps the hue)
+    same = np.abs(chroma(ca) - chroma(cb)).max()
+    others = [np.abs(chroma(ca) - chroma(_wall_colour(synth.make_scene(4, "corridor", texel_density=32,
+                                                                       building=k)))).max()
+              for k in range(20, 26)]
+    assert same < 0.01, same
+    assert max(others) > 3 * same + 0.01, (same, others)
+    with pytest.raises(ValueError, match="building"):
+        synth.make_scene(1, "room", building=-1)
+
+
 def test_layouts_vary_and_have_obstacles():
     for kind in ("corridor", "room"):
         seen: set[str] = set()
@@ -340,9 +371,13 @@ def test_cli_writes_a_set_and_replaces_its_own(tmp_path, capsys):
     m = synth.Manifest.load(out)
     assert (m.frames, m.every, m.indices, m.scene, m.size) == (6, 3, [0, 3], "room", (160, 120))
     assert "6 frames" in capsys.readouterr().out
+    assert m.building is None
     assert main(argv[:3] + ["4"] + argv[4:]) == 0  # an earlier synth set is replaced
     assert synth.Manifest.load(out).frames == 4
     assert not (out / "masks" / "000003.png").exists() or synth.Manifest.load(out).indices == [0, 3]
+    assert main(argv + ["--building", "5"]) == 0
+    m = synth.Manifest.load(out)
+    assert m.building == 5 and m.scene_params["palette_seed"] == 5
 
 
 @pytest.mark.parametrize("extra, message", [
@@ -353,6 +388,8 @@ def test_cli_writes_a_set_and_replaces_its_own(tmp_path, capsys):
     (["--every", "0"], "every"),
     (["--scene", "cave"], "scene"),
     (["--seed", "-1"], "seed"),
+    (["--building", "-2"], "building"),
+    (["--building", "x"], "building"),
 ])
 def test_cli_bad_input_exits_2_with_one_line(tmp_path, capsys, extra, message):
     out = tmp_path / "x"
