@@ -18,12 +18,18 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from monoobs.classify import CellClassifier
 from monoobs.dataset import read_labelled_set
 from monoobs.evaluate import Evaluation, results_table, table_markdown
 from monoobs.extract import FeatureExtractor
 from monoobs.features import FAMILIES
-from monoobs.training import cell_table, evaluate_table, train_model, training_majority
+from monoobs.training import (
+    BOOSTING_GRID,
+    cell_table,
+    evaluate_table,
+    make_classifier,
+    train_model,
+    training_majority,
+)
 
 #: experiment name -> feature set, in the column order of the paper's Table 1 (+ our baseline)
 EXPERIMENTS: dict[str, str | tuple[str, ...]] = {
@@ -37,15 +43,16 @@ EXPERIMENTS: dict[str, str | tuple[str, ...]] = {
 #: argument centred for standardised features
 DEFAULT_GRID: dict[str, list[Any]] = {"gamma_per_feature": [0.1, 1.0], "coef0": [0.0, -1.0],
                                       "C": [1.0, 10.0]}
-#: the recommended extra row: not the paper's scheme (see docs/results-notes.md); which context
-#: parts (none, position, neighbour + position, all three) is chosen by grouped CV on the
-#: training videos, then C and gamma
+#: the recommended extra row: not the paper's scheme (see docs/results-notes.md): the ten
+#: families in per-class gradient-boosted trees (:mod:`monoobs.boost`) with the same max vote;
+#: whether to add the cells' position (``monoobs.context``) is chosen by grouped CV on the
+#: training videos, then the learning rate and leaves, then the MRF weights
 RECOMMENDED: dict[str, dict[str, Any]] = {
-    "All+context (rbf, balanced, smoothed)": {
+    "All (boosted trees, smoothed)": {
         "features": "all",
-        "context_candidates": [None, "position", "neighbour,position", "all"],
-        "clf": {"kernel": "rbf", "class_weight": "balanced", "gamma": "auto", "C": 10.0},
-        "grid": {"gamma_per_feature": [0.3, 1.0], "C": [1.0, 10.0]},
+        "context_candidates": [None, "position"],
+        "clf": {"model": "boosting"},
+        "grid": dict(BOOSTING_GRID),
         "tune_smoothing": True,
     },
 }
@@ -56,12 +63,16 @@ def synth_sets(root: str | os.PathLike[str], *, n_videos: int = 9, n_train: int 
                size: tuple[int, int] = (640, 480),
                progress: Callable[[str, int, int], None] | None = None,
                extra_train: int = 0, extra_train_every: int | None = None,
+               building: int | None = None,
                ) -> tuple[list[Path], list[Path]]:
     """Generate (or reuse) the synthetic videos; returns (training set dirs, test set dirs).
 
     ``extra_train`` adds that many more training videos (``train-x<j>-<scene>``, seeds
     ``seed + n_videos + j``, never a test seed) sampled every ``extra_train_every`` frames
     (default ``train_every``), after the ``n_train`` ones; the test videos do not change.
+    ``building`` makes every video one of that building's (shared wall, floor and ceiling
+    palette, as the paper's videos were shot in one building's corridors); ``None``: each video
+    has its own palette.
     """
     from monoobs import synth
 
@@ -83,11 +94,12 @@ def synth_sets(root: str | os.PathLike[str], *, n_videos: int = 9, n_train: int 
             m = json.loads((out / synth.MANIFEST).read_text())
             ok = (m.get("seed") == vseed and m.get("frames") == frames
                   and m.get("every") == step and m.get("scene") == kind
-                  and list(m.get("size", [])) == list(size))
+                  and list(m.get("size", [])) == list(size)
+                  and m.get("building") == building)
         if not ok:
             cb = None if progress is None else _named_progress(progress, name)
             synth.generate(out, frames=frames, seed=vseed, size=size, every=step, scene=kind,
-                           progress=cb)
+                           building=building, progress=cb)
         (train if is_train else test).append(out)
     return train, test
 
@@ -115,7 +127,7 @@ def run_experiment(train_dirs: Sequence[Path], test_dirs: Sequence[Path], *, eve
 
     ``experiments`` map a name to a feature set (the paper's scheme: per-class sigmoid SVMs,
     max vote; hyper-parameters from ``param_grid`` by grouped CV when given) or to a spec dict
-    ``{"features", "clf": CellClassifier params, "grid", "tune_smoothing", "context_parts",
+    ``{"features", "clf": classifier params (:func:`monoobs.training.make_classifier`), "grid", "tune_smoothing", "context_parts",
     "context_candidates"}`` (see :func:`monoobs.training.train_model`).  ``extra`` rows
     (default :data:`RECOMMENDED`) follow, each with its own grid.  ``object_min_fraction``
     relabels every cell with that object threshold (an ablation; 0 is the paper's "any object
@@ -149,7 +161,7 @@ def run_experiment(train_dirs: Sequence[Path], test_dirs: Sequence[Path], *, eve
         t1 = time.perf_counter()
         grid = spec.get("grid") if len(train_sets) >= 2 else None
         model = train_model(train_table, features=spec["features"],
-                            classifier=CellClassifier(**dict(spec.get("clf") or {})),
+                            classifier=make_classifier(spec.get("clf")),
                             param_grid=grid,
                             context=spec.get("context_parts"),
                             context_candidates=(spec.get("context_candidates")

@@ -145,6 +145,35 @@ def table_features(ext: FeatureExtractor, table: CellTable) -> np.ndarray:
     return ext.transform_raw(table.raw)
 
 
+#: classifier kinds by name: the paper's per-class SVMs, or boosted trees in the same scheme
+CLASSIFIER_KINDS = ("svm", "boosting")
+#: the grouped-CV grid of the boosted trees (``monoobs train --classifier boosting --search``)
+BOOSTING_GRID: dict[str, list[Any]] = {"learning_rate": [0.05, 0.1], "max_leaf_nodes": [15, 31]}
+
+
+def make_classifier(params: Mapping[str, Any] | None = None) -> CellClassifier:
+    """A classifier from a parameter dict: ``{"model": "svm" | "boosting", **params}``.
+
+    ``"svm"`` (default) is :class:`monoobs.classify.CellClassifier` (the paper's scheme),
+    ``"boosting"`` :class:`monoobs.boost.BoostedCellClassifier`; the other keys are the
+    estimator's parameters.
+    """
+    from monoobs.boost import BoostedCellClassifier
+
+    p = dict(params or {})
+    kind = p.pop("model", "svm")
+    if kind not in CLASSIFIER_KINDS:
+        raise ValueError(f"classifier model must be one of {CLASSIFIER_KINDS}, got {kind!r}")
+    return BoostedCellClassifier(**p) if kind == "boosting" else CellClassifier(**p)
+
+
+def model_size(clf: Any) -> int:
+    """Support vectors of an SVM model, trees of a boosted one (for reports)."""
+    if hasattr(clf, "support_vectors_"):
+        return int(clf.support_vectors_.shape[0])
+    return int(np.sum(getattr(clf, "n_iter_", 0)))
+
+
 def train_model(table: CellTable, *, features: str | Sequence[str] = "all",
                 classifier: CellClassifier | None = None,
                 param_grid: Mapping[str, Sequence[Any]] | None = None,

@@ -46,6 +46,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="all, fd, bss, brightness or families (comma-separated); a '+context' "
                         "suffix adds the monoobs.context features (position, frame, neighbours)")
     t.add_argument("--out", required=True, metavar="MODEL", help="model file to write")
+    t.add_argument("--classifier", default="svm", choices=("svm", "boosting"),
+                   help="svm: the paper's per-class SVMs (default); boosting: per-class "
+                        "gradient-boosted trees in the same max-vote scheme")
     t.add_argument("--kernel", default="sigmoid", choices=("sigmoid", "rbf", "linear"))
     t.add_argument("--C", type=float, default=1.0)
     t.add_argument("--gamma", type=_gamma, default="scale")
@@ -56,7 +59,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--unknown-threshold", type=float, default=0.0,
                    help="a cell no model claims with a decision value above this is unknown")
     t.add_argument("--search", action="store_true",
-                   help="choose C and gamma by cross-validation grouped by set (needs >= 2 sets)")
+                   help="choose C and gamma (boosting: learning rate and leaves) by "
+                        "cross-validation grouped by set (needs >= 2 sets)")
     t.add_argument("--quiet", action="store_true")
     t.set_defaults(func=run_train)
 
@@ -101,6 +105,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     x.add_argument("--every", type=_positive, default=50)
     x.add_argument("--train-every", type=_positive, default=10)
     x.add_argument("--seed", type=int, default=1)
+    x.add_argument("--building", default="1", metavar="B|none",
+                   help="all videos in building B (shared wall/floor/ceiling palette and props, "
+                        "as the paper's videos were shot in one building; default 1), or 'none': "
+                        "every video its own palette (unseen buildings)")
     x.add_argument("--search", action="store_true", help="grouped CV over C and gamma")
     x.add_argument("--quiet", action="store_true")
     x.set_defaults(func=run_experiment)
@@ -127,10 +135,15 @@ def _load(path: str):
 
 
 def run_train(args: argparse.Namespace) -> int:
-    from monoobs.classify import CellClassifier
     from monoobs.experiment import DEFAULT_GRID
     from monoobs.extract import FeatureExtractor, resolve_families
-    from monoobs.training import save_cell_model, split_feature_spec, train_model
+    from monoobs.training import (
+        BOOSTING_GRID,
+        make_classifier,
+        save_cell_model,
+        split_feature_spec,
+        train_model,
+    )
 
     base_features, _ = split_feature_spec(args.features)
     resolve_families(base_features)
@@ -141,16 +154,22 @@ def run_train(args: argparse.Namespace) -> int:
         raise CLIError("--search needs at least 2 sets (folds are grouped by set)")
     sets = _read_sets(args.sets)
     table = _table(sets, FeatureExtractor(base_features), args.quiet)
-    clf = CellClassifier(kernel=args.kernel, C=args.C, gamma=args.gamma, coef0=args.coef0,
-                         class_weight=None if args.class_weight == "none" else "balanced",
-                         mode=args.mode, unknown_threshold=args.unknown_threshold)
-    grid = DEFAULT_GRID if args.search else None
+    common = {"class_weight": None if args.class_weight == "none" else "balanced",
+              "mode": args.mode, "unknown_threshold": args.unknown_threshold}
+    if args.classifier == "boosting":
+        clf = make_classifier({"model": "boosting", **common})
+        what = "boosted-tree models"
+    else:
+        clf = make_classifier({"kernel": args.kernel, "C": args.C, "gamma": args.gamma,
+                               "coef0": args.coef0, **common})
+        what = f"{args.kernel} SVMs"
+    grid = (BOOSTING_GRID if args.classifier == "boosting" else DEFAULT_GRID) if args.search else None
     if not args.quiet:
         print(f"training on {int((table.y != 255).sum())} labelled cells ...", file=sys.stderr)
     model = train_model(table, features=args.features, classifier=clf, param_grid=grid)
     save_cell_model(model, out, table=table, sets=[s.name for s in sets])
     ext = model.named_steps["features"]
-    print(f"{out}: {args.kernel} SVMs on {ext.n_features_out_} features "
+    print(f"{out}: {what} on {ext.n_features_out_} features "
           f"({', '.join(ext.families_)}) from {len(sets)} set(s)")
     return 0
 
@@ -289,6 +308,14 @@ def run_experiment(args: argparse.Namespace) -> int:
 
     if args.train >= args.videos:
         raise CLIError(f"--train {args.train} leaves no test video out of --videos {args.videos}")
+    building: int | None = None
+    if args.building != "none":
+        try:
+            building = int(args.building)
+        except ValueError:
+            raise CLIError(f"--building must be a whole number >= 0 or 'none', got {args.building!r}") from None
+        if building < 0:
+            raise CLIError(f"--building must be a whole number >= 0 or 'none', got {building}")
     root = Path(args.out)
     bars: dict[str, tqdm] = {}
 
@@ -300,7 +327,7 @@ def run_experiment(args: argparse.Namespace) -> int:
 
     train, test = synth_sets(root / "videos", n_videos=args.videos, n_train=args.train,
                              frames=args.frames, every=args.every, train_every=args.train_every,
-                             seed=args.seed, progress=prog)
+                             seed=args.seed, building=building, progress=prog)
     for b in bars.values():
         b.close()
     res = run(train, test, every=args.every, param_grid=DEFAULT_GRID if args.search else None,

@@ -139,3 +139,34 @@ def test_train_with_context_features(sets, tmp_path, capsys):
     assert main(["predict", str(out), str(sets / "b" / "video.mp4"), "--every", "20", "--out",
                  str(csv), "--quiet"]) == 0
     assert len(csv.read_text().splitlines()) == 1 + 3 * 12
+
+
+def test_train_boosting_then_predict_and_evaluate(sets, tmp_path, capsys):
+    out = tmp_path / "boost.model"
+    assert main(["train", str(sets / "a"), str(sets / "b"), "--features", "hog,texture,flow",
+                 "--classifier", "boosting", "--search", "--out", str(out), "--quiet"]) == 0
+    assert "boosted-tree models" in capsys.readouterr().out
+    from monoobs.boost import BoostedCellClassifier
+    from monoobs.classify import read_model_header
+    from monoobs.training import load_cell_model
+
+    clf = load_cell_model(out).named_steps["classifier"]
+    assert isinstance(clf, BoostedCellClassifier)
+    assert set(clf.search_results_["best_params"]) == {"learning_rate", "max_leaf_nodes"}
+    assert read_model_header(out)["estimator"].endswith("Pipeline")
+    csv = tmp_path / "p.csv"
+    assert main(["predict", str(out), str(sets / "b" / "video.mp4"), "--every", "20",
+                 "--out", str(csv), "--smooth", "--quiet"]) == 0
+    assert len(csv.read_text().splitlines()) == 1 + 3 * 12
+    capsys.readouterr()
+    assert main(["evaluate", str(out), str(sets / "b"), "--json", "--every", "10"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert 0 <= res["misclassification_pct"] <= 100
+
+
+@pytest.mark.parametrize("value", ["x", "-1"])
+def test_experiment_bad_building_exits_2(tmp_path, capsys, value):
+    assert main(["experiment", "--out", str(tmp_path / "e"), "--building", value, "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "--building" in err and "\n" not in err
+    assert not (tmp_path / "e").exists()

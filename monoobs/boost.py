@@ -1,0 +1,191 @@
+"""Gradient-boosted trees in the paper's per-class scheme (not the paper's classifier).
+
+:class:`BoostedCellClassifier` keeps everything of :class:`monoobs.classify.CellClassifier`
+except the learner: the targets and modes (``wall_object``, ``four``, ``labels``), one binary
+"class k vs rest" model per class, the **max vote** between their decision values and the
+**unknown rule** (:func:`monoobs.classify.vote`), :meth:`score`, and the decision values that
+:mod:`monoobs.smooth` reads.  Each binary model is scikit-learn's
+``HistGradientBoostingClassifier``; its decision value is the model's log-odds
+``d_k(x) = log p_k(x) / (1 - p_k(x))``, so "the model claims the cell" (``d_k > 0``) means
+``p_k > 1/2``, the same sign convention as an SVM's margin.
+
+Why it is here: on the synthetic held-out videos the ten families separate walls from
+objects much better through axis-aligned splits than through one kernel over 511 standardised
+columns (``docs/results.md``, ``docs/classify.md``): trees ignore the columns that do not help
+and need no scaling.  With two classes the "wall vs rest" model is the mirror image of the
+"object vs rest" one (same data, labels swapped), so only the object model is fitted and
+``d_wall = -d_object`` (the SVMs fit both, and they too come out mirror images).
+
+Deterministic: no early stopping, no subsampling, ``random_state`` fixed.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from numbers import Integral, Real
+
+import numpy as np
+from scipy.special import expit
+from sklearn.ensemble import HistGradientBoostingClassifier
+from sklearn.utils.multiclass import check_classification_targets
+from sklearn.utils.validation import check_is_fitted, validate_data
+
+from monoobs.classify import MODES, CellClassifier
+from monoobs.labels import UNKNOWN, label_name
+
+__all__ = ["BoostedCellClassifier"]
+
+
+class BoostedCellClassifier(CellClassifier):
+    """Per-class binary gradient-boosted trees with a max vote and an unknown label.
+
+    Parameters
+    ----------
+    learning_rate : float > 0, default=0.1
+    max_iter : int >= 1, default=200
+        Boosting rounds of each binary model.
+    max_leaf_nodes : int >= 2, default=31
+    min_samples_leaf : int >= 1, default=20
+    l2_regularization : float >= 0, default=0.0
+        Passed to each ``HistGradientBoostingClassifier``.
+    class_weight : None, "balanced" or dict, default=None
+        As in :class:`~monoobs.classify.CellClassifier`.
+    mode : {"wall_object", "four", "labels"}, default="wall_object"
+        As in :class:`~monoobs.classify.CellClassifier`.
+    unknown_threshold : float or None, default=0.0
+        A model claims a cell when its log-odds exceed this (0: probability above 1/2).
+    random_state : int, default=0
+
+    Attributes
+    ----------
+    classes_ : ndarray, shape (n_classes,)
+    estimators_ : list of HistGradientBoostingClassifier
+        One per class; with two classes only one (the second class vs the first).
+    n_iter_ : ndarray
+        Boosting rounds of each fitted model.
+    training_summary_ : dict
+    n_features_in_, feature_names_in_
+    """
+
+    def __init__(self, *, learning_rate: float = 0.1, max_iter: int = 200,
+                 max_leaf_nodes: int = 31, min_samples_leaf: int = 20,
+                 l2_regularization: float = 0.0, class_weight: None | str | Mapping = None,
+                 mode: str = "wall_object", unknown_threshold: float | None = 0.0,
+                 random_state: int = 0):
+        self.learning_rate = learning_rate
+        self.max_iter = max_iter
+        self.max_leaf_nodes = max_leaf_nodes
+        self.min_samples_leaf = min_samples_leaf
+        self.l2_regularization = l2_regularization
+        self.class_weight = class_weight
+        self.mode = mode
+        self.unknown_threshold = unknown_threshold
+        self.random_state = random_state
+
+    def _check_params(self) -> None:
+        if self.mode not in MODES:
+            raise ValueError(f"mode must be one of {MODES}, got {self.mode!r}")
+        if not isinstance(self.learning_rate, Real) or not self.learning_rate > 0:
+            raise ValueError(f"learning_rate must be a positive number, got {self.learning_rate!r}")
+        for name, lo in (("max_iter", 1), ("max_leaf_nodes", 2), ("min_samples_leaf", 1)):
+            v = getattr(self, name)
+            if not isinstance(v, Integral) or isinstance(v, bool) or v < lo:
+                raise ValueError(f"{name} must be an integer >= {lo}, got {v!r}")
+        if not isinstance(self.l2_regularization, Real) or self.l2_regularization < 0:
+            raise ValueError(f"l2_regularization must be a number >= 0, got {self.l2_regularization!r}")
+        if self.unknown_threshold is not None and not (
+            isinstance(self.unknown_threshold, Real) and np.isfinite(self.unknown_threshold)
+        ):
+            raise ValueError(f"unknown_threshold must be a finite number or None, got {self.unknown_threshold!r}")
+        if not (self.class_weight is None or self.class_weight == "balanced"
+                or isinstance(self.class_weight, Mapping)):
+            raise ValueError(f"class_weight must be None, 'balanced' or a dict, got {self.class_weight!r}")
+
+    def _hgb(self) -> HistGradientBoostingClassifier:
+        return HistGradientBoostingClassifier(
+            learning_rate=float(self.learning_rate), max_iter=int(self.max_iter),
+            max_leaf_nodes=int(self.max_leaf_nodes), min_samples_leaf=int(self.min_samples_leaf),
+            l2_regularization=float(self.l2_regularization), early_stopping=False,
+            random_state=int(self.random_state))
+
+    def fit(self, X, y, groups=None):
+        """Fit the per-class boosted models on the labelled rows of ``X``.
+
+        Parameters
+        ----------
+        X : array-like, shape (n_cells, n_features)
+        y : array-like, shape (n_cells,)
+            Cell labels; 255 (unlabelled) rows are dropped.
+        groups : ignored
+            Accepted for the same call as :class:`~monoobs.classify.CellClassifier`.
+
+        Returns
+        -------
+        self
+        """
+        self._check_params()
+        X, y = validate_data(self, X, y, dtype=np.float64)
+        check_classification_targets(y)
+        y, keep = self._target(y)
+        n_dropped = int((~keep).sum())
+        X, y = X[keep], y[keep]
+        self.classes_ = np.unique(y)
+        if len(self.classes_) < 2:
+            raise ValueError("BoostedCellClassifier needs at least two classes in the labelled "
+                             f"rows, got one class {self.classes_.tolist()}")
+        if self.unknown_threshold is not None and (
+            self.classes_.dtype.kind not in "iuf" or UNKNOWN in self.classes_
+        ):
+            raise ValueError(
+                f"unknown_threshold needs numeric classes without the UNKNOWN code {UNKNOWN}; "
+                "pass unknown_threshold=None")
+        if isinstance(self.class_weight, Mapping):
+            extra = set(self.class_weight) - set(self.classes_.tolist())
+            if extra:
+                raise ValueError(f"class_weight has keys {sorted(extra, key=str)} that are not "
+                                 f"classes {self.classes_.tolist()}")
+        targets = self.classes_[1:] if len(self.classes_) == 2 else self.classes_
+        self.estimators_ = []
+        for c in targets:
+            yb = (y == c).astype(np.int64)
+            w = self._weights(y, yb)
+            self.estimators_.append(self._hgb().fit(X, yb, sample_weight=w))
+        self.n_iter_ = np.array([e.n_iter_ for e in self.estimators_])
+        counts = {str(label_name(c)) if self.mode != "labels" else str(c): int((y == c).sum())
+                  for c in self.classes_}
+        self.training_summary_ = {"n_rows": int(len(y)), "n_unlabelled_dropped": n_dropped,
+                                  "class_counts": counts,
+                                  "n_groups": None if groups is None else int(len(np.unique(groups))),
+                                  "n_trees": int(sum(e.n_iter_ for e in self.estimators_))}
+        return self
+
+    def _weights(self, y: np.ndarray, yb: np.ndarray) -> np.ndarray | None:
+        if self.class_weight is None:
+            return None
+        if self.class_weight == "balanced":  # each binary model: positives and negatives alike
+            n_pos = max(int(yb.sum()), 1)
+            n_neg = max(int(len(yb) - yb.sum()), 1)
+            return np.where(yb == 1, len(yb) / (2.0 * n_pos), len(yb) / (2.0 * n_neg))
+        assert isinstance(self.class_weight, Mapping)
+        return np.array([float(self.class_weight.get(c, 1.0)) for c in y.tolist()])
+
+    def decision_function(self, X) -> np.ndarray:
+        """Per-class log-odds ``(n_cells, n_classes)``; positive = the model claims the cell."""
+        check_is_fitted(self, "estimators_")
+        X = validate_data(self, X, dtype=np.float64, reset=False)
+        d = np.column_stack([e.decision_function(X) for e in self.estimators_])
+        if len(self.classes_) == 2:
+            d = np.column_stack([-d[:, 0], d[:, 0]])
+        return d
+
+    def predict_proba(self, X) -> np.ndarray:
+        """Class probabilities ``(n_cells, n_classes)``: each model's ``p_k``, normalised over
+        the classes (one-vs-rest; with two classes exactly the model's ``1 - p, p``)."""
+        p = expit(self.decision_function(X))
+        s = p.sum(axis=1, keepdims=True)
+        return np.divide(p, s, out=np.full_like(p, 1.0 / p.shape[1]), where=s > 0)
+
+    def predict_log_proba(self, X) -> np.ndarray:
+        """``log(predict_proba(X))``."""
+        with np.errstate(divide="ignore"):
+            return np.log(self.predict_proba(X))

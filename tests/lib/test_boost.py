@@ -1,0 +1,110 @@
+"""monoobs.boost: boosted trees in the per-class max-vote scheme."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+from sklearn.ensemble import HistGradientBoostingClassifier
+from sklearn.utils.estimator_checks import parametrize_with_checks
+
+from monoobs.boost import BoostedCellClassifier
+from monoobs.classify import CellClassifier, load_model, save_model, vote
+from monoobs.labels import CEILING, FLOOR, OBJECT, UNKNOWN, UNLABELLED, WALL
+from tests.lib.test_classify import _expected_failures, blobs
+
+
+@parametrize_with_checks(
+    [BoostedCellClassifier(mode="labels", unknown_threshold=None, max_iter=20),
+     BoostedCellClassifier(mode="labels", max_iter=20)],
+    expected_failed_checks=_expected_failures,
+)
+def test_sklearn_contract(estimator, check):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        check(estimator)
+
+
+def test_two_classes_fit_one_model_and_mirror_it():
+    X, y = blobs(400, codes=(WALL, FLOOR, CEILING, OBJECT), sep=3.0)
+    clf = BoostedCellClassifier(max_iter=50).fit(X, y)
+    assert clf.classes_.tolist() == [WALL, OBJECT]  # wall_object mode: floor, ceiling -> wall
+    assert len(clf.estimators_) == 1
+    d = clf.decision_function(X)
+    assert d.shape == (400, 2)
+    np.testing.assert_allclose(d[:, 0], -d[:, 1])
+    # the object column is exactly sklearn's own model on "object vs rest"
+    ref = HistGradientBoostingClassifier(max_iter=50, early_stopping=False, random_state=0)
+    ref.fit(X, (y == OBJECT).astype(int))
+    np.testing.assert_allclose(d[:, 1], ref.decision_function(X), atol=1e-12)
+    np.testing.assert_array_equal(clf.predict(X), vote(d, clf.classes_))
+    p = clf.predict_proba(X)
+    np.testing.assert_allclose(p[:, 1], ref.predict_proba(X)[:, 1], atol=1e-12)
+    assert clf.score(X, y) > 0.9
+
+
+def test_four_class_mode_and_unknowns():
+    X, y = blobs(600, codes=(WALL, FLOOR, CEILING, OBJECT), sep=3.0)
+    clf = BoostedCellClassifier(mode="four", max_iter=40).fit(X, y)
+    assert clf.classes_.tolist() == [WALL, FLOOR, CEILING, OBJECT]
+    assert len(clf.estimators_) == 4
+    assert clf.score(X, y) > 0.85
+    # a high threshold: cells no model claims with log-odds > 3 are unknown
+    strict = BoostedCellClassifier(mode="four", max_iter=40, unknown_threshold=3.0).fit(X, y)
+    pred = strict.predict(X)
+    d = strict.decision_function(X)
+    np.testing.assert_array_equal(pred == UNKNOWN, d.max(axis=1) <= 3.0)
+    assert 0 < (pred == UNKNOWN).mean() < 1
+
+
+def test_unlabelled_rows_dropped_and_deterministic():
+    X, y = blobs(300)
+    y = y.copy()
+    y[:30] = UNLABELLED
+    a = BoostedCellClassifier(max_iter=30).fit(X, y)
+    b = BoostedCellClassifier(max_iter=30).fit(X[30:], y[30:])
+    assert a.training_summary_["n_unlabelled_dropped"] == 30
+    np.testing.assert_array_equal(a.decision_function(X), b.decision_function(X))
+
+
+def test_balanced_weights_raise_minority_recall():
+    rng = np.random.default_rng(1)
+    X = rng.normal(size=(600, 4))
+    y = np.where(X[:, 0] + 0.8 * rng.normal(size=600) > 1.3, OBJECT, WALL)  # ~10 % objects
+    plain = BoostedCellClassifier(max_iter=40).fit(X, y)
+    bal = BoostedCellClassifier(max_iter=40, class_weight="balanced").fit(X, y)
+    obj = y == OBJECT
+    assert (bal.predict(X)[obj] == OBJECT).mean() > (plain.predict(X)[obj] == OBJECT).mean()
+
+
+@pytest.mark.parametrize("params, message", [
+    ({"learning_rate": 0}, "learning_rate"),
+    ({"max_iter": 0}, "max_iter"),
+    ({"max_leaf_nodes": 1}, "max_leaf_nodes"),
+    ({"min_samples_leaf": 0}, "min_samples_leaf"),
+    ({"l2_regularization": -1}, "l2_regularization"),
+    ({"mode": "three"}, "mode"),
+    ({"class_weight": "some"}, "class_weight"),
+    ({"unknown_threshold": float("nan")}, "unknown_threshold"),
+])
+def test_bad_params_fail_at_fit(params, message):
+    X, y = blobs(60)
+    with pytest.raises(ValueError, match=message):
+        BoostedCellClassifier(**params).fit(X, y)
+
+
+def test_one_class_refused():
+    X, _ = blobs(40)
+    with pytest.raises(ValueError, match="two classes"):
+        BoostedCellClassifier().fit(X, np.full(40, WALL))
+
+
+def test_model_file_round_trip(tmp_path):
+    X, y = blobs(200)
+    clf = BoostedCellClassifier(max_iter=20).fit(X, y)
+    path = save_model(clf, tmp_path / "m.monoobs")
+    back = load_model(path)
+    assert isinstance(back, BoostedCellClassifier)
+    np.testing.assert_array_equal(back.decision_function(X), clf.decision_function(X))
+    assert isinstance(back, CellClassifier)  # the same interface everywhere a model is used
