@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import logging
 import threading
+import time
+from contextvars import ContextVar
 
 from sqlalchemy import MetaData, create_engine, event
 from sqlalchemy.engine import Engine
@@ -21,6 +24,19 @@ NAMING_CONVENTION = {
 
 class Base(DeclarativeBase):
     metadata = MetaData(naming_convention=NAMING_CONVENTION)
+
+
+log = logging.getLogger("monoobs.app")
+
+#: per-request timings in ms (``lock``: waiting for the SQLite write lock, ``commit``), set by
+#: the Server-Timing middleware and filled by :class:`write_transaction`
+TIMINGS: ContextVar[dict[str, float] | None] = ContextVar("monoobs_timings", default=None)
+
+
+def _add_timing(name: str, seconds: float) -> None:
+    timings = TIMINGS.get()
+    if timings is not None:
+        timings[name] = timings.get(name, 0.0) + seconds * 1000
 
 
 def make_engine(settings: Settings, *, manual_checkpoints: bool = False) -> Engine:
@@ -61,9 +77,14 @@ class Checkpointer:
     """Checkpoint a SQLite WAL every ``interval`` seconds from a daemon thread (PASSIVE: it
     never blocks readers or writers; what it cannot copy now waits for the next round)."""
 
+    #: a checkpoint slower than this (ms) is logged as a warning
+    SLOW_MS = 200.0
+
     def __init__(self, engine: Engine, interval: float = 2.0) -> None:
         self.engine = engine
         self.interval = interval
+        #: duration of each checkpoint in ms (the last 1000), for diagnosis
+        self.durations: list[float] = []
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="sqlite-checkpoint", daemon=True)
 
@@ -77,6 +98,7 @@ class Checkpointer:
         self._checkpoint("TRUNCATE")
 
     def _checkpoint(self, mode: str = "PASSIVE") -> None:
+        start = time.perf_counter()
         try:
             raw = self.engine.raw_connection()
             try:
@@ -84,7 +106,11 @@ class Checkpointer:
             finally:
                 raw.close()
         except Exception:  # pragma: no cover - a failed checkpoint is retried next round
-            pass
+            log.debug("WAL checkpoint (%s) failed", mode, exc_info=True)
+        ms = (time.perf_counter() - start) * 1000
+        self.durations = [*self.durations[-999:], ms]
+        if ms > self.SLOW_MS:
+            log.warning("WAL checkpoint (%s) took %.0f ms", mode, ms)
 
     def _run(self) -> None:
         while not self._stop.wait(self.interval):
@@ -119,7 +145,9 @@ class write_transaction:  # noqa: N801 - used as a context manager
         self.session.info["write_depth"] = depth + 1
         if self.outer and self.sqlite:
             self.session.commit()
+            start = time.perf_counter()
             _SQLITE_WRITE_LOCK.acquire()
+            _add_timing("lock", time.perf_counter() - start)
         return self.session
 
     def __exit__(self, exc_type, exc, tb) -> None:
@@ -128,7 +156,9 @@ class write_transaction:  # noqa: N801 - used as a context manager
             return
         try:
             if exc_type is None:
+                start = time.perf_counter()
                 self.session.commit()
+                _add_timing("commit", time.perf_counter() - start)
             else:
                 self.session.rollback()
         finally:

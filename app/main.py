@@ -6,6 +6,7 @@ environment (``MONOOBS_*``).  Start-up applies the Alembic migrations; shutdown 
 
 from __future__ import annotations
 
+import gc
 import time
 from contextlib import asynccontextmanager
 from pathlib import Path
@@ -16,7 +17,7 @@ from fastapi.staticfiles import StaticFiles
 from starlette.middleware.sessions import SessionMiddleware
 
 from app.config import Settings, get_settings
-from app.db import Checkpointer, make_engine, make_session_factory
+from app.db import TIMINGS, Checkpointer, make_engine, make_session_factory
 from app.error_handlers import install_error_handlers
 from app.routes import admin, api_labels, api_projects, api_users, api_videos, auth, pages
 from app.security import RateLimiter
@@ -33,7 +34,9 @@ _SECURITY_HEADERS = [(b"x-content-type-options", b"nosniff"), (b"x-frame-options
 
 class SecurityHeaders:
     """Adds a few security headers to every HTTP response, and ``Server-Timing: app;dur=MS``
-    (time from the request reaching the app to its response headers), in plain ASGI."""
+    (time from the request reaching the app to its response headers), followed by
+    ``lock;dur=MS`` (waiting for the SQLite write lock) and ``commit;dur=MS`` when the request
+    wrote, in plain ASGI."""
 
     def __init__(self, app) -> None:
         self.app = app
@@ -44,12 +47,15 @@ class SecurityHeaders:
             return
 
         start = time.perf_counter()
+        timings: dict[str, float] = {}
+        TIMINGS.set(timings)  # this task's context: the route (or its worker thread) fills it
 
         async def send_with_headers(message) -> None:
             if message["type"] == "http.response.start":
-                dur = f"app;dur={(time.perf_counter() - start) * 1000:.2f}".encode()
+                parts = [f"app;dur={(time.perf_counter() - start) * 1000:.2f}"]
+                parts += [f"{k};dur={v:.2f}" for k, v in timings.items()]
                 message["headers"] = [*message.get("headers", []), *_SECURITY_HEADERS,
-                                      (b"server-timing", dur)]
+                                      (b"server-timing", ", ".join(parts).encode())]
             await send(message)
 
         await self.app(scope, receive, send_with_headers)
@@ -68,6 +74,11 @@ def create_app(settings: Settings | None = None, *, migrate: bool = True) -> Fas
 
             await run_in_threadpool(upgrade, settings)
         checkpointer = Checkpointer(engine).start() if settings.is_sqlite else None
+        # what start-up made (modules, routes, schemas) lives as long as the process: in the
+        # permanent generation a full collection no longer walks it (bench/concurrency.py:
+        # a gen-2 pass took ~90 ms on the event loop, stalling every request in flight)
+        gc.collect()
+        gc.freeze()
         yield
         if checkpointer is not None:
             await run_in_threadpool(checkpointer.stop)

@@ -10,7 +10,10 @@ an admin (CLI), then over the API: a project (every frame sampled), a short 640x
 ``--writes`` distinct cells, one ``PUT /api/frames/{id}/labels`` per cell, pacing itself at
 ``--interval-ms`` between writes (a person painting with autosave; 0 = closed loop).  Annotators
 run as threads spread over ``--procs`` client processes.  At the end it counts the stored labels
-and history rows through the export and prints p50/p90/p99/max latency and throughput.
+and history rows through the export and prints p50/p90/p99/max latency end to end and inside
+the app (``Server-Timing``: the whole request, the SQLite write-lock wait and the commit), the
+time outside the app (end to end minus in the app: queueing on the event loop, HTTP parsing,
+the client), throughput and the load average.
 Exit code 1 if any write failed or any label is missing.
 """
 
@@ -18,10 +21,12 @@ from __future__ import annotations
 
 import argparse
 import csv
+import gc
 import http.client
 import io
 import json
 import multiprocessing as mp
+import os
 import statistics
 import sys
 import tempfile
@@ -77,6 +82,8 @@ def _annotator(base: str, token: str, frames: list[int], writes: int, interval: 
     u = urlsplit(base)
     conn = http.client.HTTPConnection(u.hostname, u.port, timeout=30)
     headers = {"Authorization": f"Bearer {token}", "Content-Type": "application/json"}
+    # connected before the clock starts: the TCP handshake of 50 clients at once is not a write
+    conn.connect()
     time.sleep(max(0.0, start_at - time.time()) + (seed % 50) * interval / 50)
     nxt = time.perf_counter()
     for k in range(writes):
@@ -89,14 +96,15 @@ def _annotator(base: str, token: str, frames: list[int], writes: int, interval: 
             r = conn.getresponse()
             r.read()
             status = r.status
-            timing = r.getheader("server-timing") or ""
-            if "dur=" in timing:
-                server_ms.append(float(timing.split("dur=")[1].split(",")[0]))
+            took = time.perf_counter() - t0
+            server_ms.append(_server_timing(r.getheader("server-timing") or ""))
         except (OSError, http.client.HTTPException) as exc:
+            took = time.perf_counter() - t0
             status = repr(exc)
             conn.close()
             conn = http.client.HTTPConnection(u.hostname, u.port, timeout=30)
-        out.append(time.perf_counter() - t0)
+            server_ms.append({})
+        out.append(took)
         if status != 200:
             errors.append(str(status))
         if interval:
@@ -105,10 +113,24 @@ def _annotator(base: str, token: str, frames: list[int], writes: int, interval: 
     conn.close()
 
 
+def _server_timing(header: str) -> dict[str, float]:
+    """``app;dur=3.1, commit;dur=0.4`` -> ``{"app": 3.1, "commit": 0.4}``."""
+    out = {}
+    for part in header.split(","):
+        name, _, dur = part.strip().partition(";dur=")
+        if dur:
+            out[name] = float(dur)
+    return out
+
+
 def _client_proc(base, tokens, frames, writes, interval, offset, start_at, queue) -> None:
+    # the forked client inherits the parent's heap (numpy, httpx, ...): keep full collections
+    # of it from pausing all annotator threads of this process mid-request
+    gc.collect()
+    gc.freeze()
     lat: list[float] = []
     errors: list[str] = []
-    server_ms: list[float] = []
+    server_ms: list[dict[str, float]] = []
     threads = [threading.Thread(target=_annotator, args=(base, t, frames, writes, interval,
                                                          offset + i, lat, errors, start_at,
                                                          server_ms))
@@ -127,6 +149,7 @@ def run(base: str, admin_token: str, args) -> int:
     queue: mp.Queue = mp.Queue()
     tokens = setup["tokens"]
     chunks = [tokens[i::args.procs] for i in range(args.procs)]
+    load_before = os.getloadavg()
     start_at = time.time() + 1.0
     procs = []
     offset = 0
@@ -140,7 +163,7 @@ def run(base: str, admin_token: str, args) -> int:
         p.start()
     lat: list[float] = []
     errors: list[str] = []
-    server: list[float] = []
+    server: list[dict[str, float]] = []
     for _ in procs:
         la, er, sv = queue.get()
         lat += la
@@ -149,6 +172,7 @@ def run(base: str, admin_token: str, args) -> int:
     for p in procs:
         p.join()
     elapsed = time.time() - max(t0, start_at)
+    load_after = os.getloadavg()
     # count what was stored, through the API
     with httpx.Client(base_url=base, headers={"Authorization": f"Bearer {admin_token}"},
                       timeout=120) as c:
@@ -162,17 +186,26 @@ def run(base: str, admin_token: str, args) -> int:
         xs = ms if xs is None else xs
         return xs[min(len(xs) - 1, int(round(p / 100 * (len(xs) - 1))))]
 
-    server.sort()
+    def line(xs: list[float]) -> str:
+        xs = sorted(xs)
+        return (f"p50 {pct(50, xs):.1f}  p90 {pct(90, xs):.1f}  p99 {pct(99, xs):.1f}  "
+                f"max {xs[-1]:.1f}")
 
     mode = "closed loop" if not interval else f"each annotator paced at {args.interval_ms:g} ms"
     print(f"annotators {args.annotators} x writes {args.writes} ({mode}, {args.procs} client procs)")
+    print(f"load average (1/5/15 min) before {' '.join(f'{x:.2f}' for x in load_before)}, "
+          f"after {' '.join(f'{x:.2f}' for x in load_after)} ({os.cpu_count()} cpus)")
     print(f"requests {len(ms)}, errors {len(errors)}, elapsed {elapsed:.1f} s, "
           f"throughput {len(ms) / elapsed:.0f} writes/s")
-    print(f"latency ms: p50 {pct(50):.1f}  p90 {pct(90):.1f}  p99 {pct(99):.1f}  "
-          f"max {ms[-1]:.1f}  mean {statistics.fmean(ms):.1f}")
-    if server:
-        print(f"  in the app (Server-Timing): p50 {pct(50, server):.1f}  p90 {pct(90, server):.1f}"
-              f"  p99 {pct(99, server):.1f}  max {server[-1]:.1f}")
+    print(f"latency ms end to end: {line(ms)}  mean {statistics.fmean(ms):.1f}")
+    app_ms = [t["app"] for t in server if "app" in t]
+    if app_ms:
+        print(f"  in the app (Server-Timing): {line(app_ms)}")
+        for part in ("lock", "commit"):
+            xs = [t.get(part, 0.0) for t in server if "app" in t]
+            print(f"    {part:<6} {line(xs)}")
+        outside = [e * 1000 - t["app"] for e, t in zip(lat, server, strict=True) if "app" in t]
+        print(f"  outside the app (queueing, HTTP, client): {line(outside)}")
     print(f"stored labels {len(rows)} (distinct {len(distinct)}) of {expected} expected: "
           f"{'none lost' if len(distinct) == expected else 'LOST ' + str(expected - len(distinct))}")
     if errors:
