@@ -69,7 +69,10 @@ def test_openapi_fuzzing_finds_no_server_errors(seeded_server, tmp_path, who, se
            url + "/openapi.json", "-H", f"Authorization: Bearer {tokens[who]}",
            "--checks", "not_a_server_error", "--max-examples", "15", "--max-time", str(seconds),
            "--seed", "0", "--generation-database", "none", "--no-color",
-           "--request-timeout", "30", "--workers", "2"]
+           # one worker: with two, schemathesis' threads build ASTs concurrently and CPython
+           # 3.11.7 (this machine's) can fail with "SystemError: AST constructor recursion
+           # depth mismatch" (python/cpython gh-106905, a race fixed after 3.11.7; seen here)
+           "--request-timeout", "30", "--workers", "1"]
     if who == "admin":
         # as admin these would revoke the run's own token or deactivate the annotator of the
         # next run (401 from then on: no failure, but nothing tested); the annotator run still
