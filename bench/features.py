@@ -170,25 +170,37 @@ def reference_frame(frame: np.ndarray, prev: np.ndarray | None, cs: int = 80) ->
 
 
 def end_to_end(ext: FeatureExtractor, pairs: list, tmp: Path) -> None:
-    """Per-frame cost of features + the paper's classifier + MRF smoothing, one core."""
+    """Per-frame cost of features + classification + MRF smoothing, one core: the paper's
+    sigmoid SVMs and the recommended boosted trees (``monoobs.boost``)."""
+    from threadpoolctl import threadpool_limits
+
     from monoobs import synth
+    from monoobs.boost import BoostedCellClassifier
     from monoobs.classify import CellClassifier
     from monoobs.dataset import read_labelled_set
-    from monoobs.smooth import smooth_scores
-    from monoobs.training import cell_table
+    from monoobs.training import cell_table, model_size
 
     synth.generate(tmp / "train", frames=400, seed=11, every=8)
     table = cell_table([read_labelled_set(tmp / "train")], FeatureExtractor("all"))
     ext2 = FeatureExtractor("all").fit_raw(table.raw)
     X = ext2.transform_raw(table.raw)
     keep = table.y != 255
-    clf = CellClassifier().fit(X[keep], table.y[keep])
-    n_sv = clf.support_vectors_.shape[0]
+    with threadpool_limits(1):  # one core: no BLAS / OpenMP threads
+        for name, clf in (("sigmoid SVMs", CellClassifier()),
+                          ("boosted trees", BoostedCellClassifier())):
+            clf.fit(X[keep], table.y[keep])
+            unit = "support vectors" if hasattr(clf, "support_vectors_") else "trees"
+            _time_frames(f"{name} with {model_size(clf)} {unit}", ext2, clf, pairs)
+
+
+def _time_frames(what: str, ext: FeatureExtractor, clf, pairs: list) -> None:
+    from monoobs.smooth import smooth_scores
+
     t_feat = t_clf = t_smooth = 0.0
     scores = []
     for f, p in pairs:
         t0 = time.perf_counter()
-        Xf = ext2.transform_frame(f, p)
+        Xf = ext.transform_frame(f, p)
         t1 = time.perf_counter()
         d = clf.decision_function(Xf)
         clf.predict(Xf)
@@ -201,7 +213,7 @@ def end_to_end(ext: FeatureExtractor, pairs: list, tmp: Path) -> None:
         t_smooth += t3 - t2
     n = len(pairs)
     total = (t_feat + t_clf + t_smooth) / n
-    print(f"  end to end (one core, sigmoid SVMs with {n_sv} support vectors): features "
+    print(f"  end to end (one core, {what}): features "
           f"{1000 * t_feat / n:.1f} + classify {1000 * t_clf / n:.1f} + smooth "
           f"{1000 * t_smooth / n:.1f} = {1000 * total:.1f} ms/frame ({1 / total:.1f} frames/s)")
 
