@@ -75,6 +75,7 @@ def synth_sets(root: str | os.PathLike[str], *, n_videos: int = 9, n_train: int 
     has its own palette.
     """
     from monoobs import synth
+    from monoobs.synth.generate import FORMAT_VERSION as SYNTH_FORMAT
 
     root = Path(root)
     train: list[Path] = []
@@ -95,7 +96,8 @@ def synth_sets(root: str | os.PathLike[str], *, n_videos: int = 9, n_train: int 
             ok = (m.get("seed") == vseed and m.get("frames") == frames
                   and m.get("every") == step and m.get("scene") == kind
                   and list(m.get("size", [])) == list(size)
-                  and m.get("building") == building)
+                  and m.get("building") == building
+                  and m.get("format_version") == SYNTH_FORMAT)
         if not ok:
             cb = None if progress is None else _named_progress(progress, name)
             synth.generate(out, frames=frames, seed=vseed, size=size, every=step, scene=kind,

@@ -21,7 +21,7 @@ from monoobs.synth.scene import SCENE_KINDS, make_scene
 from monoobs.video import write_video
 
 GENERATOR = "monoobs.synth"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: buildings; props with print, seams and worn edges
 MIN_SIZE = 80  # one 80x80 grid cell
 MAX_SIZE = 4096
 MANIFEST = "manifest.json"

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import cast
 
 import cv2
 import numpy as np
@@ -187,20 +188,14 @@ class SceneModel:
                         [scene.palette_seed, 6, key[2], key[1] % N_PROPS]))
                 big = textures.make_texture(s.material, rng, max(h, p_ext), max(w, p_ext), dens)
                 cache[key] = big
-            tex = big[:h, :w].copy()
-            # worn, shadowed edges where faces meet (a bevel / contact line, 1.5 cm)
-            e = max(int(round(0.015 * dens)), 1)
-            if h > 2 * e and w > 2 * e:
-                for sl in ((slice(0, e), slice(None)), (slice(h - e, h), slice(None)),
-                           (slice(None), slice(0, e)), (slice(None), slice(w - e, w))):
-                    tex[sl] *= 0.72
-            return tex
+            return big[:h, :w].copy()
         rng = np.random.Generator(np.random.PCG64([scene.seed, *key]))
         if scene.palette_seed is None:
             tex = textures.make_texture(s.material, rng, h, w, dens)
-        else:  # one building: each class of surface has the building's colour and pattern
+        else:  # one building: the building's colour and pattern, the scene's own noise
             prng = np.random.Generator(np.random.PCG64([scene.palette_seed, 5, int(s.label)]))
-            tex = textures.make_texture(s.material, prng, h, w, dens)
+            tex = textures.make_texture(s.material, cast(np.random.Generator, textures.SplitRng(prng, rng)),
+                                         h, w, dens)
         if s.kind == "room" and s.label == WALL:
             self._paint_wall(tex, s, rng)
         return tex
@@ -307,11 +302,12 @@ class SceneModel:
                 raise ValueError("scene too large for the texture atlas (30,000 texels a side)")
             tex = self._shade(s, self._texture(s, h, w, cache))
             if s.kind == "object" and s.axis != 3:
-                # worn, slightly darker edges: the faces of one object stay distinguishable
-                e = max(int(round(0.012 * dens)), 1)
+                # worn, shadowed edges where faces meet (a bevel / contact line, 1.5 cm): the
+                # faces of one object stay distinguishable (not on a cylinder's unrolled side)
+                e = max(int(round(0.015 * dens)), 1)
                 for sl in ((slice(0, e), slice(None)), (slice(h - e, h), slice(None)),
                            (slice(None), slice(0, e)), (slice(None), slice(w - e, w))):
-                    tex[sl] *= 0.8
+                    tex[sl] *= 0.7
             if s.kind == "room" and s.label == CEILING:
                 self._paint_lights(tex, s)
             img = tex.astype(np.uint8)

@@ -15,6 +15,7 @@ wall albedos, so brightness alone cannot separate the classes.
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 import cv2
 import numpy as np
@@ -23,6 +24,34 @@ Texture = np.ndarray
 
 #: brightness (luminance of the albedo) range shared by wall and object materials
 ALBEDO_RANGE = (0.32, 0.86)
+
+
+class SplitRng:
+    """A ``Generator`` stand-in that draws scalars from one stream and arrays from another.
+
+    A texture function draws its parameters (luminance, hue, period, contrast, which pattern)
+    as scalars and its noise as arrays.  Scenes of one building pass the building's generator as
+    ``params`` and their own as ``arrays``: the same paint, wallpaper or tiles in every scene,
+    each wall with its own blotches, grain and tile tones (not the same pixels everywhere).
+    """
+
+    def __init__(self, params: np.random.Generator, arrays: np.random.Generator) -> None:
+        self.params, self.arrays = params, arrays
+
+    def _pick(self, size: Any) -> np.random.Generator:
+        return self.params if size is None else self.arrays
+
+    def random(self, size: Any = None, dtype: Any = np.float64) -> Any:
+        return self._pick(size).random(size, dtype=dtype)
+
+    def standard_normal(self, size: Any = None, dtype: Any = np.float64) -> Any:
+        return self._pick(size).standard_normal(size, dtype=dtype)
+
+    def integers(self, low: Any, high: Any = None, size: Any = None) -> Any:
+        return self._pick(size).integers(low, high, size=size)
+
+    def choice(self, a: Any, size: Any = None, p: Any = None) -> Any:
+        return self._pick(size).choice(a, size=size, p=p)
 
 
 def noise(rng: np.random.Generator, h: int, w: int, cell_px: float) -> np.ndarray:

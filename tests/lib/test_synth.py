@@ -435,3 +435,18 @@ def test_mask_is_the_same_on_every_machine():
     assert np.bincount(mask.ravel(), minlength=4).tolist() == [47901, 9036, 4855, 15008]
     assert hashlib.sha256(mask.tobytes()).hexdigest() == \
         "9dd0f85096d912bf513b58678fc02cc6591e2b19547b67f73e158a6db40bd63b"
+
+
+@pytest.mark.parametrize("material", ["paint", "wallpaper", "blocks", "floor_tiles", "acoustic"])
+def test_split_rng_shares_parameters_not_noise(material):
+    from monoobs.synth import textures
+
+    def tex(noise_seed: int) -> np.ndarray:
+        rng = textures.SplitRng(np.random.default_rng(1), np.random.default_rng(noise_seed))
+        return textures.make_texture(material, rng, 96, 128, 128.0)
+
+    a, b, c = tex(2), tex(3), tex(2)
+    np.testing.assert_array_equal(a, c)  # deterministic
+    assert not np.array_equal(a, b)  # each scene its own blotches, grain, tile tones
+    # the same paint: mean colour within 3 % (the noise averages out), unlike another palette
+    np.testing.assert_allclose(a.mean(axis=(0, 1)), b.mean(axis=(0, 1)), rtol=0.03)
