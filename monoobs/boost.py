@@ -91,6 +91,9 @@ class BoostedCellClassifier(CellClassifier):
             v = getattr(self, name)
             if not isinstance(v, Integral) or isinstance(v, bool) or v < lo:
                 raise ValueError(f"{name} must be an integer >= {lo}, got {v!r}")
+        if not isinstance(self.random_state, Integral) or isinstance(self.random_state, bool):
+            raise ValueError(f"random_state must be an integer (the models are deterministic), "
+                             f"got {self.random_state!r}")
         if not isinstance(self.l2_regularization, Real) or self.l2_regularization < 0:
             raise ValueError(f"l2_regularization must be a number >= 0, got {self.l2_regularization!r}")
         if self.unknown_threshold is not None and not (

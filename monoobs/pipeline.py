@@ -36,6 +36,16 @@ class FrameResult:
 
 def _work(transformer: Any, classifier: Any, chunk: list[tuple[int, np.ndarray, np.ndarray | None]],
           keep_features: bool, cell_size: int, edge: str) -> list[FrameResult]:
+    from threadpoolctl import threadpool_limits
+
+    # one thread per task: frames are the parallel unit (OpenMP / BLAS threads inside every
+    # worker would oversubscribe the cores; a 48-row prediction gains nothing from them)
+    with threadpool_limits(1):
+        return _work_chunk(transformer, classifier, chunk, keep_features, cell_size, edge)
+
+
+def _work_chunk(transformer: Any, classifier: Any, chunk: list, keep_features: bool,
+                cell_size: int, edge: str) -> list[FrameResult]:
     from monoobs.grid import grid_shape
 
     out = []

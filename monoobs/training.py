@@ -342,6 +342,13 @@ def tune_smoothing_weights(model: Pipeline, table: CellTable, *, X: np.ndarray |
             "misclassification_pct": res["misclassification_pct"], "table": res["table"]}
 
 
+def smoothing_weights(clf: Any) -> tuple[float, float]:
+    """The MRF weights ``(spatial, temporal)`` tuned at training (``clf.smoothing_``, see
+    :func:`train_model`), else the defaults of :func:`monoobs.smooth.smooth_scores` (1, 0.5)."""
+    tuned = getattr(clf, "smoothing_", None) or {}
+    return float(tuned.get("spatial", 1.0)), float(tuned.get("temporal", 0.5))
+
+
 def predict_table(model: Pipeline, table: CellTable, *, smooth: bool = False,
                   spatial: float | None = None, temporal: float | None = None) -> np.ndarray:
     """Per-cell predictions of a model on a cell table, optionally MRF-smoothed.
@@ -356,9 +363,9 @@ def predict_table(model: Pipeline, table: CellTable, *, smooth: bool = False,
     X = table_features(ext, table)
     if not smooth:
         return clf.predict(X)
-    tuned = getattr(clf, "smoothing_", None) or {}
-    spatial = float(tuned.get("spatial", 1.0)) if spatial is None else spatial
-    temporal = float(tuned.get("temporal", 0.5)) if temporal is None else temporal
+    tuned_s, tuned_t = smoothing_weights(clf)
+    spatial = tuned_s if spatial is None else spatial
+    temporal = tuned_t if temporal is None else temporal
     scores = clf.decision_function(X)
     pred = np.empty(len(X), dtype=np.int64)
     thr = clf.unknown_threshold if clf.unknown_threshold not in (None, 0.0) else None

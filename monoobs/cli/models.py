@@ -179,6 +179,7 @@ def run_predict(args: argparse.Namespace) -> int:
     from monoobs.overlay import overlay_frame
     from monoobs.pipeline import iter_video
     from monoobs.smooth import smooth_scores
+    from monoobs.training import smoothing_weights
     from monoobs.video import VideoReader, write_video
 
     model = _load(args.model)
@@ -201,7 +202,9 @@ def run_predict(args: argparse.Namespace) -> int:
     if args.smooth and results and results[0].scores is not None:
         thr = clf.unknown_threshold if clf.unknown_threshold not in (None, 0.0) else None
         grid = np.stack([np.asarray(r.scores) for r in results])
-        labels = list(smooth_scores(grid, classes=list(clf.classes_), unknown_threshold=thr))
+        spatial, temporal = smoothing_weights(clf)  # the model's tuned weights, if any
+        labels = list(smooth_scores(grid, classes=list(clf.classes_), unknown_threshold=thr,
+                                    spatial=spatial, temporal=temporal))
     out.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", dir=out.parent)
     try:

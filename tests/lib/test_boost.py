@@ -87,6 +87,7 @@ def test_balanced_weights_raise_minority_recall():
     ({"mode": "three"}, "mode"),
     ({"class_weight": "some"}, "class_weight"),
     ({"unknown_threshold": float("nan")}, "unknown_threshold"),
+    ({"random_state": None}, "random_state"),
 ])
 def test_bad_params_fail_at_fit(params, message):
     X, y = blobs(60)
@@ -108,3 +109,12 @@ def test_model_file_round_trip(tmp_path):
     assert isinstance(back, BoostedCellClassifier)
     np.testing.assert_array_equal(back.decision_function(X), clf.decision_function(X))
     assert isinstance(back, CellClassifier)  # the same interface everywhere a model is used
+
+
+def test_tuned_smoothing_weights_are_what_predict_uses():
+    from monoobs.training import smoothing_weights
+
+    clf = BoostedCellClassifier(max_iter=5)
+    assert smoothing_weights(clf) == (1.0, 0.5)  # untuned: smooth_scores' defaults
+    clf.smoothing_ = {"spatial": 0.25, "temporal": 0.1}
+    assert smoothing_weights(clf) == (0.25, 0.1)
