@@ -26,6 +26,9 @@ class Settings(BaseSettings):
     max_zip_images: int = 5000
     session_max_age: int = 14 * 24 * 3600
     cookie_secure: bool = False
+    #: send ``Server-Timing`` (app / lock / commit durations) on every response; off hides
+    #: those timings from clients (bench/concurrency.py needs it on)
+    server_timing: bool = True
     login_max_attempts: int = 5
     login_window_seconds: float = 60.0
     default_every: int = 50

@@ -38,8 +38,9 @@ class SecurityHeaders:
     ``lock;dur=MS`` (waiting for the SQLite write lock) and ``commit;dur=MS`` when the request
     wrote, in plain ASGI."""
 
-    def __init__(self, app) -> None:
+    def __init__(self, app, timing: bool = True) -> None:
         self.app = app
+        self.timing = timing
 
     async def __call__(self, scope, receive, send) -> None:
         if scope["type"] != "http":
@@ -52,10 +53,12 @@ class SecurityHeaders:
 
         async def send_with_headers(message) -> None:
             if message["type"] == "http.response.start":
-                parts = [f"app;dur={(time.perf_counter() - start) * 1000:.2f}"]
-                parts += [f"{k};dur={v:.2f}" for k, v in timings.items()]
-                message["headers"] = [*message.get("headers", []), *_SECURITY_HEADERS,
-                                      (b"server-timing", ", ".join(parts).encode())]
+                headers = [*message.get("headers", []), *_SECURITY_HEADERS]
+                if self.timing:
+                    parts = [f"app;dur={(time.perf_counter() - start) * 1000:.2f}"]
+                    parts += [f"{k};dur={v:.2f}" for k, v in timings.items()]
+                    headers.append((b"server-timing", ", ".join(parts).encode()))
+                message["headers"] = headers
             await send(message)
 
         await self.app(scope, receive, send_with_headers)
@@ -80,6 +83,7 @@ def create_app(settings: Settings | None = None, *, migrate: bool = True) -> Fas
         gc.collect()
         gc.freeze()
         yield
+        gc.unfreeze()  # an app made again in this process (tests) starts from a clean heap
         if checkpointer is not None:
             await run_in_threadpool(checkpointer.stop)
         engine.dispose()
@@ -96,7 +100,7 @@ def create_app(settings: Settings | None = None, *, migrate: bool = True) -> Fas
                        max_age=settings.session_max_age, same_site="lax",
                        https_only=settings.cookie_secure)
 
-    app.add_middleware(SecurityHeaders)
+    app.add_middleware(SecurityHeaders, timing=settings.server_timing)
 
     install_error_handlers(app)
     app.mount("/static", StaticFiles(directory=str(ROOT / "static")), name="static")

@@ -43,9 +43,10 @@ def create_user(body: UserCreate, session: SessionDep, _admin: AdminDep) -> User
 
 
 @router.post("/tokens", response_model=TokenOut, status_code=201,
-             responses={404: {"model": Problem}})
+             responses={404: {"model": Problem}, 409: {"model": Problem}})
 def create_token(body: TokenCreate, session: SessionDep, user: CurrentUserDep) -> TokenOut:
-    """A new API token for the caller (or, for admins, for ``user``); shown once."""
+    """A new API token for the caller (or, for admins, for ``user``); shown once.
+    409 if that user is deactivated."""
     target = user
     if body.user is not None and body.user != user.name:
         if user.role != "admin":

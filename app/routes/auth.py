@@ -59,6 +59,10 @@ async def login(request: Request, session: SessionDep,
         await run_in_threadpool(user_svc.end_session, session, previous)
     sid = await run_in_threadpool(user_svc.start_session, session, user,
                                   request.app.state.settings.session_max_age)
+    if sid is None:  # deactivated between the password check and the session insert
+        return render(request, "login.html", {"next": _safe_next(next),
+                                              "error": "wrong user name or password",
+                                              "username": username}, status_code=400)
     request.session.clear()  # no session fixation
     request.session.update(sid=sid, csrf=new_csrf_token())
     return RedirectResponse(_safe_next(next), status_code=303)

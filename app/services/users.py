@@ -88,10 +88,27 @@ def list_users(session: Session) -> list[User]:
     return list(session.scalars(select(User).order_by(User.name)))
 
 
+def _still_active(session: Session, user_id: int) -> bool:
+    """Inside a write transaction: is the user active *now*?  The row is locked (``FOR UPDATE``
+    on PostgreSQL; SQLite's writers are serialised already), and :func:`set_active` takes the
+    same lock before its sweep, so a deactivation running at the same moment either commits
+    first (and this sees it) or waits until the caller's insert is committed (and its sweep,
+    a later statement, revokes what was inserted).  Without this, a log-in or token
+    request that checked ``is_active`` just before a deactivation could insert a credential
+    after the sweep, which would come back to life on re-activation."""
+    return bool(session.scalar(select(User.is_active).where(User.id == user_id)
+                               .with_for_update()))
+
+
 def create_token(session: Session, user: User, name: str = "") -> str:
-    """A new API token for ``user``; only its hash is stored, the token is returned once."""
+    """A new API token for ``user``; only its hash is stored, the token is returned once.
+
+    Raises :class:`Conflict` if the user is deactivated (checked in the write transaction).
+    """
     token = new_api_token()
     with write_transaction(session):
+        if not _still_active(session, user.id):
+            raise Conflict(f"user {user.name!r} is deactivated; activate them first")
         session.add(ApiToken(user_id=user.id, name=name[:64], token_hash=hash_token(token)))
     return token
 
@@ -133,14 +150,20 @@ def revoke_token(session: Session, token: ApiToken) -> ApiToken:
 
 
 # -- browser sessions -------------------------------------------------------------------------
-def start_session(session: Session, user: User, max_age: int) -> str:
-    """A new session row for ``user``; returns the id for the cookie (only its hash is stored).
+def start_session(session: Session, user: User, max_age: int) -> str | None:
+    """A new session row for ``user``; returns the id for the cookie (only its hash is stored),
+    or ``None`` if the user was deactivated since they were authenticated (checked in the write
+    transaction, see :func:`_still_active`).
 
-    The user's expired and revoked sessions are deleted on the way (the table stays small).
+    The session lasts ``max_age`` seconds from now, whatever the activity (absolute, not
+    sliding, expiry).  The user's expired and revoked sessions are deleted on the way (the
+    table stays small).
     """
     sid = new_session_id()
     now = utcnow()
     with write_transaction(session):
+        if not _still_active(session, user.id):
+            return None
         session.execute(delete(UserSession).where(
             UserSession.user_id == user.id,
             (UserSession.expires_at <= now) | UserSession.revoked_at.is_not(None)))
@@ -193,6 +216,7 @@ def set_active(session: Session, user: User, active: bool, *, by: User | None = 
         raise Conflict("you cannot deactivate your own account")
     now = utcnow()
     with write_transaction(session):
+        _still_active(session, user.id)  # lock the user row first: log-ins wait for the sweep
         user = session.merge(user)
         if not active:
             session.execute(update(UserSession)

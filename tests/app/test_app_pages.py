@@ -66,3 +66,17 @@ def test_security_headers(ctx):
     r = ctx.client.get("/login")
     assert r.headers["x-content-type-options"] == "nosniff"
     assert r.headers["x-frame-options"] == "DENY"
+    assert re.fullmatch(r"app;dur=\d+\.\d\d", r.headers["server-timing"])
+
+
+def test_server_timing_can_be_switched_off(settings):
+    from fastapi.testclient import TestClient
+
+    from app.main import create_app
+
+    app = create_app(settings.model_copy(update={"server_timing": False}), migrate=False)
+    with TestClient(app) as client:
+        r = client.get("/login")
+    app.state.engine.dispose()
+    assert r.status_code == 200 and r.headers["x-frame-options"] == "DENY"
+    assert "server-timing" not in r.headers

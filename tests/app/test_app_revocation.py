@@ -129,6 +129,68 @@ def test_deactivating_a_user_stops_their_cookie_and_tokens_at_once(ctx, project,
             select(ApiToken).join(User).where(User.name == "ann1")))
 
 
+def test_a_log_in_or_token_request_checked_before_a_deactivation_gets_nothing(ctx, project):
+    """The password (or the caller's role) was checked, then the user was deactivated, then the
+    session or token insert runs: it must not insert a credential that the deactivation's sweep
+    missed (it would come back to life on re-activation)."""
+    from app.errors import Conflict
+    from app.services import users as user_svc
+
+    with ctx.session() as s:
+        stale = user_svc.authenticate(s, "ann1", "ann1-password")
+        assert stale is not None and stale.is_active
+    with ctx.session() as s:
+        user_svc.set_active(s, user_svc.require_by_name(s, "ann1"), False)
+    with ctx.session() as s:
+        assert user_svc.start_session(s, stale, 3600) is None
+        with pytest.raises(Conflict, match="deactivated"):
+            user_svc.create_token(s, stale, "late")
+    with ctx.session() as s:
+        user_svc.set_active(s, user_svc.require_by_name(s, "ann1"), True)
+    assert _live_sessions(ctx, "ann1") == 0
+    with ctx.session() as s:  # nothing live came back with the re-activation
+        assert all(t.revoked_at is not None for t in s.scalars(
+            select(ApiToken).join(User).where(User.name == "ann1")))
+    # the API says so too: an admin cannot mint a token for a deactivated user
+    H = project["admin"]["headers"]
+    assert ctx.client.patch("/api/users/ann1", json={"is_active": False}, headers=H).status_code == 200
+    r = ctx.client.post("/api/tokens", json={"user": "ann1", "name": "x"}, headers=H)
+    assert r.status_code == 409 and "deactivated" in r.json()["detail"]
+
+
+def test_a_log_in_during_a_deactivation_waits_for_it(ctx, project):
+    """A deactivation holds the user row (PostgreSQL) or the writer lock (SQLite) from before its
+    sweep to its commit; a session insert arriving meanwhile waits, then sees the user inactive."""
+    import threading
+
+    from app.db import write_transaction
+    from app.services import users as user_svc
+
+    with ctx.session() as s:
+        stale = user_svc.authenticate(s, "ann1", "ann1-password")
+    result: dict = {}
+    with ctx.session() as a:
+        tx = write_transaction(a)
+        tx.__enter__()
+        try:
+            assert user_svc._still_active(a, stale.id)  # the lock set_active takes first
+            a.execute(update(User).where(User.id == stale.id).values(is_active=False))
+
+            def log_in():
+                with ctx.session() as b:
+                    result["sid"] = user_svc.start_session(b, stale, 3600)
+
+            t = threading.Thread(target=log_in)
+            t.start()
+            t.join(0.5)
+            assert t.is_alive(), "the session insert did not wait for the deactivation"
+        finally:
+            tx.__exit__(None, None, None)
+        t.join(10)
+    assert not t.is_alive() and result == {"sid": None}
+    assert _live_sessions(ctx, "ann1") == 0
+
+
 def test_an_admin_cannot_deactivate_themselves(ctx, project):
     r = ctx.client.patch("/api/users/admin", json={"is_active": False},
                          headers=project["admin"]["headers"])
