@@ -1,16 +1,20 @@
 """Generate ``docs/results.md``: the paper's experiment on synthetic video, real frames, ablations.
 
-Not written by hand: run ``python bench/results.py`` (a few minutes on 2 cores).  It prints the
-tables and writes ``docs/results.md`` and ``docs/results.json``.
+Not written by hand: run ``python bench/results.py`` (about 20 minutes on 2 cores).  It prints
+the tables and writes ``docs/results.md`` and ``docs/results.json``.
 
-1. The paper's protocol (section IV) on synthetic videos: train on 2, test on the rest, every
-   50th frame; Brightness / FD / BSS / All, with and without MRF smoothing.
-2. Ablations on the same split: kernels (sigmoid, RBF, linear), balanced class weights, a
-   4-class mode, calibrated probabilities, hyper-parameters by grouped CV.
-3. The real labelled frames in ``../shared/data`` (6 frames in all): models trained on the
+1. The paper's protocol (section IV) on synthetic videos of one building (as the paper's nine
+   videos were shot in one building's corridors): train on 2, test on the other 7, every 50th
+   frame; Brightness / FD / BSS / All, with and without MRF smoothing, and the recommended
+   boosted-tree row.
+2. Ablations on the same split: kernels, balanced class weights, context, boosted trees,
+   a 4-class mode.
+3. Unseen buildings: every video its own palette and props (training on 2, then on 8 scenes).
+4. The cell-label threshold ablation.
+5. The real labelled frames in ``../shared/data`` (6 frames in all): models trained on the
    synthetic training videos only (none of these frames seen), and a real-only model trained on
    nyuv2-test-4 and tested on the other two sets.
-4. mRMR ranking of the families and accuracy against per-frame cost for growing subsets.
+6. (``--mrmr``) mRMR ranking of the families and accuracy against per-frame cost.
 """
 
 from __future__ import annotations
@@ -29,16 +33,17 @@ DATA = ROOT.parent / "shared" / "data"
 
 import numpy as np  # noqa: E402
 
-from monoobs.classify import CellClassifier  # noqa: E402
 from monoobs.dataset import read_labelled_set  # noqa: E402
 from monoobs.evaluate import results_table, table_markdown  # noqa: E402
 from monoobs.experiment import DEFAULT_GRID, EXPERIMENTS, RECOMMENDED, synth_sets  # noqa: E402
 from monoobs.extract import FeatureExtractor  # noqa: E402
 from monoobs.features import FAMILIES  # noqa: E402
-from monoobs.labels import UNLABELLED, collapse_wall_object  # noqa: E402
+from monoobs.labels import UNLABELLED, collapse_wall_object, label_name  # noqa: E402
 from monoobs.training import (  # noqa: E402
     cell_table,
     evaluate_table,
+    make_classifier,
+    model_size,
     train_model,
     training_majority,
 )
@@ -61,6 +66,8 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=400)
     ap.add_argument("--train-every", type=int, default=8)
     ap.add_argument("--every", type=int, default=50)
+    ap.add_argument("--building", type=int, default=1,
+                    help="the building of sections 1, 2, 4, 5 and 6 (section 3: none)")
     ap.add_argument("--extra-train", type=int, default=6,
                     help="more training videos (other seeds) for the training-diversity section")
     ap.add_argument("--extra-train-every", type=int, default=24)
@@ -76,16 +83,24 @@ def main() -> None:
         print(s, flush=True)
         lines.append(s)
 
-    train_dirs, test_dirs = synth_sets(Path(args.work), n_videos=args.videos, n_train=2,
-                                       frames=args.frames, every=args.every,
-                                       train_every=args.train_every, seed=1,
-                                       extra_train=args.extra_train,
-                                       extra_train_every=args.extra_train_every)
-    train_sets = [read_labelled_set(p) for p in train_dirs]
-    test_sets = [read_labelled_set(p) for p in test_dirs]
-    wide = cell_table(train_sets, FeatureExtractor(ALL_FAMILIES))
-    train = wide.subset(np.isin(wide.groups, [s.name for s in train_sets[:2]]))
+    work = Path(args.work)
+    b_train_dirs, b_test_dirs = synth_sets(work / f"building-{args.building}", n_videos=args.videos,
+                                           n_train=2, frames=args.frames, every=args.every,
+                                           train_every=args.train_every, seed=1,
+                                           building=args.building)
+    u_train_dirs, u_test_dirs = synth_sets(work / "unseen", n_videos=args.videos, n_train=2,
+                                           frames=args.frames, every=args.every,
+                                           train_every=args.train_every, seed=1,
+                                           extra_train=args.extra_train,
+                                           extra_train_every=args.extra_train_every)
+    train_sets = [read_labelled_set(p) for p in b_train_dirs]
+    test_sets = [read_labelled_set(p) for p in b_test_dirs]
+    train = cell_table(train_sets, FeatureExtractor(ALL_FAMILIES))
     test = cell_table(test_sets, FeatureExtractor(ALL_FAMILIES))
+    u_train_sets = [read_labelled_set(p) for p in u_train_dirs]
+    wide = cell_table(u_train_sets, FeatureExtractor(ALL_FAMILIES))
+    u_train = wide.subset(np.isin(wide.groups, [s.name for s in u_train_sets[:2]]))
+    u_test = cell_table([read_labelled_set(p) for p in u_test_dirs], FeatureExtractor(ALL_FAMILIES))
     majority = training_majority(train)
     n_train = int((train.y != UNLABELLED).sum())
 
@@ -98,13 +113,17 @@ def main() -> None:
     say("## 1. The paper's experiment on synthetic video")
     say("")
     say(f"{args.videos} synthetic videos of {args.frames} frames at 25 fps (640x480, corridors and "
-        f"rooms alternating, seeds 1..{args.videos}). Training: videos 1-2, every "
-        f"{args.train_every}th frame ({n_train} labelled cells). Test: videos 3-{args.videos}, "
-        f"every {args.every}th frame, as the paper checked every 50th. Percent misclassification "
-        "= (misclassified walls + misclassified objects) / classifications x 100; unknown "
-        "counts as misclassified. Base% is the paper's random baseline, Majority% always "
-        "answers the training set's majority class. Cell labels: the paper's rule, any object "
-        "pixel makes the cell an object.")
+        f"rooms alternating, seeds 1..{args.videos}), all in building {args.building} "
+        "(`synth --building`: one wall / floor / ceiling palette and one set of props, "
+        "rearranged; every video has its own layout, obstacles, lighting level and walk), as "
+        "the paper's nine videos were obstacle courses in one building's corridors. Training: "
+        f"videos 1-2, every {args.train_every}th frame ({n_train} labelled cells). Test: videos "
+        f"3-{args.videos}, every {args.every}th frame, as the paper checked every 50th. Percent "
+        "misclassification = (misclassified walls + misclassified objects) / classifications "
+        "x 100; unknown counts as misclassified. Base% is the paper's random baseline, "
+        "Majority% always answers the training set's majority class. Cell labels: the paper's "
+        "rule, any object pixel makes the cell an object. Section 3 repeats the headline rows "
+        "on videos that each come from a different building.")
     say("")
 
     def run(models: dict[str, dict], table=test, train_table=train) -> tuple[dict, dict]:
@@ -115,7 +134,7 @@ def main() -> None:
         for name, spec in models.items():
             t0 = time.time()
             model = train_model(train_table, features=spec.get("features", "all"),
-                                classifier=CellClassifier(**spec.get("clf", {})),
+                                classifier=make_classifier(spec.get("clf")),
                                 param_grid=spec.get("grid"),
                                 context=spec.get("context_parts"),
                                 context_candidates=spec.get("context_candidates"),
@@ -124,7 +143,7 @@ def main() -> None:
             clf = model.named_steps["classifier"]
             sm = {k: v for k, v in (getattr(clf, "smoothing_", None) or {}).items() if k != "table"}
             meta[name] = {"fit_s": fit_s, "search": getattr(clf, "search_results_", None),
-                          "n_support": int(clf.support_vectors_.shape[0]), "smoothing": sm,
+                          "n_support": model_size(clf), "smoothing": sm,
                           "model": model}
             for g, ev in evaluate_table(model, table, every=args.every,
                                         majority_label=maj).items():
@@ -144,7 +163,7 @@ def main() -> None:
     def summary_table(tab: dict, extra: dict, names) -> None:
         pooled = tab["pooled"]["results"]
         pooled_s = extra["smoothed"]["pooled"]["results"]
-        say("| model | miscl.% | smoothed % | object recall | object precision | unknown % | 4-class acc. | support vectors | MRF weights (s, t) | fit (s) |")
+        say("| model | miscl.% | smoothed % | object recall | object precision | unknown % | 4-class acc. | SVs / trees | MRF weights (s, t) | fit (s) |")
         say("|---|---:|---:|---:|---:|---:|---:|---:|---|---:|")
         for name in names:
             r, rs, m = pooled[name], pooled_s[name], extra["meta"][name]
@@ -166,12 +185,11 @@ def main() -> None:
         "sigmoid SVMs, max vote, unknown when neither claims a cell), gamma, coef0 and C by "
         "cross-validation grouped by video over the two training videos "
         f"(`DEFAULT_GRID` = `{DEFAULT_GRID}`, gamma in units of 1/n_features). "
-        f"**{best_name}** is not the paper's scheme: the ten families plus the "
-        "`monoobs.context` parts (per-frame median-centred copies, 4-neighbour differences, "
-        "cell position) that grouped CV on the training videos picks among none / position / "
-        "neighbour+position / all three (the choice is printed in section 2), RBF SVMs with "
-        "balanced class weights (C, gamma by grouped CV in the same units), MRF weights tuned "
-        "on held-out scores of the training videos.")
+        f"**{best_name}** is not the paper's scheme: the same ten families and the same "
+        "per-class max vote and unknown rule, but each per-class model is gradient-boosted "
+        "trees (`monoobs.boost.BoostedCellClassifier`) instead of an SVM; whether to add the "
+        "cell's position (`monoobs.context`), the learning rate and the leaves are chosen by "
+        "grouped CV on the training videos, the MRF weights on their held-out scores.")
     say("")
     say(table_markdown(table))
     say("Object recall (objects found / true objects; missing an obstacle is the dangerous error):")
@@ -188,7 +206,7 @@ def main() -> None:
     chosen = extra["meta"]["All"]["search"] or {}
     sig_params = dict(chosen.get("best_params") or {})
     best_search = extra["meta"][best_name]["search"] or {}
-    best_params = dict(best_search.get("best_params") or {})
+    best_params = {"model": "boosting", **dict(best_search.get("best_params") or {})}
     w_all = extra["meta"]["All"]["smoothing"] or {}
     w_best = extra["meta"][best_name]["smoothing"] or {}
     weights_all = (w_all.get("spatial", 0.0), w_all.get("temporal", 0.0))
@@ -200,72 +218,88 @@ def main() -> None:
     say("## 2. Ablations (same split, all ten families)")
     say("")
     say("Hyper-parameters fixed here (no search per row, to keep the run short): the sigmoid rows "
-        f"use the All row's grouped-CV choice `{sig_params}`, the RBF rows the recommended row's "
-        f"`{best_params}` (its context parts, chosen by grouped CV among none / position / "
-        f"neighbour+position / all three: `{best_ctx}`, CV accuracies "
+        f"use the All row's grouped-CV choice `{sig_params}`, the RBF rows gamma = 1/n_features "
+        f"and C = 10, the boosted rows the recommended row's `{best_params}` (its context, "
+        f"chosen by grouped CV among none / position: `{best_ctx}`, CV accuracies "
         f"`{(best_search.get('context') or {}).get('cv_scores')}`). Every row's MRF weights are "
         "tuned on held-out training scores.")
     say("")
-    rbf = {"kernel": "rbf", **best_params}
+    rbf = {"kernel": "rbf", "gamma": "auto", "C": 10.0}
+    ctx_tag = f" + {best_ctx}" if best_ctx else ""
     ablations: dict[str, dict] = {
         "sigmoid, libsvm defaults (gamma=1/(n var), coef0=0, C=1)": {"clf": {}},
         "sigmoid (CV)": {"clf": dict(sig_params)},
         "sigmoid (CV), balanced": {"clf": {**sig_params, "class_weight": "balanced"}},
-        "sigmoid (CV) + context": {"features": "all+context", "clf": dict(sig_params)},
+        "sigmoid (CV) + context (all three)": {"features": "all+context", "clf": dict(sig_params)},
         "rbf": {"clf": dict(rbf)},
         "rbf, balanced": {"clf": {**rbf, "class_weight": "balanced"}},
         "rbf, balanced + position": {"features": "all+context", "context_parts": "position",
                                      "clf": {**rbf, "class_weight": "balanced"}},
-        "rbf, balanced + neighbour + position": {"features": "all+context",
-                                                 "context_parts": "neighbour,position",
-                                                 "clf": {**rbf, "class_weight": "balanced"}},
-        "rbf, balanced + context (all three)": {"features": "all+context",
-                                                "clf": {**rbf, "class_weight": "balanced"}},
         "rbf, 4-class": {"clf": {**rbf, "mode": "four"}},
+        "Brightness only, rbf": {"features": "brightness", "clf": dict(rbf)},
+        "Brightness only, boosted trees": {"features": "brightness", "clf": dict(best_params)},
+        "boosted trees (no context)": {"clf": dict(best_params)},
+        "boosted trees + position": {"features": "all+context", "context_parts": "position",
+                                     "clf": dict(best_params)},
+        f"boosted trees{ctx_tag}, balanced": {**best_spec,
+                                              "clf": {**best_params, "class_weight": "balanced"}},
+        f"boosted trees{ctx_tag}, 4-class": {**best_spec, "clf": {**best_params, "mode": "four"}},
     }
     abl, abl_extra = run(ablations)
     out_json["ablations"] = {"table": abl, **_strip(abl_extra)}
     summary_table(abl, abl_extra, list(ablations))
 
-    # -- training diversity ----------------------------------------------------------------------
-    say("## 3. More training scenes (same test videos)")
+    # -- unseen buildings ----------------------------------------------------------------------
+    say("## 3. Unseen buildings (every video its own palette and props)")
     say("")
+    n_u = int((u_train.y != UNLABELLED).sum())
     n_wide = int((wide.y != UNLABELLED).sum())
-    say(f"The two training videos plus {args.extra_train} more (seeds {args.videos + 1}.."
-        f"{args.videos + args.extra_train}, never a test seed), the extra ones sampled every "
-        f"{args.extra_train_every}th frame: {n_wide} labelled cells from "
-        f"{2 + args.extra_train} scenes (about twice the cells of section 1, four times the "
-        "scenes). Hyper-parameters as in section 2 (Brightness: its own section-1 choice), MRF "
-        "weights those tuned in section 1.")
+    say(f"The same protocol on {args.videos} videos (seeds 1..{args.videos}: the same layouts, "
+        "walks and lighting as section 1) whose wall, floor and ceiling materials and colours "
+        "and whose props all differ from video to video (`synth` without `--building`): a "
+        "model trained on two buildings is tested on seven others. Then the training set grows "
+        f"to {2 + args.extra_train} scenes (the two plus seeds {args.videos + 1}.."
+        f"{args.videos + args.extra_train}, sampled every {args.extra_train_every}th frame; "
+        f"{n_wide} labelled cells against {n_u}). Hyper-parameters and MRF weights as chosen in "
+        "section 1 (no search here); the brightness rows use the boosted trees' choice, so "
+        "brightness and the ten families meet the same learner. Majority% is that of the "
+        f"2-scene training set ({label_name(training_majority(u_train))}; the 8-scene set's "
+        f"majority is {label_name(training_majority(wide))}).")
     say("")
-    b_search = extra["meta"]["Brightness"]["search"] or {}
-    w_b = extra["meta"]["Brightness"]["smoothing"] or {}
-    diverse: dict[str, dict] = {
-        "Brightness, sigmoid (CV params)": {
-            "features": "brightness", "clf": dict(b_search.get("best_params") or {}),
-            "smoothing": (w_b.get("spatial", 0.0), w_b.get("temporal", 0.0))},
-        "All, sigmoid (CV params)": {"clf": dict(sig_params), "smoothing": weights_all},
-        f"{best_name} (same params)": {**best_spec, "smoothing": weights_best,
-                                        "clf": {**rbf, "class_weight": "balanced"}},
+    unseen: dict[str, dict] = {
+        "Brightness, boosted trees (2 scenes)": {"features": "brightness", "clf": dict(best_params),
+                                                 "smoothing": weights_best},
+        "All, sigmoid (2 scenes)": {"clf": dict(sig_params), "smoothing": weights_all},
+        f"{best_name} (2 scenes)": {**best_spec, "smoothing": weights_best, "clf": dict(best_params)},
     }
-    div, div_extra = run(diverse, train_table=wide)
-    out_json["diverse_training"] = {"table": div, **_strip(div_extra)}
-    say(table_markdown(div))
-    summary_table(div, div_extra, list(diverse))
+    un, un_extra = run(unseen, table=u_test, train_table=u_train)
+    wide_rows: dict[str, dict] = {
+        f"Brightness, boosted trees ({2 + args.extra_train} scenes)":
+            unseen["Brightness, boosted trees (2 scenes)"],
+        f"All, sigmoid ({2 + args.extra_train} scenes)": unseen["All, sigmoid (2 scenes)"],
+        f"{best_name} ({2 + args.extra_train} scenes)": unseen[f"{best_name} (2 scenes)"],
+    }
+    wd, wd_extra = run(wide_rows, table=u_test, train_table=wide)
+    merged = _merge_tables(un, wd)
+    merged_extra = {"smoothed": _merge_tables(un_extra["smoothed"], wd_extra["smoothed"]),
+                    "meta": {**un_extra["meta"], **wd_extra["meta"]}}
+    out_json["unseen_buildings"] = {"table": merged, **_strip(merged_extra)}
+    say(table_markdown(merged))
+    summary_table(merged, merged_extra, list(unseen) + list(wide_rows))
 
     # -- label threshold ablation --------------------------------------------------------------
     say("## 4. Ablation: cell label threshold (object_min_fraction = 0.1)")
     say("")
     say("The paper's rule makes a cell an object if *any* pixel is object; here a cell is an "
         "object only when objects cover more than 10 % of its labelled pixels (training and "
-        "test relabelled alike, features unchanged). Not the headline: it changes the task. "
-        "Hyper-parameters as in section 2, MRF weights those tuned in section 1.")
+        "test relabelled alike, features unchanged; section 1's videos). Not the headline: it "
+        "changes the task. Hyper-parameters and MRF weights as chosen in section 1.")
     say("")
     train10, test10 = train.relabel(0.1), test.relabel(0.1)
     thr: dict[str, dict] = {
         "All, sigmoid (CV params)": {"clf": dict(sig_params), "smoothing": weights_all},
         f"{best_name} (same params)": {**best_spec, "smoothing": weights_best,
-                                        "clf": {**rbf, "class_weight": "balanced"}}}
+                                        "clf": dict(best_params)}}
     t10, t10_extra = run(thr, table=test10, train_table=train10)
     out_json["object_min_fraction_0.1"] = {"table": t10, **_strip(t10_extra)}
     say(table_markdown(t10))
@@ -296,6 +330,16 @@ def main() -> None:
     Path(args.out).write_text(text + "\n")
     Path(args.out).with_suffix(".json").write_text(json.dumps(out_json, indent=1, default=_json))
     print(f"\nwritten {args.out} in {elapsed / 60:.1f} min")
+
+
+def _merge_tables(a: dict, b: dict) -> dict:
+    """Two results tables of the same test sets side by side (b's experiments after a's)."""
+    out = {**a, "experiments": list(a["experiments"]) + list(b["experiments"])}
+    rows_b = {r["dataset"]: r for r in b["rows"]}
+    out["rows"] = [{**r, "results": {**r["results"], **rows_b[r["dataset"]]["results"]}}
+                   for r in a["rows"]]
+    out["pooled"] = {**a["pooled"], "results": {**a["pooled"]["results"], **b["pooled"]["results"]}}
+    return out
 
 
 def _strip(extra: dict) -> dict:
@@ -329,21 +373,22 @@ def _real_section(say, out_json, real_sets, models, majority) -> None:
         real_models: dict[str, dict] = {"real-trained All (sigmoid)": {},
                                         "real-trained All (rbf)": {"kernel": "rbf"}}
         for name, clf in real_models.items():
-            model = train_model(real_train, features="all", classifier=CellClassifier(**clf))
+            model = train_model(real_train, features="all", classifier=make_classifier(clf))
             maj = training_majority(real_train)
             for g, ev in evaluate_table(model, real_test, majority_label=maj).items():
                 evals[g][name] = ev
             for g, ev in evaluate_table(model, real_test, smooth=True, majority_label=maj).items():
                 evals_s[g][name] = ev
-    rt = results_table(evals)
-    rts = results_table(evals_s)
+    # Majority% in every table here: the test set's own majority (the strongest trivial baseline)
+    rt = results_table({g: {k: _own_majority(v) for k, v in per.items()} for g, per in evals.items()})
+    rts = results_table({g: {k: _own_majority(v) for k, v in per.items()}
+                         for g, per in evals_s.items()})
     out_json["real"] = {"table": rt, "smoothed": rts}
     say("Percent misclassification (the real-trained models never see their test sets; "
         "Majority% is the test set's own majority, the strongest trivial baseline):")
     say("")
-    rt_own = results_table({g: {k: _own_majority(v) for k, v in per.items()} for g, per in evals.items()})
-    say(table_markdown(rt_own))
-    say("Object recall:")
+    say(table_markdown(rt))
+    say("Object recall (Majority% as above):")
     say("")
     say(table_markdown(rt, metric="object_recall"))
     say("With MRF smoothing (spatial only: these are stills; the synthetic-trained models use "
@@ -371,7 +416,7 @@ def _mrmr_section(say, out_json, train, test) -> None:
 
     def fit_score(subset):
         cols = np.concatenate([np.arange(slices[f].start, slices[f].stop) for f in subset])
-        clf = CellClassifier(kernel="rbf").fit(X[keep][:, cols], y[keep])
+        clf = make_classifier({"kernel": "rbf"}).fit(X[keep][:, cols], y[keep])
         return clf.score(Xt[kt][:, cols], test.y[kt])
 
     rows = cost_accuracy_table(ranking.names, costs, fit_score,
