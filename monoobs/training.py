@@ -23,7 +23,7 @@ from sklearn.pipeline import Pipeline
 from monoobs.classify import CellClassifier, ModelError, grouped_search, load_model, save_model
 from monoobs.context import ContextFeatureExtractor, context_features
 from monoobs.dataset import LabelledSet
-from monoobs.evaluate import Evaluation, evaluate
+from monoobs.evaluate import Evaluation, evaluate, scored_frames
 from monoobs.extract import FeatureExtractor
 from monoobs.grid import EdgePolicy, cell_view, grid_shape
 from monoobs.labels import OBJECT, UNLABELLED, WALL, collapse_wall_object
@@ -401,6 +401,58 @@ def evaluate_table(model: Pipeline, table: CellTable, *, every: int = 50, smooth
         out[str(g)] = evaluate(table.y[m], pred[m], frames=table.frames[m], every=step,
                                majority_label=majority_label)
     return out
+
+
+def scored_overlays(sets: Sequence[LabelledSet], table: CellTable, pred: np.ndarray, *,
+                    every: int = 50, max_frames: int = 12, cell_size: int = 80,
+                    ) -> tuple[list[np.ndarray], list[str]]:
+    """The contact-sheet pictures of an evaluation: scored frames with the predictions blended
+    over them (:func:`monoobs.overlay.overlay_frame`: white = wall, red = object, hatched =
+    unknown, as the paper's Figure 1).
+
+    Parameters
+    ----------
+    sets : the labelled sets ``table`` was made from (:func:`cell_table`)
+    table, pred : the cell table and its per-cell predictions (:func:`predict_table`)
+    every : score step of video sets, as in :func:`evaluate_table` (still-image sets: all)
+    max_frames : at most this many frames in all, spread evenly over the scored ones
+    cell_size : the grid's cell size
+
+    Returns
+    -------
+    (images, captions): RGB uint8 images and ``"set frame N: k/n wrong"`` captions
+    """
+    from monoobs.overlay import overlay_frame
+
+    pred = np.asarray(pred)
+    candidates = []  # (set, item, cell rows of the table)
+    for ls in sets:
+        in_g = np.flatnonzero(table.groups == ls.name)
+        if not len(in_g):
+            continue
+        step = every if table.is_video.get(ls.name, False) else 1
+        scored = scored_frames(table.frames[in_g], every=step)
+        for i, item in enumerate(ls):
+            index = int(item.stem) if item.stem.isdigit() else i
+            rows = in_g[(table.frames[in_g] == index) & scored]
+            if len(rows):
+                candidates.append((ls.name, index, item, rows))
+    if max_frames < 1 or not candidates:
+        return [], []
+    pick = np.unique(np.linspace(0, len(candidates) - 1, min(max_frames, len(candidates)))
+                     .round().astype(int))
+    images, captions = [], []
+    for k in pick:
+        name, index, item, rows = candidates[k]
+        grid = np.full((int(table.rows[rows].max()) + 1, int(table.cols[rows].max()) + 1),
+                       UNLABELLED, dtype=np.int64)
+        grid[table.rows[rows], table.cols[rows]] = pred[rows]
+        images.append(overlay_frame(item.image(color=True), grid, cell_size=cell_size))
+        y, p = table.y[rows], pred[rows]
+        known = y != UNLABELLED
+        wrong = int((collapse_wall_object(y[known]) != collapse_wall_object(p[known])).sum())
+        captions.append(f"{name} frame {index}: {wrong}/{int(known.sum())} wrong")
+    return images, captions
 
 
 def training_majority(table: CellTable) -> int:

@@ -268,7 +268,7 @@ def _executor(args: argparse.Namespace) -> tuple[Any, Callable[[], None]]:
 
 def run_evaluate(args: argparse.Namespace) -> int:
     from monoobs.evaluate import results_table, table_markdown, write_report
-    from monoobs.training import evaluate_table
+    from monoobs.training import evaluate_table, predict_table, scored_overlays
 
     model = _load(args.model)
     sets = _read_sets(args.sets)
@@ -279,14 +279,17 @@ def run_evaluate(args: argparse.Namespace) -> int:
     if counts:
         wall = sum(v for k, v in counts.items() if int(k) in (0, 1, 2))
         majority = 0 if wall >= counts.get("3", 0) else 3
-    evals = evaluate_table(model, table, every=args.every, smooth=args.smooth,
-                           majority_label=majority)
+    pred = predict_table(model, table, smooth=args.smooth)
+    evals = evaluate_table(model, table, every=args.every, majority_label=majority, pred=pred)
     name = Path(args.model).stem
     res = results_table({g: {name: ev} for g, ev in evals.items()}, experiments=[name])
     pooled = res["pooled"]["results"][name]
     if args.report:
+        ext = model.named_steps["features"]
+        overlays, captions = scored_overlays(sets, table, pred, every=args.every,
+                                             cell_size=int(ext.cell_size))
         write_report(args.report, {g: {name: ev} for g, ev in evals.items()},
-                     title=f"monoobs evaluate {name}")
+                     overlays=overlays, captions=captions, title=f"monoobs evaluate {name}")
     if args.json:
         obj = {"model": str(args.model), "every": args.every, "smoothed": bool(args.smooth),
                "misclassification_pct": pooled["misclassification_pct"],

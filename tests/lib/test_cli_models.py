@@ -2,6 +2,7 @@
 
 import json
 
+import cv2
 import numpy as np
 import pytest
 
@@ -73,8 +74,41 @@ def test_evaluate_json(model, sets, capsys):
 
 def test_evaluate_report(model, sets, tmp_path):
     rep = tmp_path / "rep"
-    assert main(["evaluate", str(model), str(sets / "b"), "--report", str(rep), "--quiet"]) == 0
-    assert (rep / "report.md").is_file() and list(rep.glob("*.png"))
+    assert main(["evaluate", str(model), str(sets / "b"), "--report", str(rep), "--quiet",
+                 "--every", "20"]) == 0
+    md = (rep / "report.md").read_text()
+    for png in ("confusion_m.png", "per_frame_error.png", "contact_sheet.png"):
+        assert (rep / png).is_file() and png in md
+    # scored: frames 0, 20, 40 of the labelled 0, 10, ..., 40; the sheet shows those
+    report = json.loads((rep / "report.json").read_text())
+    scored = {r["frame"] for r in report["per_frame"]["b"]["m"]}
+    assert len(scored) == 3
+    sheet = cv2.imread(str(rep / "contact_sheet.png"))
+    assert sheet is not None and sheet.shape[0] > 100 and sheet.std() > 10
+
+
+def test_scored_overlays_paint_the_predictions(sets):
+    """The overlay of a frame is the frame with wall cells blended white and object cells red,
+    where the predictions say so (here: the true labels as predictions, so nothing is wrong)."""
+    from monoobs.dataset import read_labelled_set
+    from monoobs.extract import FeatureExtractor
+    from monoobs.labels import OBJECT, WALL
+    from monoobs.training import cell_table, scored_overlays
+
+    ls = read_labelled_set(sets / "b")
+    table = cell_table([ls], FeatureExtractor(["entropy"]))
+    images, captions = scored_overlays([ls], table, table.y, every=1, max_frames=2)
+    assert len(images) == 2 and all("0/" in c for c in captions)
+    first = next(iter(ls))
+    frame = first.image(color=True).astype(float)
+    over = images[0].astype(float)
+    labels = first.cell_labels()
+    r, c = np.argwhere(labels == OBJECT)[0]
+    cell = np.s_[r * 80:(r + 1) * 80, c * 80:(c + 1) * 80]
+    assert (over[cell][..., 0] - frame[cell][..., 0]).mean() > 10   # redder
+    r, c = np.argwhere(labels == WALL)[0]
+    cell = np.s_[r * 80:(r + 1) * 80, c * 80:(c + 1) * 80]
+    assert (over[cell] - frame[cell]).mean() > 5  # whiter
 
 
 def test_bad_model_and_bad_set_exit_2(model, sets, tmp_path, capsys):
