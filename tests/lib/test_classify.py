@@ -405,3 +405,31 @@ def test_decision_in_row_blocks_equals_one_block(monkeypatch):
     blocked = clf.decision_function(X)
     np.testing.assert_allclose(blocked, whole, rtol=0, atol=1e-12)
     assert blocked.shape == (400, 2)
+
+
+@pytest.mark.parametrize(("kernel", "mode"), [("sigmoid", "wall_object"), ("rbf", "four")])
+def test_fast_decision_matches_svc_on_real_features(data_dir, bedroom_frames, kernel, mode):
+    """The matrix-product decision function against ``SVC.decision_function`` on the ten
+    families of real frames: trained on the real labelled stills (their masks' labels), scored
+    on those cells and on the cells of consecutive real bedroom-video frames (with flow)."""
+    from monoobs.dataset import read_labelled_set
+    from monoobs.extract import FeatureExtractor
+    from monoobs.training import cell_table
+
+    sets = [read_labelled_set(data_dir / n) for n in ("nyuv2-test-4", "nyuv2-sample",
+                                                      "ade20k-sample")]
+    table = cell_table(sets, FeatureExtractor("all"))
+    ext = FeatureExtractor("all").fit_raw(table.raw)
+    keep = table.y != UNLABELLED
+    X = ext.transform_raw(table.raw)[keep]
+    clf = CellClassifier(kernel=kernel, mode=mode).fit(X, table.y[keep])
+    video = np.vstack([ext.transform_frame(f, p)
+                       for p, f in zip(bedroom_frames, bedroom_frames[1:], strict=False)])
+    Xt = np.vstack([X, video])
+    assert Xt.shape == (len(X) + 9 * 72, 511) and np.isfinite(Xt).all()
+    xs = clf.scaler_.transform(Xt)
+    ref = np.stack([e.decision_function(xs) for e in clf.estimators_], axis=1)
+    fast = clf.decision_function(Xt)
+    assert fast.shape == ref.shape == (len(Xt), 2 if mode == "wall_object" else 4)
+    assert sum(len(e.support_) for e in clf.estimators_) > 100
+    np.testing.assert_allclose(fast, ref, rtol=0, atol=1e-9)
