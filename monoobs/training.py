@@ -333,7 +333,7 @@ def tune_smoothing_weights(model: Pipeline, table: CellTable, *, X: np.ndarray |
         else:
             videos.append((sgrid, truth))
     g = dict(grid or {})
-    thr = clf.unknown_threshold if clf.unknown_threshold not in (None, 0.0) else None
+    thr = clf.unknown_threshold  # None: no unknown label; 0: the paper's rule
     res = tune_weights(videos, classes,
                        spatial=tuple(g.get("spatial", (0.0, 0.1, 0.25, 0.5, 1.0))),
                        temporal=tuple(g.get("temporal", (0.0, 0.1, 0.25, 0.5))),
@@ -368,7 +368,7 @@ def predict_table(model: Pipeline, table: CellTable, *, smooth: bool = False,
     temporal = tuned_t if temporal is None else temporal
     scores = clf.decision_function(X)
     pred = np.empty(len(X), dtype=np.int64)
-    thr = clf.unknown_threshold if clf.unknown_threshold not in (None, 0.0) else None
+    thr = clf.unknown_threshold  # None: no unknown label; 0: the paper's rule
     for g in np.unique(table.groups):
         in_g = np.flatnonzero(table.groups == g)
         frame_runs = ([in_g] if table.is_video.get(str(g), False)

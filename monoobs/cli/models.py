@@ -200,7 +200,7 @@ def run_predict(args: argparse.Namespace) -> int:
         cleanup()
     labels = [np.asarray(r.labels) for r in results]
     if args.smooth and results and results[0].scores is not None:
-        thr = clf.unknown_threshold if clf.unknown_threshold not in (None, 0.0) else None
+        thr = clf.unknown_threshold  # None: no unknown label; 0: the paper's rule
         grid = np.stack([np.asarray(r.scores) for r in results])
         spatial, temporal = smoothing_weights(clf)  # the model's tuned weights, if any
         labels = list(smooth_scores(grid, classes=list(clf.classes_), unknown_threshold=thr,

@@ -134,3 +134,20 @@ def test_context_chosen_by_grouped_cv(table):
     assert res["chosen"] == want
     ext = model.named_steps["features"]
     assert isinstance(ext, ContextFeatureExtractor) == (want is not None)
+
+
+def test_smoothing_keeps_the_unknown_rule(table):
+    """With the paper's rule (unknown when no per-class model claims the cell, threshold 0),
+    MRF smoothing with zero weights must change nothing, unknown cells included: the unknown
+    label is one more MRF label with score 0, not dropped."""
+    from monoobs.labels import UNKNOWN
+
+    model = train_model(table, features="brightness,entropy,hessian",
+                        classifier=CellClassifier(kernel="rbf", mode="four"))
+    assert model.named_steps["classifier"].unknown_threshold == 0.0
+    plain = predict_table(model, table)
+    assert (plain == UNKNOWN).sum() > 0  # the 4-class one-vs-rest models leave some unclaimed
+    none = predict_table(model, table, smooth=True, spatial=0.0, temporal=0.0)
+    np.testing.assert_array_equal(none, plain)
+    smoothed = predict_table(model, table, smooth=True, spatial=0.5, temporal=0.25)
+    assert set(np.unique(smoothed)) <= {0, 1, 2, 3, UNKNOWN}
