@@ -3,7 +3,9 @@
 Frames come as grayscale ``uint8`` (the paper converts RGB to grayscale before every feature)
 or as RGB on request.  Sampling every Nth frame keeps exact frame indices; the frame count
 reported in :class:`VideoInfo` is the number of frames the decoder actually delivered when that
-was checked (``count_frames=True``), not the container header's guess.
+was checked (``count_frames=True``), not the container header's guess; the header's count is
+kept beside it (``header_frame_count``) so a caller can tell a truncated file (fewer frames
+decode than the header lists) from a complete one.
 """
 
 from __future__ import annotations
@@ -26,7 +28,15 @@ class VideoError(ValueError):
 
 @dataclass(frozen=True)
 class VideoInfo:
-    """What a source holds: path, frame count, fps, size, and whether it is an image folder."""
+    """What a source holds: path, frame count, fps, size, and whether it is an image folder.
+
+    ``frame_count`` is the decoded count when the frames were counted (``count_frames=True``),
+    the container header's otherwise.  ``header_frame_count`` is what the container header
+    lists (``None`` when it lists nothing usable; the image count for a folder).  ``fps`` comes
+    from the decoded frames' timestamps when they were counted and the timestamps are usable,
+    from the container header otherwise (25 when neither is usable); ``fps_source`` says which:
+    ``"decoder"``, ``"header"`` or ``"default"``.
+    """
 
     path: str
     frame_count: int
@@ -34,6 +44,8 @@ class VideoInfo:
     width: int
     height: int
     is_image_folder: bool = False
+    header_frame_count: int | None = None
+    fps_source: str = "header"
 
 
 @dataclass(frozen=True)
@@ -63,6 +75,10 @@ def _to_mode(bgr: np.ndarray, color: bool) -> np.ndarray:
     if color:
         return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
     return cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY)
+
+
+def _plausible_fps(fps: float) -> bool:
+    return bool(np.isfinite(fps)) and 0 < fps <= 1000
 
 
 def read_image(path: str | os.PathLike[str], *, color: bool = False) -> np.ndarray:
@@ -112,7 +128,8 @@ class VideoReader:
                 raise VideoError(f"{self.path}: folder holds no images ({', '.join(IMAGE_SUFFIXES)})")
             first = read_image(self._images[0], color=True)
             self.info = VideoInfo(str(self.path), len(self._images), 25.0,
-                                  first.shape[1], first.shape[0], is_image_folder=True)
+                                  first.shape[1], first.shape[0], is_image_folder=True,
+                                  header_frame_count=len(self._images), fps_source="default")
             return
         self._images = None
         if self.path.stat().st_size == 0:
@@ -124,18 +141,30 @@ class VideoReader:
             ok, frame = cap.read()
             if not ok or frame is None:
                 raise VideoError(f"{self.path}: no frames could be decoded")
-            fps = float(cap.get(cv2.CAP_PROP_FPS)) or 25.0
-            if not np.isfinite(fps) or fps <= 0 or fps > 1000:
-                fps = 25.0
-            header_count = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
-            count = header_count
-            if count_frames or header_count <= 0:
+            fps = float(cap.get(cv2.CAP_PROP_FPS))
+            fps_source = "header"
+            if not _plausible_fps(fps):
+                fps, fps_source = 25.0, "default"
+            raw_count = cap.get(cv2.CAP_PROP_FRAME_COUNT)
+            header_count = int(raw_count) if np.isfinite(raw_count) and raw_count > 0 else None
+            count = header_count or 0
+            if count_frames or header_count is None:
+                first_ms = float(cap.get(cv2.CAP_PROP_POS_MSEC))
+                last_ms = first_ms
                 count = 1
                 while cap.grab():
                     count += 1
+                    last_ms = float(cap.get(cv2.CAP_PROP_POS_MSEC))
+                # the decoded frames' own timestamps: the mean rate over the frames that decode
+                if count >= 2 and np.isfinite(first_ms) and np.isfinite(last_ms) \
+                        and last_ms > first_ms:
+                    measured = round((count - 1) * 1000.0 / (last_ms - first_ms), 3)
+                    if _plausible_fps(measured):
+                        fps, fps_source = measured, "decoder"
         finally:
             cap.release()
-        self.info = VideoInfo(str(self.path), count, fps, frame.shape[1], frame.shape[0])
+        self.info = VideoInfo(str(self.path), count, fps, frame.shape[1], frame.shape[0],
+                              header_frame_count=header_count, fps_source=fps_source)
 
     # -- reading -----------------------------------------------------------------------------
     def __len__(self) -> int:

@@ -24,7 +24,7 @@ from app.errors import BadRequest, Invalid, NotFound, PayloadTooLarge, Unsupport
 from app.models import Frame, Project, User, Video
 from app.services import projects as project_svc
 from monoobs.grid import grid_shape
-from monoobs.video import IMAGE_SUFFIXES, VideoError, VideoReader, list_images
+from monoobs.video import IMAGE_SUFFIXES, VideoError, VideoInfo, VideoReader, list_images
 
 VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv", ".webm", ".m4v", ".mpg", ".mpeg")
 ARCHIVE_SUFFIXES = (".zip",)
@@ -47,6 +47,25 @@ def check_file_name(name: str | None) -> str:
         raise UnsupportedMedia(f"unsupported file type {suffix or '(none)'!r}; expected a video "
                                f"({', '.join(VIDEO_SUFFIXES)}) or a .zip of images")
     return name
+
+
+#: frames a container header may list beyond those that decode before the file counts as
+#: truncated (some muxers count one frame too many, e.g. a trailing empty packet)
+HEADER_COUNT_SLACK = 1
+
+
+def check_complete(info: VideoInfo, display: str) -> None:
+    """``Invalid`` when fewer frames decode than the container header lists (beyond the slack).
+
+    A file cut short (an interrupted copy or upload) still opens and its first part decodes,
+    but its header, written before the cut (e.g. an mp4 with the ``moov`` atom first, or an
+    AVI's index header), still promises every frame.
+    """
+    if info.is_image_folder or info.header_frame_count is None:
+        return
+    if info.frame_count < info.header_frame_count - HEADER_COUNT_SLACK:
+        raise Invalid(f"{display}: video is truncated or damaged: its header lists "
+                      f"{info.header_frame_count} frames but only {info.frame_count} decode")
 
 
 @dataclass
@@ -76,6 +95,7 @@ def _extract(settings: Settings, source: Path, display: str, every: int, cell_si
         info = VideoReader(source, count_frames=True).info
     except VideoError as exc:
         raise Invalid(f"not a readable video: {_public(str(exc), source, display)}") from None
+    check_complete(info, display)
     try:
         grid_shape(info.height, info.width, cell_size=cell_size)
     except ValueError as exc:

@@ -161,3 +161,146 @@ def test_display_name_is_kept_as_text(ctx, project, small_video):
     assert r.status_code == 201 and r.json()["original_name"] == "Corridor (take 2) é.mp4"
     stored = [p.name for p in (ctx.settings.uploads_dir).iterdir()]
     assert len(stored) == 1 and stored[0].endswith(".mp4") and len(stored[0]) == 36
+
+
+# -- truncated videos: the container header promises more frames than decode ----------------------
+_MP4_CONTAINERS = {b"moov", b"trak", b"mdia", b"minf", b"stbl", b"edts", b"dinf", b"udta"}
+
+
+def _atoms(data, start=0, end=None):
+    """``(kind, offset, header size, size)`` of the ISO-BMFF atoms in ``data[start:end]``."""
+    import struct
+
+    end = len(data) if end is None else end
+    i = start
+    while i + 8 <= end:
+        size, kind = struct.unpack(">I4s", data[i:i + 8])
+        head = 8
+        if size == 1:
+            size, head = struct.unpack(">Q", data[i + 8:i + 16])[0], 16
+        elif size == 0:
+            size = end - i
+        yield kind, i, head, size
+        i += size
+
+
+def _shift_chunk_offsets(moov: bytearray, start: int, end: int, delta: int) -> None:
+    import struct
+
+    for kind, i, head, size in _atoms(moov, start, end):
+        if kind in _MP4_CONTAINERS:
+            _shift_chunk_offsets(moov, i + head, i + size, delta)
+        elif kind in (b"stco", b"co64"):
+            fmt, width = (">I", 4) if kind == b"stco" else (">Q", 8)
+            n = struct.unpack(">I", moov[i + head + 4:i + head + 8])[0]
+            for j in range(n):
+                at = i + head + 8 + j * width
+                (off,) = struct.unpack(fmt, moov[at:at + width])
+                moov[at:at + width] = struct.pack(fmt, off + delta)
+
+
+def _faststart(data: bytes) -> bytes:
+    """The mp4 with its ``moov`` atom moved before ``mdat`` (chunk offsets patched), as
+    ``ffmpeg -movflags faststart`` writes it: the header then survives a cut."""
+    top = list(_atoms(data))
+    kinds = [k for k, *_ in top]
+    moov_k, mdat_k = kinds.index(b"moov"), kinds.index(b"mdat")
+    assert moov_k > mdat_k, kinds
+    _, mi, _, msize = top[moov_k]
+    moov = bytearray(data[mi:mi + msize])
+    _shift_chunk_offsets(moov, 8, len(moov), msize)
+    di = top[mdat_k][1]
+    rest = data[:mi] + data[mi + msize:]
+    return rest[:di] + bytes(moov) + rest[di:]
+
+
+def _clip(path, n=40, fps=25.0):
+    import numpy as np
+
+    from monoobs.video import write_video
+
+    frames = []
+    for i in range(n):
+        f = np.zeros((160, 240, 3), np.uint8)
+        f[:, :, 0] = np.arange(240, dtype=np.uint8)[None, :]
+        f[20:90, 5 * i: 5 * i + 60] = (255, 200, 40)
+        frames.append(f)
+    write_video(path, frames, fps=fps)
+    return path
+
+
+def test_faststart_helper_keeps_every_frame(tmp_path):
+    """The test's moov relocation is faithful: same frames, moov first, header count kept."""
+    import numpy as np
+
+    from monoobs.video import VideoReader, probe
+
+    plain = _clip(tmp_path / "plain.mp4")
+    fast = tmp_path / "fast.mp4"
+    fast.write_bytes(_faststart(plain.read_bytes()))
+    kinds = [k for k, *_ in _atoms(fast.read_bytes())]
+    assert kinds.index(b"moov") < kinds.index(b"mdat")
+    info = probe(fast)
+    assert (info.frame_count, info.header_frame_count) == (40, 40)
+    a = [f.image for f in VideoReader(plain).frames()]
+    b = [f.image for f in VideoReader(fast).frames()]
+    assert len(a) == len(b) == 40 and all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
+
+
+@pytest.mark.parametrize("kind", ["faststart_mp4", "mjpg_avi"])
+def test_truncated_video_is_refused(ctx, project, tmp_path, kind):
+    """A file cut short whose header still lists every frame: 422, nothing stored."""
+    from monoobs.video import probe
+
+    if kind == "faststart_mp4":
+        name = "cut.mp4"
+        data = _faststart(_clip(tmp_path / "c.mp4").read_bytes())
+        data = data[: int(len(data) * 0.6)]
+    else:
+        name = "cut.avi"
+        data = _clip(tmp_path / "c.avi").read_bytes()
+        data = data[: len(data) // 2]
+    cut = tmp_path / name
+    cut.write_bytes(data)
+    info = probe(cut)  # the cut still opens and decodes in part: the header is what tells
+    assert info.header_frame_count == 40 and 0 < info.frame_count < 39
+    r = _upload(ctx, project, name, data)
+    assert r.status_code == 422, r.text
+    body = r.json()
+    assert body["type"] == "invalid"
+    assert body["detail"] == (f"{name}: video is truncated or damaged: its header lists 40 "
+                              f"frames but only {info.frame_count} decode")
+    assert "/tmp" not in body["detail"]
+    _assert_nothing_stored(ctx)
+    assert ctx.count(Frame) == 0
+
+
+@pytest.mark.parametrize("kind", ["faststart_mp4", "mjpg_avi"])
+def test_complete_video_is_accepted_with_decoded_fps(ctx, project, tmp_path, kind):
+    """The untruncated files pass, with the decoder's frame count and fps."""
+    suffix = ".mp4" if kind == "faststart_mp4" else ".avi"
+    path = _clip(tmp_path / f"c{suffix}", fps=12.5)
+    data = _faststart(path.read_bytes()) if kind == "faststart_mp4" else path.read_bytes()
+    from monoobs.video import probe
+
+    (tmp_path / f"ok{suffix}").write_bytes(data)
+    assert probe(tmp_path / f"ok{suffix}").fps_source == "decoder"
+    r = _upload(ctx, project, f"ok{suffix}", data)
+    assert r.status_code == 201, r.text
+    assert (r.json()["frame_count"], r.json()["fps"]) == (40, 12.5)
+
+
+def test_header_count_slack_of_one_frame():
+    """The rule: at most one frame fewer than the header lists is accepted."""
+    from app.errors import Invalid
+    from app.services.videos import check_complete
+    from monoobs.video import VideoInfo
+
+    def info(decoded, header, folder=False):
+        return VideoInfo("x", decoded, 25.0, 80, 80, is_image_folder=folder,
+                         header_frame_count=header)
+
+    for ok in (info(200, 200), info(199, 200), info(201, 200), info(5, None), info(3, 9, True)):
+        check_complete(ok, "v.mp4")
+    with pytest.raises(Invalid, match="header lists 200 frames but only 198 decode"):
+        check_complete(info(198, 200), "v.mp4")
