@@ -144,11 +144,21 @@ def _image_size(path: Path) -> tuple[int, int]:
 
 
 def read_sets(paths: Sequence[str | os.PathLike[str]]) -> list[LabelledSet]:
-    """Read several sets; a ``VideoError`` while reading is reported as a ``DatasetError``."""
-    out = []
+    """Read several sets; a ``VideoError`` while reading is reported as a ``DatasetError``.
+
+    A set is known by its folder name (cell tables, reports and grouped cross-validation group
+    by it), so two sets with the same folder name are refused rather than silently merged.
+    """
+    out: list[LabelledSet] = []
+    seen: dict[str, Path] = {}
     for p in paths:
         try:
-            out.append(read_labelled_set(p))
+            ls = read_labelled_set(p)
         except VideoError as exc:
             raise DatasetError(str(exc)) from None
+        if ls.name in seen:
+            raise DatasetError(f"two sets are named {ls.name!r} ({seen[ls.name]} and {ls.path}); "
+                               "sets are told apart by folder name: rename one")
+        seen[ls.name] = ls.path
+        out.append(ls)
     return out

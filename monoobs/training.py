@@ -96,6 +96,10 @@ def cell_table(sets: Sequence[LabelledSet], extractor: FeatureExtractor, *,
     pixel share and background label, so :meth:`CellTable.relabel` can apply another threshold
     without recomputing features.
     """
+    names = [ls.name for ls in sets]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:  # rows are grouped by set name: two sets of one name would merge
+        raise ValueError(f"sets must have distinct names; repeated: {', '.join(dup)}")
     metas: list[tuple[np.ndarray, ...]] = []
     is_video: dict[str, bool] = {}
     size, edge = int(extractor.cell_size), extractor.edge
@@ -514,4 +518,14 @@ def load_cell_model(path: str | os.PathLike[str]) -> Pipeline:
             f"{path}: feature layout differs: model has {len(names)} features, "
             f"this monoobs computes {width} for {list(ext.families_)}; re-train the model"
         )
+    if names is not None:  # same width is not enough: the columns must mean the same
+        try:
+            ours = [str(n) for n in ext.get_feature_names_out()]
+        except Exception as exc:  # noqa: BLE001 - any failure here means the layout changed
+            raise ModelError(f"{path}: model's feature extractor no longer names its columns "
+                             f"({exc})") from None
+        if ours != [str(n) for n in names]:
+            k = next(i for i, (a, b) in enumerate(zip(names, ours, strict=False)) if a != b)
+            raise ModelError(f"{path}: feature layout differs: column {k} is {names[k]!r} in the "
+                             f"model but {ours[k]!r} here; re-train the model")
     return model

@@ -128,6 +128,28 @@ def _table(sets, extractor, quiet: bool):
         return cell_table(sets, extractor, progress=bar.update)
 
 
+def _output_file(path: str, flag: str) -> Path:
+    """An output file path checked before any work: not a folder; its folder is created."""
+    p = Path(path)
+    if p.is_dir():
+        raise CLIError(f"{flag} {p}: is a folder, expected a file path")
+    try:
+        p.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise CLIError(f"{flag} {p}: cannot create its folder ({exc.strerror})") from None
+    if not os.access(p.parent, os.W_OK):
+        raise CLIError(f"{flag} {p}: its folder is not writable")
+    return p
+
+
+def _temp_beside(path: Path) -> Path:
+    """A fresh temporary file next to ``path`` with the same suffix (video writers pick the
+    codec by suffix); the caller renames or removes it."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
+    os.close(fd)
+    return Path(tmp)
+
+
 def _load(path: str):
     from monoobs.training import load_cell_model
 
@@ -147,9 +169,7 @@ def run_train(args: argparse.Namespace) -> int:
 
     base_features, _ = split_feature_spec(args.features)
     resolve_families(base_features)
-    out = Path(args.out)
-    if out.is_dir():
-        raise CLIError(f"--out {out}: is a folder, expected a model file path")
+    out = _output_file(args.out, "--out")
     if args.search and len(args.sets) < 2:
         raise CLIError("--search needs at least 2 sets (folds are grouped by set)")
     sets = _read_sets(args.sets)
@@ -180,14 +200,17 @@ def run_predict(args: argparse.Namespace) -> int:
     from monoobs.pipeline import iter_video
     from monoobs.smooth import smooth_scores
     from monoobs.training import smoothing_weights
-    from monoobs.video import VideoReader, write_video
+    from monoobs.video import VideoError, VideoReader, write_video
 
+    out = _output_file(args.out, "--out")
+    overlay = _output_file(args.overlay, "--overlay") if args.overlay else None
+    if overlay is not None and overlay.suffix.lower() not in (".mp4", ".avi"):
+        raise CLIError(f"--overlay {args.overlay}: must end in .mp4 or .avi")
+    if overlay is not None and overlay.resolve() == out.resolve():
+        raise CLIError("--out and --overlay must be different files")
     model = _load(args.model)
     ext, clf = model.named_steps["features"], model.named_steps["classifier"]
     reader = VideoReader(args.video)  # validates the input before any output exists
-    out = Path(args.out)
-    if args.overlay and Path(args.overlay).suffix.lower() not in (".mp4", ".avi"):
-        raise CLIError(f"--overlay {args.overlay}: must end in .mp4 or .avi")
     total = len(reader.sample_indices(args.every))
     results = []
     executor, cleanup = _executor(args)
@@ -205,10 +228,12 @@ def run_predict(args: argparse.Namespace) -> int:
         spatial, temporal = smoothing_weights(clf)  # the model's tuned weights, if any
         labels = list(smooth_scores(grid, classes=list(clf.classes_), unknown_threshold=thr,
                                     spatial=spatial, temporal=temporal))
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", dir=out.parent)
+    # both outputs are written to temporary files beside their targets and renamed only when
+    # both are complete: a failure leaves neither a partial video nor a CSV without its video
+    tmp_csv = _temp_beside(out)
+    tmp_video = _temp_beside(overlay) if overlay is not None else None
     try:
-        with os.fdopen(fd, "w", newline="") as fh:
+        with open(tmp_csv, "w", newline="") as fh:
             w = csv.writer(fh)
             classes = [PREDICTION_NAMES[int(c)] for c in clf.classes_]
             w.writerow(["frame", "row", "col", "label", "name", *[f"score_{c}" for c in classes]])
@@ -219,17 +244,22 @@ def run_predict(args: argparse.Namespace) -> int:
                         code = int(lab[i, j])
                         sc = [] if r.scores is None else [f"{v:.6g}" for v in r.scores[i, j]]
                         w.writerow([r.index, i, j, code, PREDICTION_NAMES[code], *sc])
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    if args.overlay:
-        by_index = {r.index: lab for r, lab in zip(results, labels, strict=True)}
-        frames = (overlay_frame(fr.image, by_index[fr.index], cell_size=ext.cell_size)
-                  for fr in VideoReader(args.video, color=True).frames(every=args.every))
-        fps = max(1.0, reader.info.fps / args.every)
-        n = write_video(args.overlay, frames, fps=fps)
-        print(f"{args.overlay}: {n} overlaid frames at {fps:.1f} fps")
+        if tmp_video is not None and overlay is not None:
+            by_index = {r.index: lab for r, lab in zip(results, labels, strict=True)}
+            frames = (overlay_frame(fr.image, by_index[fr.index], cell_size=ext.cell_size)
+                      for fr in VideoReader(args.video, color=True).frames(every=args.every))
+            fps = max(1.0, reader.info.fps / args.every)
+            try:
+                n = write_video(tmp_video, frames, fps=fps)
+            except VideoError:
+                raise CLIError(f"--overlay {overlay}: cannot write a video there") from None
+            os.replace(tmp_video, overlay)
+            print(f"{overlay}: {n} overlaid frames at {fps:.1f} fps")
+        os.replace(tmp_csv, out)
+    finally:
+        for t in (tmp_csv, tmp_video):
+            if t is not None:
+                t.unlink(missing_ok=True)
     counts = (np.bincount(np.concatenate([lab.ravel() for lab in labels]), minlength=5)
               if labels else np.zeros(5, dtype=np.int64))
     summary = ", ".join(f"{PREDICTION_NAMES[k]} {int(v)}" for k, v in enumerate(counts) if v)
@@ -270,6 +300,8 @@ def run_evaluate(args: argparse.Namespace) -> int:
     from monoobs.evaluate import results_table, table_markdown, write_report
     from monoobs.training import evaluate_table, predict_table, scored_overlays
 
+    if args.report and Path(args.report).exists() and not Path(args.report).is_dir():
+        raise CLIError(f"--report {args.report}: is a file, expected a folder")
     model = _load(args.model)
     sets = _read_sets(args.sets)
     table = _table(sets, model.named_steps["features"], args.quiet or args.json)
@@ -281,6 +313,9 @@ def run_evaluate(args: argparse.Namespace) -> int:
         majority = 0 if wall >= counts.get("3", 0) else 3
     pred = predict_table(model, table, smooth=args.smooth)
     evals = evaluate_table(model, table, every=args.every, majority_label=majority, pred=pred)
+    if sum(ev.n for ev in evals.values()) == 0:
+        raise CLIError(f"nothing to score: no labelled cells on the scored frames of "
+                       f"{', '.join(s.name for s in sets)} (--every {args.every})")
     name = Path(args.model).stem
     res = results_table({g: {name: ev} for g, ev in evals.items()}, experiments=[name])
     pooled = res["pooled"]["results"][name]
@@ -294,6 +329,9 @@ def run_evaluate(args: argparse.Namespace) -> int:
         obj = {"model": str(args.model), "every": args.every, "smoothed": bool(args.smooth),
                "misclassification_pct": pooled["misclassification_pct"],
                "majority_baseline_pct": res["pooled"]["majority_baseline_pct"],
+               # the baseline answers the training set's majority class (from the model file),
+               # or, for a model file without training counts, the scored cells' own majority
+               "majority_baseline_of": "training" if majority is not None else "test",
                "paper_baseline_pct": 50.0,
                "object_recall": pooled["object_recall"],
                "object_precision": pooled.get("object_precision"),

@@ -1,6 +1,7 @@
 """monoobs train / predict / evaluate / experiment on small synthetic sets, end to end."""
 
 import json
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -68,6 +69,7 @@ def test_evaluate_json(model, sets, capsys):
     obj = json.loads(capsys.readouterr().out)
     for key in ("misclassification_pct", "majority_baseline_pct", "object_recall", "unknown_pct"):
         assert key in obj
+    assert obj["majority_baseline_of"] == "training"  # the model file holds its label counts
     assert 0 <= obj["misclassification_pct"] <= 100
     assert obj["sets"][0]["set"] == "b" and obj["sets"][0]["n"] == 5 * 12
 
@@ -143,6 +145,85 @@ def test_model_with_another_feature_layout_is_refused(model, tmp_path, capsys):
     save_model(m, bad, feature_names=[f"x{i}" for i in range(ext.n_features_out_ + 1)])
     with pytest.raises(ModelError, match="feature layout differs"):
         load_cell_model(bad)
+
+
+def test_model_with_the_same_width_but_other_columns_is_refused(model, tmp_path, capsys):
+    """A model whose header names the same number of columns in another order (or others)
+    computes features this monoobs would put elsewhere: refused, exit 2, one line."""
+    from monoobs.classify import ModelError, save_model
+    from monoobs.training import load_cell_model
+
+    m = load_cell_model(model)
+    names = list(m.model_header_["feature_names"])
+    bad = tmp_path / "shuffled.model"
+    save_model(m, bad, feature_names=names[::-1])
+    with pytest.raises(ModelError, match="column 0 is"):
+        load_cell_model(bad)
+    capsys.readouterr()
+    assert main(["evaluate", str(bad), str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "feature layout differs" in err and "\n" not in err
+
+
+def test_predict_outputs_are_all_or_nothing(model, sets, tmp_path, capsys, monkeypatch):
+    video = str(sets / "b" / "video.mp4")
+    # an output that is a folder: refused before any work, one line, exit 2
+    capsys.readouterr()
+    assert main(["predict", str(model), video, "--out", str(tmp_path), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "is a folder" in err and "\n" not in err
+    # the overlay writer fails half-way: neither the CSV nor a partial video is left
+    import monoobs.video
+    from monoobs.video import VideoError
+
+    def failing_writer(path, frames, *, fps=25.0):
+        Path(path).write_bytes(b"partial")
+        raise VideoError(f"{path}: disk full")
+
+    csv, mp4 = tmp_path / "p.csv", tmp_path / "o.mp4"
+    monkeypatch.setattr(monoobs.video, "write_video", failing_writer)
+    assert main(["predict", str(model), video, "--out", str(csv), "--overlay", str(mp4),
+                 "--every", "20", "--quiet"]) == 2
+    assert "cannot write a video" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []  # no CSV, no video, no temporary files
+    monkeypatch.undo()
+    assert main(["predict", str(model), video, "--out", str(csv), "--overlay", str(mp4),
+                 "--every", "20", "--quiet"]) == 0
+    assert csv.is_file() and mp4.is_file()
+    mp4.unlink()
+    mp4.mkdir()  # an overlay target that is a folder: refused before any work
+    csv.unlink()
+    assert main(["predict", str(model), video, "--out", str(csv), "--overlay", str(mp4),
+                 "--quiet"]) == 2
+    assert not csv.exists()
+    assert main(["predict", str(model), video, "--out", str(csv), "--overlay", str(csv),
+                 "--quiet"]) == 2
+
+
+def test_evaluate_errors_are_one_line(model, sets, tmp_path, capsys):
+    import shutil
+
+    # a set whose masks are all unlabelled: nothing to score
+    empty = tmp_path / "empty"
+    shutil.copytree(sets / "b", empty)
+    for m in (empty / "masks").iterdir():
+        cv2.imwrite(str(m), np.full(cv2.imread(str(m), cv2.IMREAD_UNCHANGED).shape, 255, np.uint8))
+    for extra in ([], ["--json"]):
+        capsys.readouterr()
+        assert main(["evaluate", str(model), str(empty), "--quiet", *extra]) == 2
+        err = capsys.readouterr().err.strip()
+        assert "no labelled cells" in err and "\n" not in err
+    # --report naming an existing file
+    taken = tmp_path / "taken"
+    taken.write_text("x")
+    assert main(["evaluate", str(model), str(sets / "b"), "--report", str(taken), "--quiet"]) == 2
+    assert "is a file" in capsys.readouterr().err
+    assert taken.read_text() == "x"
+    # two sets of one name
+    other = tmp_path / "other" / "b"
+    shutil.copytree(sets / "b", other)
+    assert main(["evaluate", str(model), str(sets / "b"), str(other), "--quiet"]) == 2
+    assert "two sets are named 'b'" in capsys.readouterr().err
 
 
 def test_experiment_tiny(tmp_path, capsys):

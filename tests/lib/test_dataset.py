@@ -33,3 +33,21 @@ def test_not_a_set(tmp_path):
         read_labelled_set(tmp_path)
     with pytest.raises(DatasetError, match="no such"):
         read_labelled_set(tmp_path / "missing")
+
+
+def test_two_sets_of_one_name_are_refused(tmp_path, data_dir):
+    """Sets are told apart by folder name (cell tables, reports, grouped CV), so a second
+    ``nyuv2-sample`` from another folder must not be merged with the first."""
+    from monoobs.dataset import read_sets
+    from monoobs.extract import FeatureExtractor
+    from monoobs.training import cell_table
+
+    copy = tmp_path / "other" / "nyuv2-sample"
+    shutil.copytree(data_dir / "nyuv2-sample", copy)
+    with pytest.raises(DatasetError, match="two sets are named 'nyuv2-sample'"):
+        read_sets([data_dir / "nyuv2-sample", copy])
+    assert [s.name for s in read_sets([data_dir / "nyuv2-sample", data_dir / "ade20k-sample"])] \
+        == ["nyuv2-sample", "ade20k-sample"]
+    same = [read_labelled_set(data_dir / "nyuv2-sample"), read_labelled_set(copy)]
+    with pytest.raises(ValueError, match="distinct names"):
+        cell_table(same, FeatureExtractor("brightness"))
