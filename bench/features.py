@@ -186,7 +186,11 @@ def end_to_end(ext: FeatureExtractor, pairs: list, tmp: Path) -> None:
     X = ext2.transform_raw(table.raw)
     keep = table.y != 255
     with threadpool_limits(1):  # one core: no BLAS / OpenMP threads
-        for name, clf in (("sigmoid SVMs", CellClassifier()),
+        # the parameters grouped CV chose for the paper's All model in docs/results.md
+        # (gamma = 1/n_features, coef0 = -1, C = 1), which keep more support vectors than
+        # libsvm's defaults
+        cv_chosen = CellClassifier(gamma=1.0 / X.shape[1], coef0=-1.0, C=1.0)
+        for name, clf in (("sigmoid SVMs, results.md's CV parameters", cv_chosen),
                           ("boosted trees", BoostedCellClassifier())):
             clf.fit(X[keep], table.y[keep])
             unit = "support vectors" if hasattr(clf, "support_vectors_") else "trees"
@@ -203,7 +207,7 @@ def _time_frames(what: str, ext: FeatureExtractor, clf, pairs: list) -> None:
         Xf = ext.transform_frame(f, p)
         t1 = time.perf_counter()
         d = clf.decision_function(Xf)
-        clf.predict(Xf)
+        clf.labels_from_decision(d)  # the labels from the same decision values (as the pipeline)
         t2 = time.perf_counter()
         scores.append(d.reshape(6, 8, -1))
         smooth_scores(np.stack(scores[-2:]), classes=list(clf.classes_))

@@ -407,8 +407,13 @@ class CellClassifier(ClassifierMixin, BaseEstimator):
 
     def predict(self, X) -> np.ndarray:
         """Label per cell by the max vote; ``UNKNOWN`` (4) where no model claims the cell."""
-        return vote(self.decision_function(X), self.classes_,
-                    unknown_threshold=self.unknown_threshold)
+        return self.labels_from_decision(self.decision_function(X))
+
+    def labels_from_decision(self, decision: np.ndarray) -> np.ndarray:
+        """:meth:`predict` from decision values already computed (``decision_function(X)``),
+        so a caller that needs both pays for the kernel product once."""
+        check_is_fitted(self)
+        return vote(np.asarray(decision), self.classes_, unknown_threshold=self.unknown_threshold)
 
     @available_if(lambda self: self.probability)
     def predict_proba(self, X) -> np.ndarray:

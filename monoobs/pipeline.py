@@ -57,7 +57,12 @@ def _work_chunk(transformer: Any, classifier: Any, chunk: list, keep_features: b
             if hasattr(classifier, "decision_function"):
                 s = np.asarray(classifier.decision_function(X))
                 scores = s.reshape(g.rows, g.cols, -1)
-            labels = np.asarray(classifier.predict(X)).reshape(g.rows, g.cols)
+                # labels from the same decision values: one kernel product per frame, not two
+                pred = (classifier.labels_from_decision(s)
+                        if hasattr(classifier, "labels_from_decision") else classifier.predict(X))
+            else:
+                pred = classifier.predict(X)
+            labels = np.asarray(pred).reshape(g.rows, g.cols)
         out.append(FrameResult(index, X if keep_features else None, labels, scores,
                                (g.rows, g.cols)))
     return out

@@ -433,3 +433,15 @@ def test_fast_decision_matches_svc_on_real_features(data_dir, bedroom_frames, ke
     assert fast.shape == ref.shape == (len(Xt), 2 if mode == "wall_object" else 4)
     assert sum(len(e.support_) for e in clf.estimators_) > 100
     np.testing.assert_allclose(fast, ref, rtol=0, atol=1e-9)
+
+
+def test_labels_from_decision_equal_predict():
+    from monoobs.boost import BoostedCellClassifier
+
+    X, y = blobs(300, codes=(WALL, FLOOR, CEILING, OBJECT), sep=1.0)
+    for clf in (CellClassifier(), CellClassifier(mode="four", kernel="rbf"),
+                BoostedCellClassifier(max_iter=10)):
+        clf.fit(X, y)
+        pred = clf.predict(X)
+        np.testing.assert_array_equal(clf.labels_from_decision(clf.decision_function(X)), pred)
+        assert len(np.unique(pred)) >= 2
