@@ -130,41 +130,110 @@ def remove_member(session: Session, project: Project, user: User) -> None:
     rebalance_assignments(session, project)
 
 
+def takes_assignments(user: User) -> bool:
+    """Whether frames are assigned to ``user``: annotators who can log in.
+
+    A user without a password (``password_hash`` empty) is a label source, not a person: the
+    ``synth`` annotator of ``serve --demo``, the annotator a labelled-set import creates.
+    Their labels count in exports and consensus, but they never take an assignment, so they
+    cannot fill the ``overlap`` places of a frame ahead of the people who annotate it.
+    """
+    return user.role == "annotator" and bool(user.password_hash)
+
+
 def rebalance_assignments(session: Session, project: Project) -> int:
     """Give every frame of the project up to ``overlap`` annotators, least-loaded first.
 
-    Existing assignments are kept (work is never taken away); only missing places are filled,
-    from the project's members with the annotator role.  Returns the number of new assignments.
+    Only members who :func:`take assignments <takes_assignments>` are assigned; assignments
+    held by anyone else on the project's frames (label sources, e.g. from before this rule) are
+    dropped (their labels stay).  Missing places are filled least-loaded first; then, while
+    one annotator has two or more frames more than another, an assignment the busier one has
+    not started (no label of theirs on that frame) moves to the idler one, so annotators who
+    join later get their share.  A started assignment is never taken away, and no label is
+    ever touched.  Returns the number of assignments added (moves included).
     """
     with write_transaction(session):
-        annotators = [u.id for u in members(session, project) if u.role == "annotator"]
-        if not annotators:
-            return 0
-        frames = list(session.scalars(select(Frame.id).join(Video)
-                                      .where(Video.project_id == project.id).order_by(Frame.id)))
+        annotators = [u.id for u in members(session, project) if takes_assignments(u)]
+        project_frames = select(Frame.id).join(Video).where(Video.project_id == project.id)
+        frames = list(session.scalars(project_frames.order_by(Frame.id)))
         if not frames:
             return 0
         current: dict[int, set[int]] = {f: set() for f in frames}
         for fid, uid in session.execute(
                 select(FrameAssignment.frame_id, FrameAssignment.user_id)
-                .where(FrameAssignment.frame_id.in_(frames))):
+                .where(FrameAssignment.frame_id.in_(project_frames))):
             current[fid].add(uid)
+        eligible = set(annotators)
+        stale = {uid for users in current.values() for uid in users} - eligible
+        if stale:
+            session.execute(delete(FrameAssignment).where(
+                FrameAssignment.user_id.in_(sorted(stale)),
+                FrameAssignment.frame_id.in_(project_frames)))
+            for users in current.values():
+                users &= eligible
+        if not annotators:
+            return 0
         load = {u: 0 for u in annotators}
         for users in current.values():
             for u in users:
-                if u in load:
-                    load[u] += 1
+                load[u] += 1
         k = min(project.overlap, len(annotators))
-        new = []
+        added: set[tuple[int, int]] = set()
         for fid in frames:
-            have = {u for u in current[fid] if u in load}
+            have = current[fid]
             while len(have) < k:
                 u = min((u for u in annotators if u not in have), key=lambda u: (load[u], u))
                 have.add(u)
                 load[u] += 1
-                new.append(FrameAssignment(frame_id=fid, user_id=u))
-        session.add_all(new)
-    return len(new)
+                added.add((fid, u))
+        removed = _even_out(session, project_frames, frames, current, load, added)
+        for fid, uid in sorted(removed):
+            session.execute(delete(FrameAssignment).where(FrameAssignment.frame_id == fid,
+                                                          FrameAssignment.user_id == uid))
+        session.add_all([FrameAssignment(frame_id=f, user_id=u) for f, u in sorted(added)])
+    return len(added)
+
+
+def _even_out(session: Session, project_frames, frames: list[int],
+              current: dict[int, set[int]], load: dict[int, int],
+              added: set[tuple[int, int]]) -> set[tuple[int, int]]:
+    """Move unstarted assignments from the busiest annotator to the idlest until no two loads
+    differ by more than one (or nothing movable is left).  Updates ``current``, ``load`` and
+    ``added`` in place; returns the stored assignments to delete."""
+    if len(load) < 2 or max(load.values()) - min(load.values()) <= 1:
+        return set()
+    started = {(f, u) for f, u in session.execute(
+        select(Label.frame_id, Label.annotator_id).where(Label.frame_id.in_(project_frames))
+        .distinct())}
+    # each annotator's movable frames, latest first (they keep the frames in front of them)
+    movable = {u: [f for f in reversed(frames) if u in current[f] and (f, u) not in started]
+               for u in load}
+    removed: set[tuple[int, int]] = set()
+    while True:
+        move = None
+        for donor in sorted(load, key=lambda u: (-load[u], u)):
+            for taker in sorted(load, key=lambda u: (load[u], u)):
+                if load[donor] - load[taker] < 2:
+                    break
+                fid = next((f for f in movable[donor] if taker not in current[f]), None)
+                if fid is not None:
+                    move = donor, taker, fid
+                    break
+            if move is not None:
+                break
+        if move is None:
+            return removed
+        donor, taker, fid = move
+        movable[donor].remove(fid)
+        current[fid].discard(donor)
+        current[fid].add(taker)
+        load[donor] -= 1
+        load[taker] += 1
+        if (fid, donor) in added:
+            added.discard((fid, donor))
+        else:
+            removed.add((fid, donor))
+        added.add((fid, taker))
 
 
 def progress(session: Session, project: Project, user: User) -> dict[str, int]:
