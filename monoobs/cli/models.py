@@ -74,7 +74,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, metavar="CSV")
     p.add_argument("--overlay", metavar="OUT.mp4", help="write the overlaid sampled frames as a video")
     p.add_argument("--smooth", action="store_true", help="MRF smoothing over cells and frames")
-    p.add_argument("--workers", type=int, default=1, help="frame-parallel processes (default 1)")
+    p.add_argument("--workers", type=_positive, default=1,
+                   help="frame-parallel processes (default 1)")
     p.add_argument("--dask", metavar="ADDRESS", default=None,
                    help="run on a dask.distributed scheduler at ADDRESS, or 'local' for a "
                         "LocalCluster of --workers processes (needs the dask extra)")

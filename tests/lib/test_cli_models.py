@@ -198,6 +198,11 @@ def test_predict_outputs_are_all_or_nothing(model, sets, tmp_path, capsys, monke
     assert not csv.exists()
     assert main(["predict", str(model), video, "--out", str(csv), "--overlay", str(csv),
                  "--quiet"]) == 2
+    for bad in ("0", "-3", "two"):
+        with pytest.raises(SystemExit) as exc:
+            main(["predict", str(model), video, "--out", str(csv), "--workers", bad])
+        assert exc.value.code == 2
+    assert not csv.exists()
 
 
 def test_evaluate_errors_are_one_line(model, sets, tmp_path, capsys):
