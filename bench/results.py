@@ -144,9 +144,11 @@ def main() -> None:
             sm = {k: v for k, v in (getattr(clf, "smoothing_", None) or {}).items() if k != "table"}
             meta[name] = {"fit_s": fit_s, "search": getattr(clf, "search_results_", None),
                           "n_support": model_size(clf), "smoothing": sm,
+                          "four_class": getattr(clf, "mode", None) == "four",
                           "model": model}
+            vote_on = spec.get("scores", "decision")
             for g, ev in evaluate_table(model, table, every=args.every,
-                                        majority_label=maj).items():
+                                        majority_label=maj, scores=vote_on).items():
                 evals[g][name] = ev
             ws: float | None = None
             wt: float | None = None
@@ -154,7 +156,8 @@ def main() -> None:
                 ws, wt = (float(v) for v in spec["smoothing"])
                 meta[name]["smoothing"] = {"spatial": ws, "temporal": wt}
             for g, ev in evaluate_table(model, table, every=args.every, smooth=True,
-                                        majority_label=maj, spatial=ws, temporal=wt).items():
+                                        majority_label=maj, spatial=ws, temporal=wt,
+                                        scores=vote_on).items():
                 evals_s[g][name] = ev
             print(f"  {name}: fit {fit_s:.1f}s", flush=True)
         return results_table(evals, experiments=list(models)), \
@@ -171,7 +174,8 @@ def main() -> None:
             ws = "-" if not w else f"{w.get('spatial', 0):g}, {w.get('temporal', 0):g}"
             say(f"| {name} | {_pct(r['misclassification_pct'])} | {_pct(rs['misclassification_pct'])} | "
                 f"{_ratio(r['object_recall'])} | {_ratio(r.get('object_precision'))} | "
-                f"{_pct(r['unknown_pct'])} | {_ratio(r.get('accuracy_4'))} | {m['n_support']} | {ws} | {m['fit_s']:.1f} |")
+                f"{_pct(r['unknown_pct'])} | {_ratio(r.get('accuracy_4') if m['four_class'] else None)} | "
+                f"{m['n_support']} | {ws} | {m['fit_s']:.1f} |")
         say("")
         say(f"Majority baseline on these test cells: {_pct(tab['pooled']['majority_baseline_pct'])}%.")
         say("")
@@ -222,7 +226,10 @@ def main() -> None:
         f"and C = 10, the boosted rows the recommended row's `{best_params}` (its context, "
         f"chosen by grouped CV among none / position: `{best_ctx}`, CV accuracies "
         f"`{(best_search.get('context') or {}).get('cv_scores')}`). Every row's MRF weights are "
-        "tuned on held-out training scores.")
+        "tuned on held-out training scores, except the two probability rows: they vote on each "
+        "cell's Platt-calibrated probabilities (most probable class, no unknown) and smooth "
+        "with -log p and the default weights (spatial 1, temporal 0.5). 4-class acc. is shown "
+        "for the 4-class models only.")
     say("")
     rbf = {"kernel": "rbf", "gamma": "auto", "C": 10.0}
     ctx_tag = f" + {best_ctx}" if best_ctx else ""
@@ -236,6 +243,13 @@ def main() -> None:
         "rbf, balanced + position": {"features": "all+context", "context_parts": "position",
                                      "clf": {**rbf, "class_weight": "balanced"}},
         "rbf, 4-class": {"clf": {**rbf, "mode": "four"}},
+        "linear (C = 0.1)": {"clf": {"kernel": "linear", "C": 0.1}},
+        "sigmoid (CV), vote on Platt probabilities": {
+            "clf": {**sig_params, "probability": True}, "scores": "proba",
+            "tune_smoothing": False},
+        "rbf, 4-class, vote on Platt probabilities": {
+            "clf": {**rbf, "mode": "four", "probability": True}, "scores": "proba",
+            "tune_smoothing": False},
         "Brightness only, rbf": {"features": "brightness", "clf": dict(rbf)},
         "Brightness only, boosted trees": {"features": "brightness", "clf": dict(best_params)},
         "boosted trees (no context)": {"clf": dict(best_params)},

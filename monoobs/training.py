@@ -354,25 +354,40 @@ def smoothing_weights(clf: Any) -> tuple[float, float]:
 
 
 def predict_table(model: Pipeline, table: CellTable, *, smooth: bool = False,
-                  spatial: float | None = None, temporal: float | None = None) -> np.ndarray:
+                  spatial: float | None = None, temporal: float | None = None,
+                  scores: str = "decision") -> np.ndarray:
     """Per-cell predictions of a model on a cell table, optionally MRF-smoothed.
 
     Smoothing runs per set: over the 4-neighbour grid of each frame, and across consecutive
     sampled frames only where the set is one video (``is_video``); still images of a set are
     smoothed one by one.  The weights default to those tuned at training
     (``classifier.smoothing_``, see :func:`train_model`), else ``spatial=1.0, temporal=0.5``.
+
+    ``scores="decision"`` (default): the paper's max vote on the decision values, unknown by
+    the classifier's rule.  ``scores="proba"``: the vote on calibrated class probabilities
+    (``predict_proba``, a classifier fitted with ``probability=True``), the most probable
+    class, no unknown; smoothing then uses ``-log p`` as the unary cost (``kind="proba"``).
     """
     ext: FeatureExtractor = model.named_steps["features"]
     clf: CellClassifier = model.named_steps["classifier"]
+    if scores not in ("decision", "proba"):
+        raise ValueError(f"scores must be 'decision' or 'proba', got {scores!r}")
     X = table_features(ext, table)
-    if not smooth:
+    if scores == "proba":
+        values = clf.predict_proba(X)
+        if not smooth:
+            return np.asarray(clf.classes_)[np.argmax(values, axis=1)]
+    elif not smooth:
         return clf.predict(X)
+    else:
+        values = clf.decision_function(X)
     tuned_s, tuned_t = smoothing_weights(clf)
     spatial = tuned_s if spatial is None else spatial
     temporal = tuned_t if temporal is None else temporal
-    scores = clf.decision_function(X)
     pred = np.empty(len(X), dtype=np.int64)
-    thr = clf.unknown_threshold  # None: no unknown label; 0: the paper's rule
+    # None: no unknown label; 0: the paper's rule; probabilities have no unknown
+    thr = clf.unknown_threshold if scores == "decision" else None
+    kind = "score" if scores == "decision" else "proba"
     for g in np.unique(table.groups):
         in_g = np.flatnonzero(table.groups == g)
         frame_runs = ([in_g] if table.is_video.get(str(g), False)
@@ -380,11 +395,13 @@ def predict_table(model: Pipeline, table: CellTable, *, smooth: bool = False,
         for idx in frame_runs:
             fr = np.unique(table.frames[idx], return_inverse=True)[1].ravel()
             r, c = table.rows[idx], table.cols[idx]
-            grid = np.zeros((fr.max() + 1, r.max() + 1, c.max() + 1, scores.shape[1]))
-            grid[fr, r, c] = scores[idx]
+            grid = np.zeros((fr.max() + 1, r.max() + 1, c.max() + 1, values.shape[1]))
+            if kind == "proba":
+                grid += 1.0 / values.shape[1]  # cells outside the table: no preference
+            grid[fr, r, c] = values[idx]
             lab = smooth_scores(grid, spatial=spatial,
                                 temporal=temporal if len(np.unique(fr)) > 1 else 0.0,
-                                classes=list(clf.classes_), unknown_threshold=thr)
+                                classes=list(clf.classes_), unknown_threshold=thr, kind=kind)
             pred[idx] = lab[fr, r, c]
     return pred
 
@@ -392,11 +409,14 @@ def predict_table(model: Pipeline, table: CellTable, *, smooth: bool = False,
 def evaluate_table(model: Pipeline, table: CellTable, *, every: int = 50, smooth: bool = False,
                    majority_label: int | None = None, spatial: float | None = None,
                    temporal: float | None = None,
-                   pred: np.ndarray | None = None) -> dict[str, Evaluation]:
+                   pred: np.ndarray | None = None,
+                   scores: str = "decision") -> dict[str, Evaluation]:
     """Evaluation per set (``{set name: Evaluation}``) by the paper's metric (``pred``:
-    precomputed :func:`predict_table` output, to score it without predicting again)."""
+    precomputed :func:`predict_table` output, to score it without predicting again;
+    ``scores``: see :func:`predict_table`)."""
     if pred is None:
-        pred = predict_table(model, table, smooth=smooth, spatial=spatial, temporal=temporal)
+        pred = predict_table(model, table, smooth=smooth, spatial=spatial, temporal=temporal,
+                             scores=scores)
     out = {}
     for g in dict.fromkeys(table.groups.tolist()):
         m = table.groups == g

@@ -151,3 +151,22 @@ def test_smoothing_keeps_the_unknown_rule(table):
     np.testing.assert_array_equal(none, plain)
     smoothed = predict_table(model, table, smooth=True, spatial=0.5, temporal=0.25)
     assert set(np.unique(smoothed)) <= {0, 1, 2, 3, UNKNOWN}
+
+
+def test_vote_on_calibrated_probabilities(table):
+    model = train_model(table, features="brightness,entropy,hessian",
+                        classifier=CellClassifier(kernel="rbf", mode="four", probability=True))
+    clf = model.named_steps["classifier"]
+    X = model.named_steps["features"].transform_raw(table.raw)
+    by_proba = predict_table(model, table, scores="proba")
+    np.testing.assert_array_equal(by_proba, clf.classes_[np.argmax(clf.predict_proba(X), axis=1)])
+    assert 4 not in set(by_proba.tolist())  # no unknown in the probability vote
+    np.testing.assert_array_equal(
+        predict_table(model, table, scores="proba", smooth=True, spatial=0.0, temporal=0.0),
+        by_proba)
+    smoothed = predict_table(model, table, scores="proba", smooth=True, spatial=2.0, temporal=1.0)
+    assert (smoothed != by_proba).any()  # a strong Potts prior changes some cells
+    evs = evaluate_table(model, table, every=1, scores="proba")
+    assert all(ev.unknown_pct == 0 for ev in evs.values())
+    with pytest.raises(ValueError, match="scores must be"):
+        predict_table(model, table, scores="votes")
