@@ -10,8 +10,11 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import signal
 import sys
+import threading
 from collections.abc import Sequence
+from typing import Any
 
 from monoobs import __version__
 
@@ -56,8 +59,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
+    previous = _terminate_like_interrupt(args.func)
     try:
         rc = args.func(args)
+    except Terminated:
+        print("monoobs: terminated", file=sys.stderr)
+        return 143
     except (CLIError, VideoError, ValueError, FileNotFoundError, NotADirectoryError,
             IsADirectoryError, PermissionError) as exc:
         msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
@@ -66,7 +73,29 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("monoobs: interrupted", file=sys.stderr)
         return 130
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
     return int(rc or 0)
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised like Ctrl-C so every command's clean-up (temporary files, partial
+    output folders) runs; the process exits with 143."""
+
+
+def _raise_terminated(signum: int, frame: object) -> None:
+    raise Terminated()
+
+
+def _terminate_like_interrupt(func: object) -> Any:
+    """Install the SIGTERM handler for a command (not for ``serve``: uvicorn handles its own
+    signals); returns the previous handler, or ``None`` if none was installed (not the main
+    thread)."""
+    if getattr(func, "__name__", "") == "run_serve" or \
+            threading.current_thread() is not threading.main_thread():
+        return None
+    return signal.signal(signal.SIGTERM, _raise_terminated)
 
 
 if __name__ == "__main__":  # pragma: no cover

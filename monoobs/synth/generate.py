@@ -24,6 +24,8 @@ GENERATOR = "monoobs.synth"
 FORMAT_VERSION = 2  # 2: buildings; props with print, seams and worn edges
 MIN_SIZE = 80  # one 80x80 grid cell
 MAX_SIZE = 4096
+#: the longest video (11 hours at 25 fps): the camera path is planned for all frames up front
+MAX_FRAMES = 1_000_000
 MANIFEST = "manifest.json"
 PREV_RULE = ("prev/STEM.png is frame index-1 of the video; for index 0 it is the camera one "
              "step (1/fps) earlier on the same walk, rendered but not in the video")
@@ -108,8 +110,8 @@ def sample_indices(frames: int, every: int) -> list[int]:
 
 def validate(frames: int, every: int, size: tuple[int, int], scene: str, fps: float) -> None:
     """Raise ``ValueError`` with one clear line for a bad parameter."""
-    if int(frames) != frames or frames < 1:
-        raise ValueError(f"frames must be an integer >= 1, got {frames!r}")
+    if int(frames) != frames or not 1 <= frames <= MAX_FRAMES:
+        raise ValueError(f"frames must be an integer in 1..{MAX_FRAMES:,}, got {frames!r}")
     if int(every) != every or every < 1:
         raise ValueError(f"every must be an integer >= 1, got {every!r}")
     try:

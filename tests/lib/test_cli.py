@@ -50,3 +50,26 @@ def test_bad_input_exits_2_with_one_line(tmp_path, capsys):
     assert main(["features", str(bad), "--out", str(tmp_path / "x.txt")]) == 2
     assert main(["features", str(bad), "--set", "sift", "--out", str(tmp_path / "x.npz")]) == 2
     assert not list(tmp_path.glob("x.*"))
+
+
+def test_sigterm_cleans_up_like_ctrl_c(tmp_path):
+    """A terminated ``monoobs synth`` (SIGTERM, as from ``timeout`` or a job runner) removes its
+    partial output folder, like Ctrl-C, and exits 143."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "x"
+    proc = subprocess.Popen([sys.executable, "-m", "monoobs", "synth", str(out), "--frames",
+                             "5000", "--seed", "1", "--quiet"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 60
+    while not list(tmp_path.glob(".x.partial-*")) and time.time() < deadline:
+        time.sleep(0.05)
+    assert list(tmp_path.glob(".x.partial-*")), "synth never started writing"
+    time.sleep(0.3)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143 and "terminated" in err
+    assert list(tmp_path.iterdir()) == []

@@ -385,6 +385,7 @@ def test_cli_writes_a_set_and_replaces_its_own(tmp_path, capsys):
     (["--size", "big"], "size"),
     (["--frames", "0"], "frames"),
     (["--frames", "ten"], "frames"),
+    (["--frames", "100000000000"], "1..1,000,000"),
     (["--every", "0"], "every"),
     (["--scene", "cave"], "scene"),
     (["--seed", "-1"], "seed"),
