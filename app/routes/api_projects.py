@@ -144,7 +144,7 @@ async def import_set(project_id: Id, request: Request, session: SessionDep,
                                          up.file_name)
         video = await run_in_threadpool(export_svc.import_labelled_set, session, settings,
                                         project, folder, annotator_name=annotator,
-                                        changed_by=admin)
+                                        changed_by=admin, display_name=up.file_name)
         return await run_in_threadpool(video_out, session, video)
     finally:
         up.discard()

@@ -5,6 +5,9 @@ from __future__ import annotations
 import csv
 import io
 import json
+import re
+import shutil
+import uuid
 import zipfile
 from collections import defaultdict
 from collections.abc import Iterator
@@ -16,6 +19,7 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from app.config import Settings
+from app.db import write_transaction
 from app.errors import Invalid, NotFound, PayloadTooLarge
 from app.models import Frame, Label, Project, User, Video
 from app.services import labels as label_svc
@@ -24,7 +28,7 @@ from app.services import users as user_svc
 from app.services import videos as video_svc
 from monoobs.grid import mask_to_cell_labels
 from monoobs.labels import LABEL_NAMES, UNLABELLED
-from monoobs.video import list_images, read_image
+from monoobs.video import IMAGE_SUFFIXES, VideoError, list_images, read_image
 
 CSV_COLUMNS = ["project", "video", "frame_index", "row", "col", "annotator", "label", "time"]
 
@@ -134,56 +138,75 @@ def write_mask_set(session: Session, settings: Settings, project: Project, out_d
     return n
 
 
+def _relative(exc: Exception, path: Path, rel: str) -> str:
+    """A reader's message with the file's server path replaced by its place in the set."""
+    return str(exc).replace(str(path.resolve()), rel).replace(str(path), rel)
+
+
 def import_labelled_set(session: Session, settings: Settings, project: Project, set_dir: Path, *,
-                        annotator_name: str, changed_by: User | None = None) -> Video:
+                        annotator_name: str, changed_by: User | None = None,
+                        display_name: str | None = None) -> Video:
     """Import ``SET/images`` as one image-set video and ``SET/masks`` as one annotator's labels.
 
-    Every mask is read and checked first (values, size against its image), so a bad set stores
-    nothing.  The annotator is created (without a password) if missing and added to the project.
-    Cell labels come from the masks by the paper's rule (:func:`monoobs.grid.mask_to_cell_labels`);
-    images without a mask are imported unlabelled.
+    Every image and mask is read and checked first (readable, values, mask size against its
+    image), so a bad set stores nothing; messages name the set ``display_name`` (the uploaded
+    zip's name; ``set_dir``'s name by default) and files by their place in it
+    (``images/a.png``), never a server path.  The frames are extracted, then the video, its
+    frames, the annotator (created without a password if missing: a label source, never
+    assigned frames), the membership and the labels go in one transaction; any failure rolls
+    it back and removes the extracted frames.  Cell labels come from the masks by the paper's
+    rule (:func:`monoobs.grid.mask_to_cell_labels`); images without a mask are imported
+    unlabelled.
     """
+    display = display_name or set_dir.name
     images_dir, masks_dir = set_dir / "images", set_dir / "masks"
     if not images_dir.is_dir():
-        raise Invalid(f"{set_dir.name}: not a labelled set (no images/ folder)")
+        raise Invalid(f"{display}: not a labelled set (no images/ folder)")
     images = list_images(images_dir)
     if not images:
-        raise Invalid(f"{set_dir.name}/images: no images")
+        raise Invalid(f"{display}: images/ holds no images")
     user_svc.check_name(annotator_name, "annotator name")
     grids: dict[str, np.ndarray] = {}
     for img in images:
+        try:
+            shape = read_image(img).shape[:2]
+        except VideoError as exc:
+            raise Invalid(f"{display}: {_relative(exc, img, f'images/{img.name}')}") from None
         mask_path = masks_dir / f"{img.stem}.png"
         if not mask_path.is_file():
             continue
+        rel = f"masks/{mask_path.name}"
         try:
             mask = read_image(mask_path)
-            shape = read_image(img).shape[:2]
             if mask.shape != shape:
                 raise ValueError(f"mask is {mask.shape[1]}x{mask.shape[0]}, image "
                                  f"{shape[1]}x{shape[0]}")
             grids[img.stem] = mask_to_cell_labels(mask, cell_size=project.cell_size)
+        except VideoError as exc:
+            raise Invalid(f"{display}: {_relative(exc, mask_path, rel)}") from None
         except ValueError as exc:
-            raise Invalid(f"masks/{img.stem}.png: {exc}") from None
-    video = video_svc.ingest_folder(session, settings, project, images_dir,
-                                    display_name=set_dir.name, kind="set", every=1,
-                                    stems=[p.stem for p in images])
-    annotator = user_svc.ensure_user(session, annotator_name, "annotator")
-    project_svc.add_member(session, project, annotator)
-    for frame in video_svc.video_frames(session, video):
-        if frame.stem in grids:
-            label_svc.set_grid(session, frame, annotator, grids[frame.stem],
-                               changed_by=changed_by or annotator)
+            raise Invalid(f"{display}: {rel}: {exc}") from None
+    ex = video_svc.extract_folder(settings, project, images_dir, error_name=f"{display}: images",
+                                  every=1, stems=[p.stem for p in images])
+    try:
+        with write_transaction(session):
+            video = video_svc.save_extracted(session, project, ex, original_name=display,
+                                             kind="set", every=1)
+            annotator = user_svc.ensure_user(session, annotator_name, "annotator")
+            project_svc.add_member(session, project, annotator)
+            for frame in video_svc.video_frames(session, video):
+                if frame.stem in grids:
+                    label_svc.set_grid(session, frame, annotator, grids[frame.stem],
+                                       changed_by=changed_by or annotator)
+    except BaseException:
+        shutil.rmtree(ex.folder, ignore_errors=True)
+        raise
     return video
 
 
 def unzip_labelled_set(settings: Settings, archive: Path, display: str) -> Path:
     """Extract ``images/*`` and ``masks/*.png`` of a zipped labelled set (at any depth) into a
     temp folder under generated-safe names; the caller removes it."""
-    import re
-    import shutil
-    import uuid
-
-    from monoobs.video import IMAGE_SUFFIXES
 
     try:
         zf = zipfile.ZipFile(archive)

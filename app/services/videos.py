@@ -221,11 +221,28 @@ def ingest_upload(session: Session, settings: Settings, project: Project, tmp_pa
 def ingest_folder(session: Session, settings: Settings, project: Project, source: Path, *,
                   display_name: str, kind: str = "video", every: int | None = None,
                   stems: list[str] | None = None) -> Video:
-    """Like :func:`ingest_upload` for a server-side video file or image folder (CLI, demo, import)."""
+    """Like :func:`ingest_upload` for a server-side video file or image folder (CLI, demo)."""
     step = every or (1 if source.is_dir() else project.every)
     ex = _extract(settings, source, display_name, step, project.cell_size, stems)
-    return _save_rows(session, project, ex, original_name=display_name[:255], stored_name="",
-                      kind=kind, every=step, size=0)
+    return save_extracted(session, project, ex, original_name=display_name, kind=kind,
+                          every=step)
+
+
+def extract_folder(settings: Settings, project: Project, source: Path, *, error_name: str,
+                   every: int = 1, stems: list[str] | None = None) -> _Extracted:
+    """Decode ``source`` and write its sampled frames into ``DATA/frames/<uuid>/`` (no rows).
+
+    Messages name the source ``error_name``, never its server path.  The caller stores the
+    result with :func:`save_extracted` or removes ``.folder``.
+    """
+    return _extract(settings, source, error_name, every, project.cell_size, stems)
+
+
+def save_extracted(session: Session, project: Project, ex: _Extracted, *, original_name: str,
+                   kind: str, every: int) -> Video:
+    """The rows of an extracted server-side source (joins an enclosing write transaction)."""
+    return _save_rows(session, project, ex, original_name=original_name[:255], stored_name="",
+                      kind=kind, every=every, size=0)
 
 
 def image_stems(folder: Path) -> list[str]:

@@ -3,6 +3,10 @@ its names, its error messages and its atomicity (SQLite and PostgreSQL)."""
 
 from __future__ import annotations
 
+import io
+import zipfile
+
+import cv2
 import numpy as np
 import pytest
 from sqlalchemy import select
@@ -11,8 +15,11 @@ from app.models import (
     Frame,
     FrameAssignment,
     Label,
+    LabelHistory,
     Project,
+    ProjectMember,
     User,
+    Video,
 )
 
 
@@ -118,3 +125,126 @@ def test_started_frames_stay_with_their_annotator(ctx, small_video):
                               headers=a["headers"]).json()["assigned"] == want
     r = ctx.client.get(f"/api/frames/{fids[5]}/labels", headers=a1["headers"])
     assert r.json()["cells"] == [{"row": 0, "col": 0, "label": "wall"}]
+
+
+# -- labelled-set import: names, messages, atomicity ----------------------------------------------
+def _png(img: np.ndarray) -> bytes:
+    ok, data = cv2.imencode(".png", img)
+    assert ok
+    return data.tobytes()
+
+
+def _set_zip(members: dict[str, bytes]) -> bytes:
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w") as zf:
+        for name, data in members.items():
+            zf.writestr(name, data)
+    return buf.getvalue()
+
+
+def _small_set() -> dict[str, bytes]:
+    """Two 240x160 images with masks (wall left, floor right) in a labelled-set layout."""
+    rng = np.random.default_rng(2)
+    mask = np.full((160, 240), 1, np.uint8)
+    mask[:, :120] = 0
+    out = {}
+    for stem in ("a", "b"):
+        out[f"myset/images/{stem}.png"] = _png(rng.integers(0, 255, (160, 240, 3), dtype=np.uint8))
+        out[f"myset/masks/{stem}.png"] = _png(mask)
+    return out
+
+
+def _import(ctx, project, data: bytes, name: str = "corridor-gt.zip", annotator: str = "gt"):
+    return ctx.client.post(f"/api/projects/{project['id']}/import-set",
+                           headers=project["admin"]["headers"], data={"annotator": annotator},
+                           files={"file": (name, data, "application/zip")})
+
+
+def _assert_nothing_imported(ctx, members_before: int = 0):
+    assert ctx.count(Video) == 0 and ctx.count(Frame) == 0
+    assert ctx.count(Label) == 0 and ctx.count(LabelHistory) == 0
+    assert ctx.count(FrameAssignment) == 0 and ctx.count(ProjectMember) == members_before
+    with ctx.session() as s:
+        assert s.scalar(select(User).where(User.name == "gt")) is None
+    assert [p for p in ctx.settings.data_dir.rglob("*") if p.is_file()
+            and p.parent.name in ("tmp", "frames", "uploads")] == []
+    assert list(ctx.settings.frames_dir.iterdir()) == []
+    assert list(ctx.settings.tmp_dir.iterdir()) == []
+
+
+def test_import_keeps_the_zip_name_and_gives_the_source_no_frames(ctx, project):
+    H = project["admin"]["headers"]
+    ctx.client.post(f"/api/projects/{project['id']}/members", json={"user": "ann1"}, headers=H)
+    r = _import(ctx, project, _set_zip(_small_set()))
+    assert r.status_code == 201, r.text
+    v = r.json()
+    assert v["original_name"] == "corridor-gt.zip" and (v["kind"], v["n_frames"]) == ("set", 2)
+    frames = ctx.client.get(f"/api/videos/{v['id']}/frames", headers=H).json()
+    assert [f["index"] for f in frames] == [0, 1]
+    got = ctx.client.get(f"/api/frames/{frames[0]['id']}/labels?annotator=gt", headers=H).json()
+    assert {(c["row"], c["col"], c["label"]) for c in got["cells"]} == {
+        (r_, c_, "wall" if c_ < 1.5 else "floor") for r_ in range(2) for c_ in range(3)}
+    assert all(names == {"ann1"} for names in _assignments(ctx).values())
+    assert ctx.client.get(f"/api/projects/{project['id']}/progress",
+                          headers=project["ann1"]["headers"]).json() == {"done": 0, "assigned": 2}
+    assert list(ctx.settings.tmp_dir.iterdir()) == []
+
+
+@pytest.mark.parametrize("case", ["junk_image_with_mask", "junk_image_alone", "junk_mask",
+                                  "no_images", "mask_size"])
+def test_import_errors_name_files_within_the_set(ctx, project, case):
+    members = _small_set()
+    want = {
+        "junk_image_with_mask": "corridor-gt.zip: images/a.png: not a readable image",
+        "junk_image_alone": "corridor-gt.zip: images/c.png: not a readable image",
+        "junk_mask": "corridor-gt.zip: masks/b.png: not a readable image",
+        "no_images": "corridor-gt.zip: images/ holds no images",
+        "mask_size": "corridor-gt.zip: masks/a.png: mask is 80x80, image 240x160",
+    }[case]
+    if case == "junk_image_with_mask":
+        members["myset/images/a.png"] = b"\x89PNG junk, not an image" * 20
+    elif case == "junk_image_alone":
+        members["myset/images/c.png"] = b"junk" * 100
+    elif case == "junk_mask":
+        members["myset/masks/b.png"] = b"junk" * 100
+    elif case == "no_images":
+        members = {k: v for k, v in members.items() if "/masks/" in k}
+    else:
+        members["myset/masks/a.png"] = _png(np.zeros((80, 80), np.uint8))
+    r = _import(ctx, project, _set_zip(members))
+    assert r.status_code == 422, r.text
+    body = r.json()
+    assert body == {"type": "invalid", "detail": want}
+    for leak in ("/tmp", str(ctx.settings.data_dir), "set-"):
+        assert leak not in body["detail"]
+    _assert_nothing_imported(ctx)
+
+
+@pytest.mark.parametrize("where", ["add_member", "set_grid"])
+def test_import_failure_after_validation_leaves_nothing(ctx, project, monkeypatch, where):
+    """The video and frames are stored, then storing the annotator or its labels fails: the
+    whole import rolls back and the extracted frames are removed."""
+    from app.services import export
+
+    calls = []
+
+    def boom(*a, **kw):
+        calls.append(a)
+        raise RuntimeError(f"simulated failure in {where}")
+
+    if where == "add_member":
+        monkeypatch.setattr(export.project_svc, "add_member", boom)
+    else:
+        real = export.label_svc.set_grid
+
+        def second_fails(*a, **kw):  # the first frame's labels are written, then it fails
+            if calls:
+                boom(*a, **kw)
+            calls.append(a)
+            return real(*a, **kw)
+
+        monkeypatch.setattr(export.label_svc, "set_grid", second_fails)
+    with pytest.raises(RuntimeError, match="simulated"):
+        _import(ctx, project, _set_zip(_small_set()))
+    assert calls
+    _assert_nothing_imported(ctx)
