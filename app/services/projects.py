@@ -131,14 +131,26 @@ def remove_member(session: Session, project: Project, user: User) -> None:
 
 
 def takes_assignments(user: User) -> bool:
-    """Whether frames are assigned to ``user``: annotators who can log in.
+    """Whether frames are assigned to ``user``: active annotators who can log in.
 
     A user without a password (``password_hash`` empty) is a label source, not a person: the
     ``synth`` annotator of ``serve --demo``, the annotator a labelled-set import creates.
     Their labels count in exports and consensus, but they never take an assignment, so they
     cannot fill the ``overlap`` places of a frame ahead of the people who annotate it.
+    A deactivated annotator's frames go to the others (their labels stay).
     """
-    return user.role == "annotator" and bool(user.password_hash)
+    return user.role == "annotator" and bool(user.password_hash) and bool(user.is_active)
+
+
+def rebalance_projects_of(session: Session, user: User) -> None:
+    """Rebalance every project ``user`` is a member of (after their activation, deactivation
+    or first password changed whether they :func:`take assignments <takes_assignments>`)."""
+    ids = list(session.scalars(select(ProjectMember.project_id)
+                               .where(ProjectMember.user_id == user.id)))
+    for pid in ids:
+        project = session.get(Project, pid)
+        if project is not None:
+            rebalance_assignments(session, project)
 
 
 def rebalance_assignments(session: Session, project: Project) -> int:

@@ -73,7 +73,13 @@ def set_password(session: Session, user: User, password: str) -> None:
         raise Invalid(f"password must have at least {MIN_PASSWORD} characters")
     pw_hash = hash_password(password)
     with write_transaction(session):
-        session.merge(user).password_hash = pw_hash
+        user = session.merge(user)
+        had_password = bool(user.password_hash)
+        user.password_hash = pw_hash
+    if not had_password:  # a label source became a person: they may take frames now
+        from app.services.projects import rebalance_projects_of
+
+        rebalance_projects_of(session, user)
 
 
 def authenticate(session: Session, name: str, password: str) -> User | None:
@@ -226,4 +232,7 @@ def set_active(session: Session, user: User, active: bool, *, by: User | None = 
                             .where(ApiToken.user_id == user.id, ApiToken.revoked_at.is_(None))
                             .values(revoked_at=now))
         user.is_active = active
+    from app.services.projects import rebalance_projects_of
+
+    rebalance_projects_of(session, user)  # a deactivated annotator's frames go to the others
     return user

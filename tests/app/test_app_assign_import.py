@@ -127,6 +127,32 @@ def test_started_frames_stay_with_their_annotator(ctx, small_video):
     assert r.json()["cells"] == [{"row": 0, "col": 0, "label": "wall"}]
 
 
+def test_deactivated_annotators_hand_their_frames_over_and_label_sources_join_with_a_password(
+        ctx, small_video):
+    from app.services import users as user_svc
+
+    admin, pid, fids = _demo_like(ctx, small_video, overlap=1)
+    H = admin["headers"]
+    for name in ("ann1", "ann2"):
+        ctx.user(name)
+        ctx.client.post(f"/api/projects/{pid}/members", json={"user": name}, headers=H)
+    assert sorted(len([f for f, n in _assignments(ctx).items() if name in n])
+                  for name in ("ann1", "ann2")) == [3, 3]
+    r = ctx.client.patch("/api/users/ann2", json={"is_active": False}, headers=H)
+    assert r.status_code == 200
+    assert all(names == {"ann1"} for names in _assignments(ctx).values())
+    r = ctx.client.patch("/api/users/ann2", json={"is_active": True}, headers=H)
+    assert sorted(len([f for f, n in _assignments(ctx).items() if name in n])
+                  for name in ("ann1", "ann2")) == [3, 3]
+    # the label source gets a password: now a person, it takes its share
+    with ctx.session() as s:
+        user_svc.set_password(s, user_svc.require_by_name(s, "synth"), "synth-password")
+    per_frame = _assignments(ctx)
+    assert sorted(sum(name in n for n in per_frame.values()) for name in ("ann1", "ann2", "synth")) \
+        == [2, 2, 2]
+    assert _labels_of(ctx, "synth") == 6 * 12
+
+
 # -- labelled-set import: names, messages, atomicity ----------------------------------------------
 def _png(img: np.ndarray) -> bytes:
     ok, data = cv2.imencode(".png", img)
