@@ -97,18 +97,28 @@ def grid_to_mask(frame: Frame, grid: np.ndarray, cell_size: int) -> np.ndarray:
 
 def mask_files(session: Session, settings: Settings, project: Project, *,
                annotator: User | None, consensus: bool = False) -> Iterator[tuple[str, bytes]]:
-    """``(relative path, PNG bytes)`` of ``images/STEM.png`` and ``masks/STEM.png`` pairs."""
+    """``(relative path, PNG bytes)`` of ``images/STEM.png`` and ``masks/STEM.png`` pairs, and
+    ``prev/STEM.png`` (the frame before, for optical flow) for frames that have one stored."""
     for frame, grid in cell_grids(session, project, annotator=annotator, consensus=consensus):
         stem = f"v{frame.video_id:04d}_{frame.stem}"
-        image = cv2.imread(str(video_svc.frame_file(settings, frame)), cv2.IMREAD_COLOR)
-        if image is None:
-            raise NotFound(f"image of frame {frame.id} cannot be read")
-        ok_i, img_png = cv2.imencode(".png", image)
         ok_m, mask_png = cv2.imencode(".png", grid_to_mask(frame, grid, project.cell_size))
-        if not (ok_i and ok_m):  # pragma: no cover - encoder failure
+        if not ok_m:  # pragma: no cover - encoder failure
             raise OSError(f"could not encode frame {frame.id}")
-        yield f"images/{stem}.png", img_png.tobytes()
+        yield f"images/{stem}.png", _png(video_svc.frame_file(settings, frame), frame)
         yield f"masks/{stem}.png", mask_png.tobytes()
+        prev = video_svc.prev_file(settings, frame)
+        if prev is not None:
+            yield f"prev/{stem}.png", _png(prev, frame)
+
+
+def _png(path: Path, frame: Frame) -> bytes:
+    image = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if image is None:
+        raise NotFound(f"image of frame {frame.id} cannot be read")
+    ok, data = cv2.imencode(".png", image)
+    if not ok:  # pragma: no cover - encoder failure
+        raise OSError(f"could not encode frame {frame.id}")
+    return data.tobytes()
 
 
 def masks_zip(session: Session, settings: Settings, project: Project, *,
@@ -156,10 +166,11 @@ def import_labelled_set(session: Session, settings: Settings, project: Project, 
     assigned frames), the membership and the labels go in one transaction; any failure rolls
     it back and removes the extracted frames.  Cell labels come from the masks by the paper's
     rule (:func:`monoobs.grid.mask_to_cell_labels`); images without a mask are imported
-    unlabelled.
+    unlabelled.  ``SET/prev/STEM.*`` (optional: the frame before ``STEM`` in its video) is
+    checked the same way and kept beside the frame, so mask exports give it back.
     """
     display = display_name or set_dir.name
-    images_dir, masks_dir = set_dir / "images", set_dir / "masks"
+    images_dir, masks_dir, prev_dir = set_dir / "images", set_dir / "masks", set_dir / "prev"
     if not images_dir.is_dir():
         raise Invalid(f"{display}: not a labelled set (no images/ folder)")
     images = list_images(images_dir)
@@ -167,11 +178,25 @@ def import_labelled_set(session: Session, settings: Settings, project: Project, 
         raise Invalid(f"{display}: images/ holds no images")
     user_svc.check_name(annotator_name, "annotator name")
     grids: dict[str, np.ndarray] = {}
-    for img in images:
+    prev_files = {p.stem: p for p in list_images(prev_dir)} if prev_dir.is_dir() else {}
+    prevs: dict[int, Path] = {}
+    prev_names: dict[int, str] = {}
+    for i, img in enumerate(images):
         try:
             shape = read_image(img).shape[:2]
         except VideoError as exc:
             raise Invalid(f"{display}: {_relative(exc, img, f'images/{img.name}')}") from None
+        prev_path = prev_files.get(img.stem)
+        if prev_path is not None:
+            prel = f"prev/{prev_path.name}"
+            try:
+                pshape = read_image(prev_path).shape[:2]
+            except VideoError as exc:
+                raise Invalid(f"{display}: {_relative(exc, prev_path, prel)}") from None
+            if pshape != shape:
+                raise Invalid(f"{display}: {prel}: frame before is {pshape[1]}x{pshape[0]}, "
+                              f"image {shape[1]}x{shape[0]}")
+            prevs[i], prev_names[i] = prev_path, prel
         mask_path = masks_dir / f"{img.stem}.png"
         if not mask_path.is_file():
             continue
@@ -187,7 +212,8 @@ def import_labelled_set(session: Session, settings: Settings, project: Project, 
         except ValueError as exc:
             raise Invalid(f"{display}: {rel}: {exc}") from None
     ex = video_svc.extract_folder(settings, project, images_dir, error_name=f"{display}: images",
-                                  every=1, stems=[p.stem for p in images])
+                                  every=1, stems=[p.stem for p in images], prevs=prevs,
+                                  prev_names=prev_names)
     try:
         with write_transaction(session):
             video = video_svc.save_extracted(session, project, ex, original_name=display,
@@ -205,8 +231,9 @@ def import_labelled_set(session: Session, settings: Settings, project: Project, 
 
 
 def unzip_labelled_set(settings: Settings, archive: Path, display: str) -> Path:
-    """Extract ``images/*`` and ``masks/*.png`` of a zipped labelled set (at any depth) into a
-    temp folder under generated-safe names; the caller removes it."""
+    """Extract ``images/*``, ``masks/*.png`` and ``prev/*`` (the frame before each image, if
+    the set has them) of a zipped labelled set (at any depth) into a temp folder under
+    generated-safe names; the caller removes it."""
 
     try:
         zf = zipfile.ZipFile(archive)
@@ -215,12 +242,13 @@ def unzip_labelled_set(settings: Settings, archive: Path, display: str) -> Path:
     root = settings.tmp_dir / f"set-{uuid.uuid4().hex}"
     (root / "images").mkdir(parents=True)
     (root / "masks").mkdir()
+    (root / "prev").mkdir()
     total = 0
     try:
         with zf:
             for m in zf.infolist():
                 parts = Path(m.filename.replace("\\", "/")).parts
-                if m.is_dir() or len(parts) < 2 or parts[-2] not in ("images", "masks"):
+                if m.is_dir() or len(parts) < 2 or parts[-2] not in ("images", "masks", "prev"):
                     continue
                 name = Path(parts[-1])
                 suffix = name.suffix.lower()

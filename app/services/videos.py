@@ -6,12 +6,15 @@ only as display text.  On any failure the temp files, extracted frames and rows 
 
 from __future__ import annotations
 
+import os
 import re
 import shutil
 import uuid
 import zipfile
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -24,7 +27,14 @@ from app.errors import BadRequest, Invalid, NotFound, PayloadTooLarge, Unsupport
 from app.models import Frame, Project, User, Video
 from app.services import projects as project_svc
 from monoobs.grid import grid_shape
-from monoobs.video import IMAGE_SUFFIXES, VideoError, VideoInfo, VideoReader, list_images
+from monoobs.video import (
+    IMAGE_SUFFIXES,
+    VideoError,
+    VideoInfo,
+    VideoReader,
+    list_images,
+    read_image,
+)
 
 VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv", ".webm", ".m4v", ".mpg", ".mpeg")
 ARCHIVE_SUFFIXES = (".zip",)
@@ -89,8 +99,37 @@ def _write_frame(folder: Path, name: str, rgb: np.ndarray, fmt: str) -> None:
         raise OSError(f"could not write frame {name}")
 
 
+#: the frame just before a sampled frame (its index - 1, for optical flow) is stored beside it as
+#: ``NNNNNN.prev.EXT`` next to ``NNNNNN.EXT``; no row holds it, so it goes with its folder
+PREV_TAG = ".prev"
+
+
+def prev_name(name: str) -> str:
+    """``000050.png`` -> ``000050.prev.png``: the file of the frame before a sampled frame."""
+    p = Path(name)
+    return str(p.with_name(f"{p.stem}{PREV_TAG}{p.suffix}"))
+
+
+def _write_prev(folder: Path, index: int, name: str, rgb: np.ndarray, fmt: str) -> None:
+    """Store frame ``index - 1`` beside frame ``index``; a hard link when that frame was itself
+    sampled (``every=1``), so nothing is stored twice."""
+    target = folder / prev_name(name)
+    sibling = folder / f"{index - 1:06d}.{fmt}"
+    if sibling.is_file():
+        try:
+            os.link(sibling, target)
+            return
+        except OSError:
+            pass
+    _write_frame(folder, target.name, rgb, fmt)
+
+
 def _extract(settings: Settings, source: Path, display: str, every: int, cell_size: int,
-             stems: list[str] | None = None) -> _Extracted:
+             stems: list[str] | None = None, prevs: dict[int, Path] | None = None,
+             prev_display: dict[int, str] | None = None) -> _Extracted:
+    """Decode ``source``, write its sampled frames and, for a video, the frame before each
+    (index - 1; none for frame 0).  An image folder has no frame before another unless
+    ``prevs`` gives one (image index -> file), as a labelled set's ``prev/`` does."""
     try:
         info = VideoReader(source, count_frames=True).info
     except VideoError as exc:
@@ -104,8 +143,13 @@ def _extract(settings: Settings, source: Path, display: str, every: int, cell_si
     folder = settings.frames_dir / uuid.uuid4().hex
     folder.mkdir(parents=True)
     frames: list[dict] = []
+    pairs: Iterator[tuple[Any, np.ndarray | None]]
+    if info.is_image_folder:
+        pairs = ((fr, None) for fr in VideoReader(source, color=True).frames(every=every))
+    else:
+        pairs = VideoReader(source, color=True).pairs(every=every)
     try:
-        for fr in VideoReader(source, color=True).frames(every=every):
+        for fr, prev in pairs:
             h, w = fr.image.shape[:2]
             try:
                 g = grid_shape(h, w, cell_size=cell_size)
@@ -114,6 +158,19 @@ def _extract(settings: Settings, source: Path, display: str, every: int, cell_si
             stem = stems[fr.index] if stems else f"{fr.index:06d}"
             name = f"{fr.index:06d}.{fmt}"
             _write_frame(folder, name, fr.image, fmt)
+            if prevs is not None and fr.index in prevs:
+                where = (prev_display or {}).get(fr.index, f"prev of frame {fr.index}")
+                try:
+                    prev = read_image(prevs[fr.index], color=True)
+                except VideoError as exc:
+                    raise Invalid(f"{display}: {where}: "
+                                  f"{_public(str(exc), prevs[fr.index], where)}") from None
+                if prev.shape[:2] != (h, w):
+                    raise Invalid(f"{display}: {where} is {prev.shape[1]}x{prev.shape[0]}, "
+                                  f"its frame {w}x{h}")
+                _write_frame(folder, prev_name(name), prev, fmt)
+            elif prev is not None:
+                _write_prev(folder, fr.index, name, prev, fmt)
             frames.append({"index": fr.index, "stem": stem, "image_path": f"{folder.name}/{name}",
                            "width": w, "height": h, "rows": g.rows, "cols": g.cols})
     except VideoError as exc:
@@ -128,8 +185,25 @@ def _extract(settings: Settings, source: Path, display: str, every: int, cell_si
     return _Extracted(folder, frames, info.frame_count, info.fps, info.width, info.height)
 
 
-def _unzip_images(settings: Settings, archive: Path, display: str) -> tuple[Path, list[str]]:
-    """Extract the images of a zip (flattened, under generated names) into a temp folder."""
+def _in_prev(member: str) -> bool:
+    parts = Path(member.replace("\\", "/")).parts
+    return len(parts) >= 2 and parts[-2] == "prev"
+
+
+@dataclass
+class _Unzipped:
+    folder: Path                   # the images under generated names, in natural order
+    stems: list[str]
+    prevs: dict[int, Path]         # image index -> the frame before it (from the zip's prev/)
+    prev_names: dict[int, str]     # image index -> "prev/NAME" for messages
+
+
+def _unzip_images(settings: Settings, archive: Path, display: str) -> _Unzipped:
+    """Extract the images of a zip (flattened, under generated names) into a temp folder.
+
+    Images in a folder named ``prev`` are not frames: ``prev/STEM.png`` is the frame before
+    the image ``STEM`` (any folder), as in a labelled set; one without such an image is ignored.
+    """
     from monoobs.video import _natural_key
 
     try:
@@ -137,31 +211,44 @@ def _unzip_images(settings: Settings, archive: Path, display: str) -> tuple[Path
     except (zipfile.BadZipFile, OSError):
         raise Invalid(f"{display}: not a readable zip archive") from None
     with zf:
-        members = [m for m in zf.infolist() if not m.is_dir()
-                   and Path(m.filename).suffix.lower() in IMAGE_SUFFIXES
-                   and not Path(m.filename).name.startswith(".")]
+        every_image = [m for m in zf.infolist() if not m.is_dir()
+                       and Path(m.filename).suffix.lower() in IMAGE_SUFFIXES
+                       and not Path(m.filename).name.startswith(".")]
+        members = [m for m in every_image if not _in_prev(m.filename)]
+        prev_members = {Path(m.filename).stem: m for m in every_image if _in_prev(m.filename)}
         if not members:
             raise Invalid(f"{display}: the archive holds no images ({', '.join(IMAGE_SUFFIXES)})")
         if len(members) > settings.max_zip_images:
             raise PayloadTooLarge(f"{display}: more than {settings.max_zip_images} images")
-        total = sum(m.file_size for m in members)
+        total = sum(m.file_size for m in every_image)
         if total > 4 * settings.max_upload_bytes:
             raise PayloadTooLarge(f"{display}: the images unpack to more than "
                                   f"{4 * settings.max_upload_mb:g} MB")
         members.sort(key=lambda m: _natural_key(Path(m.filename).name))
         folder = settings.tmp_dir / f"unzip-{uuid.uuid4().hex}"
         folder.mkdir(parents=True)
+        (folder / "prev").mkdir()
         stems = []
+        prevs: dict[int, Path] = {}
+        prev_names: dict[int, str] = {}
         try:
             for i, m in enumerate(members):
                 target = folder / f"{i:06d}{Path(m.filename).suffix.lower()}"
                 with zf.open(m) as src, open(target, "wb") as dst:
                     shutil.copyfileobj(src, dst, 1 << 20)
                 stems.append(re.sub(r"[^A-Za-z0-9_.-]", "_", Path(m.filename).stem)[:100] or f"{i:06d}")
+                pm = prev_members.get(Path(m.filename).stem)
+                if pm is not None:
+                    ptarget = folder / "prev" / f"{i:06d}{Path(pm.filename).suffix.lower()}"
+                    with zf.open(pm) as src, open(ptarget, "wb") as dst:
+                        shutil.copyfileobj(src, dst, 1 << 20)
+                    prevs[i] = ptarget
+                    prev_names[i] = "prev/" + re.sub(r"[^A-Za-z0-9_.-]", "_",
+                                                     Path(pm.filename).name)[:100]
         except (zipfile.BadZipFile, OSError, EOFError, RuntimeError):
             shutil.rmtree(folder, ignore_errors=True)
             raise Invalid(f"{display}: the archive is damaged") from None
-    return folder, stems
+    return _Unzipped(folder, stems, prevs, prev_names)
 
 
 def _save_rows(session: Session, project: Project, ex: _Extracted, *, original_name: str,
@@ -202,8 +289,10 @@ def ingest_upload(session: Session, settings: Settings, project: Project, tmp_pa
         if size > settings.max_upload_bytes:
             raise PayloadTooLarge(f"upload larger than {settings.max_upload_mb:g} MB")
         if is_zip:
-            unzipped, stems = _unzip_images(settings, tmp_path, original_name)
-            ex = _extract(settings, unzipped, original_name, step, project.cell_size, stems)
+            uz = _unzip_images(settings, tmp_path, original_name)
+            unzipped = uz.folder
+            ex = _extract(settings, unzipped, original_name, step, project.cell_size, uz.stems,
+                          uz.prevs, uz.prev_names)
         else:
             ex = _extract(settings, tmp_path, original_name, step, project.cell_size)
         stored = f"{uuid.uuid4().hex}{Path(original_name).suffix.lower()}"
@@ -229,13 +318,18 @@ def ingest_folder(session: Session, settings: Settings, project: Project, source
 
 
 def extract_folder(settings: Settings, project: Project, source: Path, *, error_name: str,
-                   every: int = 1, stems: list[str] | None = None) -> _Extracted:
+                   every: int = 1, stems: list[str] | None = None,
+                   prevs: dict[int, Path] | None = None,
+                   prev_names: dict[int, str] | None = None) -> _Extracted:
     """Decode ``source`` and write its sampled frames into ``DATA/frames/<uuid>/`` (no rows).
 
-    Messages name the source ``error_name``, never its server path.  The caller stores the
-    result with :func:`save_extracted` or removes ``.folder``.
+    ``prevs`` (image index -> file) gives an image folder's frames the frame before each
+    (stored as ``NNNNNN.prev.EXT``; a video's are taken from the video itself).  Messages name
+    the source ``error_name`` (and a prev file by ``prev_names``), never a server path.  The
+    caller stores the result with :func:`save_extracted` or removes ``.folder``.
     """
-    return _extract(settings, source, error_name, every, project.cell_size, stems)
+    return _extract(settings, source, error_name, every, project.cell_size, stems, prevs,
+                    prev_names)
 
 
 def save_extracted(session: Session, project: Project, ex: _Extracted, *, original_name: str,
@@ -295,4 +389,13 @@ def frame_file(settings: Settings, frame: Frame) -> Path:
     path = (settings.frames_dir / frame.image_path).resolve()
     if settings.frames_dir.resolve() not in path.parents or not path.is_file():
         raise NotFound(f"image of frame {frame.id} is missing")
+    return path
+
+
+def prev_file(settings: Settings, frame: Frame) -> Path | None:
+    """The stored frame just before ``frame`` in its video (index - 1), or ``None``: frame 0,
+    an image set without ``prev/``, or a frame extracted before these files were kept."""
+    path = (settings.frames_dir / prev_name(frame.image_path)).resolve()
+    if settings.frames_dir.resolve() not in path.parents or not path.is_file():
+        return None
     return path
