@@ -5,12 +5,13 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, StringConstraints
+from pydantic import BaseModel, ConfigDict, Field, StrictInt, StringConstraints
 
 Name = Annotated[str, StringConstraints(pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")]
 LabelName = Literal["wall", "floor", "ceiling", "object"]
 Role = Literal["admin", "reviewer", "annotator"]
-SmallInt = Annotated[int, Field(ge=0, le=10_000)]
+#: a cell's row or column: a JSON integer only (``true`` or ``"1"`` is refused, not coerced)
+SmallInt = Annotated[StrictInt, Field(ge=0, le=10_000)]
 
 
 class Problem(BaseModel):
@@ -157,7 +158,7 @@ class CellIn(BaseModel):
 class LabelsIn(BaseModel):
     model_config = ConfigDict(extra="forbid")
     cells: Annotated[list[CellIn], Field(max_length=100_000)]
-    client_seq: int | None = None
+    client_seq: StrictInt | None = None
 
 
 class LabelsOut(BaseModel):
@@ -177,7 +178,7 @@ class LabelsSaved(BaseModel):
 
 class BatchItem(BaseModel):
     model_config = ConfigDict(extra="forbid")
-    frame_id: Annotated[int, Field(ge=1, le=2**31 - 1)]
+    frame_id: Annotated[StrictInt, Field(ge=1, le=2**31 - 1)]
     cells: Annotated[list[CellIn], Field(max_length=100_000)]
 
 

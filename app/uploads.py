@@ -12,13 +12,25 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from fastapi import Request
+from python_multipart.exceptions import MultipartParseError
 from python_multipart.multipart import MultipartParser, parse_options_header
 
 from app.config import Settings
 from app.errors import BadRequest, Invalid, PayloadTooLarge, UnsupportedMedia
-from app.services.videos import check_file_name
+from app.services.videos import MAX_FILE_NAME, check_file_name
 
 MAX_FIELD = 64 * 1024
+#: the longest header line of a part: room for a file name far over ``MAX_FILE_NAME`` (so it
+#: is refused with that reason) without buffering unbounded headers
+MAX_HEADER = 16 * 1024
+
+
+def _parser(boundary: bytes, callbacks: dict) -> MultipartParser:
+    try:
+        return MultipartParser(boundary, callbacks,  # type: ignore[arg-type]
+                               max_header_size=MAX_HEADER)
+    except TypeError:  # python-multipart before the header limit: no limit to raise
+        return MultipartParser(boundary, callbacks)  # type: ignore[arg-type]
 
 UPLOAD_OPENAPI = {
     "requestBody": {
@@ -103,6 +115,10 @@ async def receive_upload(request: Request, settings: Settings, *, file_field: st
         disp, opts = parse_options_header(state["headers"].get("content-disposition", b""))
         name = opts.get(b"name", b"").decode("utf-8", "replace")
         state["name"] = name
+        if name == file_field and not opts.get(b"filename"):
+            # a file part without a file name (httpx and some clients drop an empty one, so it
+            # would otherwise be read as a text field and refused as "too large")
+            check_file_name("")
         if b"filename" in opts:
             if name != file_field or up.path is not None:
                 state["kind"] = "skip"
@@ -134,7 +150,7 @@ async def receive_upload(request: Request, settings: Settings, *, file_field: st
         elif state["kind"] == "field":
             up.fields[state["name"]] = state["buf"].decode("utf-8", "replace")
 
-    parser = MultipartParser(params[b"boundary"], {
+    parser = _parser(params[b"boundary"], {
         "on_part_begin": on_part_begin, "on_part_data": on_part_data, "on_part_end": on_part_end,
         "on_header_field": on_header_field, "on_header_value": on_header_value,
         "on_header_end": on_header_end, "on_headers_finished": on_headers_finished})
@@ -146,6 +162,14 @@ async def receive_upload(request: Request, settings: Settings, *, file_field: st
         _close(state)
         up.discard()
         raise
+    except MultipartParseError as exc:
+        _close(state)
+        up.discard()
+        if "header size" in str(exc):
+            raise BadRequest(f"a multipart part's header is longer than {MAX_HEADER // 1024} KB: "
+                             f"the file name is too long (at most {MAX_FILE_NAME} characters)"
+                             ) from None
+        raise BadRequest(f"malformed multipart body: {type(exc).__name__}") from None
     except Exception as exc:  # the parser's own errors on malformed bodies
         _close(state)
         up.discard()

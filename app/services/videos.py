@@ -38,6 +38,8 @@ from monoobs.video import (
 
 VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv", ".webm", ".m4v", ".mpg", ".mpeg")
 ARCHIVE_SUFFIXES = (".zip",)
+#: the longest uploader's file name kept as display text
+MAX_FILE_NAME = 200
 _BAD_NAME = re.compile(r"[\x00-\x1f\x7f<>\"'&`/\\]")
 
 
@@ -48,8 +50,12 @@ def check_file_name(name: str | None) -> str:
     are refused outright rather than silently rewritten.
     """
     if not name:
-        raise BadRequest("the upload has no file name")
-    if len(name) > 200 or ".." in name or _BAD_NAME.search(name):
+        raise BadRequest("the file name is missing: send the file part with a file name, "
+                         "e.g. filename=\"clip.mp4\"")
+    if len(name) > MAX_FILE_NAME:
+        raise BadRequest(f"the file name is too long: {len(name)} characters, at most "
+                         f"{MAX_FILE_NAME}")
+    if ".." in name or _BAD_NAME.search(name):
         raise BadRequest("file name not allowed: use a plain name without path separators, "
                          "'..', control characters or any of < > \" ' & `")
     suffix = Path(name).suffix.lower()
