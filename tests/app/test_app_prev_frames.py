@@ -224,3 +224,23 @@ def test_failure_while_saving_removes_prev_frames_too(ctx, project, texture_vide
                              original_name="pan.mp4")
     assert len(seen) == 2                                     # they were written ...
     assert ctx.count(Video) == 0 and ctx.files() == []        # ... and are gone
+
+
+def test_cli_mask_set_has_prev_frames(ctx, project, texture_video, tmp_path):
+    """``monoobs project export-masks`` (write_mask_set) writes the same prev/ as the zip."""
+    from app.models import Project
+    from app.services import export as export_svc
+    from app.services import users as user_svc
+
+    r = _upload(ctx, project, "pan.mp4", texture_video.read_bytes())
+    vid = r.json()["id"]
+    _label_all(ctx, project, vid)
+    out = tmp_path / "set"
+    with ctx.session() as s:
+        n = export_svc.write_mask_set(s, ctx.settings, s.get(Project, project["id"]), out,
+                                      annotator=user_svc.get_by_name(s, "ann1"))
+    assert n == 3
+    assert sorted(p.name for p in (out / "prev").iterdir()) == [f"v{vid:04d}_000010.png",
+                                                                f"v{vid:04d}_000020.png"]
+    assert np.array_equal(read_image(out / "prev" / f"v{vid:04d}_000020.png", color=True),
+                          VideoReader(texture_video, color=True).read(19))
