@@ -165,6 +165,10 @@ def rebalance_assignments(session: Session, project: Project) -> int:
     ever touched.  Returns the number of assignments added (moves included).
     """
     with write_transaction(session):
+        if session.get_bind().dialect.name == "postgresql":
+            # one rebalance of a project at a time (two would insert the same assignment);
+            # the (-1, project) key space is apart from the labels' (frame, annotator) locks
+            session.execute(select(func.pg_advisory_xact_lock(-1, project.id)))
         annotators = [u.id for u in members(session, project) if takes_assignments(u)]
         project_frames = select(Frame.id).join(Video).where(Video.project_id == project.id)
         frames = list(session.scalars(project_frames.order_by(Frame.id)))

@@ -46,8 +46,8 @@ _BAD_NAME = re.compile(r"[\x00-\x1f\x7f<>\"'&`/\\]")
 def check_file_name(name: str | None) -> str:
     """The uploader's file name if harmless as display text; ``BadRequest`` otherwise.
 
-    Names holding a path (``/``, ``\\``, ``..``), control characters or HTML/quote characters
-    are refused outright rather than silently rewritten.
+    Names holding a path (``/``, ``\\``, a leading ``..``), control characters or HTML/quote
+    characters are refused outright rather than silently rewritten.
     """
     if not name:
         raise BadRequest("the file name is missing: send the file part with a file name, "
@@ -55,7 +55,9 @@ def check_file_name(name: str | None) -> str:
     if len(name) > MAX_FILE_NAME:
         raise BadRequest(f"the file name is too long: {len(name)} characters, at most "
                          f"{MAX_FILE_NAME}")
-    if ".." in name or _BAD_NAME.search(name):
+    # no separators are allowed, so ".." can only be the whole name (or lead it): refuse that,
+    # not a harmless "my..video.mp4"
+    if name.startswith("..") or _BAD_NAME.search(name):
         raise BadRequest("file name not allowed: use a plain name without path separators, "
                          "'..', control characters or any of < > \" ' & `")
     suffix = Path(name).suffix.lower()

@@ -274,3 +274,40 @@ def test_import_failure_after_validation_leaves_nothing(ctx, project, monkeypatc
         _import(ctx, project, _set_zip(_small_set()))
     assert calls
     _assert_nothing_imported(ctx)
+
+
+def test_concurrent_rebalances_do_not_collide(ctx, small_video):
+    """Several rebalances of one project at once (members added from two admin tabs, a video
+    upload) must not insert the same assignment twice (a unique violation -> 500)."""
+    import threading
+
+    from app.services import projects as project_svc
+
+    admin, pid, fids = _demo_like(ctx, small_video, overlap=2)
+    for name in ("ann1", "ann2", "ann3"):
+        ctx.user(name)
+    with ctx.session() as s:  # members in, assignments not yet made
+        for name in ("ann1", "ann2", "ann3"):
+            uid = s.scalar(select(User.id).where(User.name == name))
+            s.add(ProjectMember(project_id=pid, user_id=uid))
+        s.commit()
+    assert all(names == set() for names in _assignments(ctx).values())
+    errors: list[BaseException] = []
+    start = threading.Barrier(6)
+
+    def rebalance():
+        try:
+            with ctx.session() as s:
+                start.wait()
+                project_svc.rebalance_assignments(s, s.get(Project, pid))
+        except BaseException as exc:  # noqa: BLE001 - reported below
+            errors.append(exc)
+
+    threads = [threading.Thread(target=rebalance) for _ in range(6)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(60)
+    assert errors == []
+    per_frame = _assignments(ctx)
+    assert all(len(names) == 2 and "synth" not in names for names in per_frame.values())

@@ -45,6 +45,14 @@ def test_bad_upload_is_refused_and_leaves_nothing(ctx, project, real_mp4, case):
     _assert_nothing_stored(ctx)
 
 
+def test_dots_inside_a_plain_name_are_fine(ctx, project, real_mp4):
+    r = _upload(ctx, project, "hall.v2..final.mp4", real_mp4)
+    assert r.status_code == 201, r.text
+    assert r.json()["original_name"] == "hall.v2..final.mp4"
+    r = _upload(ctx, project, "..mp4", real_mp4)
+    assert r.status_code == 400 and r.json()["type"] == "bad_request"
+
+
 def test_over_limit_by_content_length_is_refused_before_reading(ctx, project):
     r = ctx.client.post(f"/api/projects/{project['id']}/videos",
                         content=b"x" * 10, headers={**project["admin"]["headers"],
