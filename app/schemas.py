@@ -2,16 +2,26 @@
 
 from __future__ import annotations
 
-from datetime import datetime
+from datetime import UTC, datetime
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, StrictInt, StringConstraints
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, StrictInt, StringConstraints
 
 Name = Annotated[str, StringConstraints(pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")]
 LabelName = Literal["wall", "floor", "ceiling", "object"]
 Role = Literal["admin", "reviewer", "annotator"]
 #: a cell's row or column: a JSON integer only (``true`` or ``"1"`` is refused, not coerced)
 SmallInt = Annotated[StrictInt, Field(ge=0, le=10_000)]
+
+
+def _as_utc(value: datetime) -> datetime:
+    """Stored times are UTC; SQLite gives them back naive, PostgreSQL aware: make every
+    response say UTC the same way (ISO 8601 with ``Z``)."""
+    return value.replace(tzinfo=UTC) if value.tzinfo is None else value.astimezone(UTC)
+
+
+#: a UTC time in responses, always serialised with its zone (``...Z``)
+UTCDateTime = Annotated[datetime, AfterValidator(_as_utc)]
 
 
 class Problem(BaseModel):
@@ -65,8 +75,8 @@ class TokenInfo(BaseModel):
     id: int
     user: str
     name: str
-    created_at: datetime
-    revoked_at: datetime | None
+    created_at: UTCDateTime
+    revoked_at: UTCDateTime | None
 
 
 class ProjectCreate(BaseModel):
@@ -100,7 +110,7 @@ class ProjectOut(BaseModel):
     every: int
     overlap: int
     blind: bool
-    created_at: datetime
+    created_at: UTCDateTime
 
 
 class ProjectDetail(ProjectOut):
@@ -126,7 +136,7 @@ class VideoOut(BaseModel):
     height: int
     every: int
     n_frames: int = 0
-    created_at: datetime
+    created_at: UTCDateTime
 
 
 class FrameOut(BaseModel):
@@ -198,7 +208,7 @@ class HistoryOut(BaseModel):
     old: str | None
     new: str | None
     changed_by: str
-    changed_at: datetime
+    changed_at: UTCDateTime
 
 
 ProjectDetail.model_rebuild()

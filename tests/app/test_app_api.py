@@ -304,3 +304,23 @@ def test_import_set_bad_input_stores_nothing(ctx, project):
     assert [p for p in ctx.settings.data_dir.rglob("*") if p.is_file()
             and p.parent.name in ("tmp", "frames", "uploads")] == []
     assert [p.name for p in ctx.settings.frames_dir.iterdir()] == []
+
+
+def test_times_are_utc_with_their_zone_in_every_response(ctx, project, video):
+    """Stored UTC times come back naive from SQLite and aware from PostgreSQL; every response
+    must say UTC the same way, and a read must give what the create gave."""
+    from datetime import UTC, datetime
+
+    H = project["admin"]["headers"]
+    created = ctx.client.post("/api/projects", json={"name": "p2"}, headers=H).json()
+    listed = {p["name"]: p for p in ctx.client.get("/api/projects", headers=H).json()}
+    assert created["created_at"].endswith("Z")
+    assert listed["p2"]["created_at"] == created["created_at"]
+    assert listed["p1"]["created_at"].endswith("Z")
+    vids = ctx.client.get(f"/api/projects/{project['id']}/videos", headers=H).json()
+    tokens = ctx.client.get("/api/tokens", headers=H).json()
+    stamps = [v["created_at"] for v in vids] + [t["created_at"] for t in tokens]
+    assert stamps and all(s.endswith("Z") for s in stamps)
+    for s in stamps + [created["created_at"]]:
+        t = datetime.fromisoformat(s)
+        assert t.tzinfo is not None and abs((datetime.now(UTC) - t).total_seconds()) < 600
