@@ -148,11 +148,6 @@ def write_mask_set(session: Session, settings: Settings, project: Project, out_d
     return n
 
 
-def _relative(exc: Exception, path: Path, rel: str) -> str:
-    """A reader's message with the file's server path replaced by its place in the set."""
-    return str(exc).replace(str(path.resolve()), rel).replace(str(path), rel)
-
-
 def import_labelled_set(session: Session, settings: Settings, project: Project, set_dir: Path, *,
                         annotator_name: str, changed_by: User | None = None,
                         display_name: str | None = None) -> Video:
@@ -185,14 +180,14 @@ def import_labelled_set(session: Session, settings: Settings, project: Project, 
         try:
             shape = read_image(img).shape[:2]
         except VideoError as exc:
-            raise Invalid(f"{display}: {_relative(exc, img, f'images/{img.name}')}") from None
+            raise Invalid(f"{display}: {video_svc.public_message(str(exc), img, f'images/{img.name}')}") from None
         prev_path = prev_files.get(img.stem)
         if prev_path is not None:
             prel = f"prev/{prev_path.name}"
             try:
                 pshape = read_image(prev_path).shape[:2]
             except VideoError as exc:
-                raise Invalid(f"{display}: {_relative(exc, prev_path, prel)}") from None
+                raise Invalid(f"{display}: {video_svc.public_message(str(exc), prev_path, prel)}") from None
             if pshape != shape:
                 raise Invalid(f"{display}: {prel}: frame before is {pshape[1]}x{pshape[0]}, "
                               f"image {shape[1]}x{shape[0]}")
@@ -208,7 +203,7 @@ def import_labelled_set(session: Session, settings: Settings, project: Project, 
                                  f"{shape[1]}x{shape[0]}")
             grids[img.stem] = mask_to_cell_labels(mask, cell_size=project.cell_size)
         except VideoError as exc:
-            raise Invalid(f"{display}: {_relative(exc, mask_path, rel)}") from None
+            raise Invalid(f"{display}: {video_svc.public_message(str(exc), mask_path, rel)}") from None
         except ValueError as exc:
             raise Invalid(f"{display}: {rel}: {exc}") from None
     ex = video_svc.extract_folder(settings, project, images_dir, error_name=f"{display}: images",

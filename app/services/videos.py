@@ -96,9 +96,10 @@ class _Extracted:
     height: int
 
 
-def _public(msg: str, path: Path, display: str) -> str:
-    """A decoder message with server paths replaced by the display name."""
-    return msg.replace(str(path), display).replace(str(path.resolve()), display)
+def public_message(msg: str, path: Path, display: str) -> str:
+    """A reader's message with the file's server path replaced by ``display`` (its name for
+    the user).  The resolved path goes first: the path as given may be a suffix of it."""
+    return msg.replace(str(path.resolve()), display).replace(str(path), display)
 
 
 def _write_frame(folder: Path, name: str, rgb: np.ndarray, fmt: str) -> None:
@@ -141,7 +142,7 @@ def _extract(settings: Settings, source: Path, display: str, every: int, cell_si
     try:
         info = VideoReader(source, count_frames=True).info
     except VideoError as exc:
-        raise Invalid(f"not a readable video: {_public(str(exc), source, display)}") from None
+        raise Invalid(f"not a readable video: {public_message(str(exc), source, display)}") from None
     check_complete(info, display)
     try:
         grid_shape(info.height, info.width, cell_size=cell_size)
@@ -172,7 +173,7 @@ def _extract(settings: Settings, source: Path, display: str, every: int, cell_si
                     prev = read_image(prevs[fr.index], color=True)
                 except VideoError as exc:
                     raise Invalid(f"{display}: {where}: "
-                                  f"{_public(str(exc), prevs[fr.index], where)}") from None
+                                  f"{public_message(str(exc), prevs[fr.index], where)}") from None
                 if prev.shape[:2] != (h, w):
                     raise Invalid(f"{display}: {where} is {prev.shape[1]}x{prev.shape[0]}, "
                                   f"its frame {w}x{h}")
@@ -183,7 +184,7 @@ def _extract(settings: Settings, source: Path, display: str, every: int, cell_si
                            "width": w, "height": h, "rows": g.rows, "cols": g.cols})
     except VideoError as exc:
         shutil.rmtree(folder, ignore_errors=True)
-        raise Invalid(f"not a readable video: {_public(str(exc), source, display)}") from None
+        raise Invalid(f"not a readable video: {public_message(str(exc), source, display)}") from None
     except BaseException:
         shutil.rmtree(folder, ignore_errors=True)
         raise

@@ -312,3 +312,15 @@ def test_header_count_slack_of_one_frame():
         check_complete(ok, "v.mp4")
     with pytest.raises(Invalid, match="header lists 200 frames but only 198 decode"):
         check_complete(info(198, 200), "v.mp4")
+
+
+def test_public_message_hides_relative_and_resolved_paths(tmp_path, monkeypatch):
+    from pathlib import Path
+
+    from app.services.videos import public_message
+
+    monkeypatch.chdir(tmp_path)
+    rel = Path("data") / "tmp" / "a.png"
+    for shown in (str(rel), str(rel.resolve())):
+        msg = public_message(f"{shown}: not a readable image", rel, "images/a.png")
+        assert msg == "images/a.png: not a readable image"
