@@ -15,6 +15,7 @@ from sqlalchemy import (
     Integer,
     SmallInteger,
     String,
+    Text,
     UniqueConstraint,
 )
 from sqlalchemy.orm import Mapped, mapped_column, relationship
@@ -120,6 +121,8 @@ class Video(Base):
     height: Mapped[int] = mapped_column(Integer)
     every: Mapped[int] = mapped_column(Integer)
     size_bytes: Mapped[int] = mapped_column(Integer, default=0)
+    #: sha256 of the uploaded file ("" when unknown), to warn about duplicate uploads
+    sha256: Mapped[str] = mapped_column(String(64), default="", server_default="")
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
 
     project: Mapped[Project] = relationship()
@@ -166,6 +169,10 @@ class Label(Base):
     row: Mapped[int] = mapped_column(SmallInteger)
     col: Mapped[int] = mapped_column(SmallInteger)
     label: Mapped[int] = mapped_column(SmallInteger)
+    #: how the label came about: ``annotator`` (painted), ``review`` (a reviewer accepted or
+    #: corrected a prediction), ``prelabel`` (an annotator confirmed a model's pre-label)
+    source: Mapped[str] = mapped_column(String(16), default="annotator",
+                                        server_default="annotator")
     updated_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
 
     __table_args__ = (
@@ -190,3 +197,141 @@ class LabelHistory(Base):
     changed_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
 
     __table_args__ = (Index("ix_label_history_frame_annotator", "frame_id", "annotator_id"),)
+
+
+# -- jobs, models, predictions (issue #11), gold labels (issue #10) ---------------------------
+
+JOB_KINDS = ("extract", "train", "predict")
+JOB_STATES = ("queued", "running", "done", "failed", "cancelled")
+LABEL_SOURCES = ("annotator", "review", "prelabel")
+
+
+class Job(Base):
+    """A unit of pipeline work (frame extraction, training, prediction) run off the request.
+
+    Progress is ``done`` of ``total`` work units (frames); ``params`` holds what was asked and
+    ``result`` what was made (e.g. ``{"model_id": 3}``).  Results are only visible once
+    ``status`` is ``done``: the job writes its outputs and flips the status in one transaction.
+    """
+
+    __tablename__ = "jobs"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    project_id: Mapped[int] = mapped_column(ForeignKey("projects.id", ondelete="CASCADE"),
+                                            index=True)
+    kind: Mapped[str] = mapped_column(String(16))
+    status: Mapped[str] = mapped_column(String(16), default="queued")
+    params: Mapped[dict] = mapped_column(JSON, default=dict)
+    result: Mapped[dict] = mapped_column(JSON, default=dict)
+    done: Mapped[int] = mapped_column(Integer, default=0)
+    total: Mapped[int] = mapped_column(Integer, default=0)
+    #: newline-separated log lines (bounded by the runner)
+    log: Mapped[str] = mapped_column(Text, default="")
+    error: Mapped[str] = mapped_column(Text, default="")
+    cancel_requested: Mapped[bool] = mapped_column(Boolean, default=False)
+    created_by_id: Mapped[int | None] = mapped_column(
+        ForeignKey("users.id", ondelete="SET NULL"), nullable=True)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    started_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+    finished_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+    #: last progress write (a running job whose heartbeat stops was lost with its process)
+    heartbeat_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+
+    __table_args__ = (
+        CheckConstraint("kind IN ('extract', 'train', 'predict')", name="kind"),
+        CheckConstraint("status IN ('queued', 'running', 'done', 'failed', 'cancelled')",
+                        name="status"),
+        Index("ix_jobs_status", "status"),
+    )
+
+
+class CellModel(Base):
+    """A trained (or uploaded) cell model of a project: the registry row of one model file."""
+
+    __tablename__ = "cell_models"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    project_id: Mapped[int] = mapped_column(ForeignKey("projects.id", ondelete="CASCADE"),
+                                            index=True)
+    #: 1, 2, ... within the project
+    version: Mapped[int] = mapped_column(Integer)
+    name: Mapped[str] = mapped_column(String(128), default="")
+    source: Mapped[str] = mapped_column(String(16), default="train")  # train | upload
+    feature_set: Mapped[str] = mapped_column(String(32), default="")
+    classifier: Mapped[str] = mapped_column(String(32), default="")
+    params: Mapped[dict] = mapped_column(JSON, default=dict)
+    #: videos, annotators / label source, cells, class balance
+    training_summary: Mapped[dict] = mapped_column(JSON, default=dict)
+    #: the library's evaluation on held-out labelled frames (monoobs.evaluate)
+    evaluation: Mapped[dict] = mapped_column(JSON, default=dict)
+    training_seconds: Mapped[float] = mapped_column(Float, default=0.0)
+    #: generated file name under data_dir/models
+    file_name: Mapped[str] = mapped_column(String(64))
+    size_bytes: Mapped[int] = mapped_column(Integer, default=0)
+    sha256: Mapped[str] = mapped_column(String(64), default="")
+    job_id: Mapped[int | None] = mapped_column(ForeignKey("jobs.id", ondelete="SET NULL"),
+                                               nullable=True)
+    created_by_id: Mapped[int | None] = mapped_column(
+        ForeignKey("users.id", ondelete="SET NULL"), nullable=True)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+
+    __table_args__ = (UniqueConstraint("project_id", "version"),)
+
+
+class PredictionFrame(Base):
+    """One predicted frame of a prediction job: the cell labels and scores of a video frame.
+
+    ``labels`` is ``rows`` x ``cols`` label codes (0-4, 4 = unknown), ``scores`` the per-cell
+    decision values ``[row][col][class]``; ``margin`` the frame's mean top-two score margin
+    (lower = less certain), for sorting a review by uncertainty.
+    """
+
+    __tablename__ = "prediction_frames"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    job_id: Mapped[int] = mapped_column(ForeignKey("jobs.id", ondelete="CASCADE"))
+    video_id: Mapped[int] = mapped_column(ForeignKey("videos.id", ondelete="CASCADE"),
+                                          index=True)
+    frame_index: Mapped[int] = mapped_column(Integer)
+    rows: Mapped[int] = mapped_column(Integer)
+    cols: Mapped[int] = mapped_column(Integer)
+    labels: Mapped[list] = mapped_column(JSON)
+    scores: Mapped[list] = mapped_column(JSON)
+    margin: Mapped[float] = mapped_column(Float, default=0.0)
+
+    __table_args__ = (UniqueConstraint("job_id", "frame_index"),)
+
+
+class GoldLabel(Base):
+    """A reviewer's decision on a cell (adjudication): overrides consensus in exports."""
+
+    __tablename__ = "gold_labels"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    frame_id: Mapped[int] = mapped_column(ForeignKey("frames.id", ondelete="CASCADE"))
+    row: Mapped[int] = mapped_column(SmallInteger)
+    col: Mapped[int] = mapped_column(SmallInteger)
+    label: Mapped[int] = mapped_column(SmallInteger)
+    decided_by_id: Mapped[int] = mapped_column(ForeignKey("users.id", ondelete="CASCADE"))
+    decided_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+
+    __table_args__ = (
+        UniqueConstraint("frame_id", "row", "col"),
+        CheckConstraint("label >= 0 AND label <= 3", name="label_code"),
+    )
+
+
+class GoldHistory(Base):
+    """Every change of a gold label: who, when, old -> new (``None`` = no gold label)."""
+
+    __tablename__ = "gold_history"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    frame_id: Mapped[int] = mapped_column(ForeignKey("frames.id", ondelete="CASCADE"),
+                                          index=True)
+    row: Mapped[int] = mapped_column(SmallInteger)
+    col: Mapped[int] = mapped_column(SmallInteger)
+    old_label: Mapped[int | None] = mapped_column(SmallInteger, nullable=True)
+    new_label: Mapped[int | None] = mapped_column(SmallInteger, nullable=True)
+    changed_by_id: Mapped[int] = mapped_column(ForeignKey("users.id", ondelete="CASCADE"))
+    changed_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
