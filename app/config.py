@@ -35,6 +35,13 @@ class Settings(BaseSettings):
     default_cell_size: int = 80
     default_overlap: int = 1
     frame_format: str = "png"
+    #: processes of the local job pool (0: the machine's cores)
+    job_workers: int = Field(default=0, ge=0)
+    #: jobs running at once (each sends its compute to the pool)
+    job_concurrency: int = Field(default=1, ge=1)
+    #: ``tcp://host:port`` of a dask.distributed scheduler: jobs compute there instead of the
+    #: local pool (video and model files must be reachable by the workers at the same path)
+    dask_scheduler: str | None = None
     sqlite_busy_timeout_ms: int = 10_000
 
     # -- derived ------------------------------------------------------------------------------
@@ -67,12 +74,17 @@ class Settings(BaseSettings):
         return self.data_dir / "frames"
 
     @property
+    def models_dir(self) -> Path:
+        return self.data_dir / "models"
+
+    @property
     def tmp_dir(self) -> Path:
         return self.data_dir / "tmp"
 
     def ensure_dirs(self) -> None:
         """Create the data directory and its sub-folders."""
-        for d in (self.data_dir, self.uploads_dir, self.frames_dir, self.tmp_dir):
+        for d in (self.data_dir, self.uploads_dir, self.frames_dir, self.models_dir,
+                  self.tmp_dir):
             d.mkdir(parents=True, exist_ok=True)
 
     def secret(self) -> str:
