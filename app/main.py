@@ -19,6 +19,8 @@ from starlette.middleware.sessions import SessionMiddleware
 from app.config import Settings, get_settings
 from app.db import TIMINGS, Checkpointer, make_engine, make_session_factory
 from app.error_handlers import install_error_handlers
+from app.jobs import routes as job_routes
+from app.jobs.runner import JobRunner
 from app.routes import admin, api_labels, api_projects, api_users, api_videos, auth, pages
 from app.security import RateLimiter
 from app.templating import templates
@@ -77,6 +79,9 @@ def create_app(settings: Settings | None = None, *, migrate: bool = True) -> Fas
 
             await run_in_threadpool(upgrade, settings)
         checkpointer = Checkpointer(engine).start() if settings.is_sqlite else None
+        runner = JobRunner(settings, app.state.session_factory)
+        app.state.job_runner = runner
+        await run_in_threadpool(runner.recover)
         # what start-up made (modules, routes, schemas) lives as long as the process: in the
         # permanent generation a full collection no longer walks it (bench/concurrency.py:
         # a gen-2 pass took ~90 ms on the event loop, stalling every request in flight)
@@ -84,6 +89,7 @@ def create_app(settings: Settings | None = None, *, migrate: bool = True) -> Fas
         gc.freeze()
         yield
         gc.unfreeze()  # an app made again in this process (tests) starts from a clean heap
+        await run_in_threadpool(runner.close)
         if checkpointer is not None:
             await run_in_threadpool(checkpointer.stop)
         engine.dispose()
@@ -106,4 +112,6 @@ def create_app(settings: Settings | None = None, *, migrate: bool = True) -> Fas
     app.mount("/static", StaticFiles(directory=str(ROOT / "static")), name="static")
     for module in (auth, pages, admin, api_users, api_projects, api_videos, api_labels):
         app.include_router(module.router)
+    app.include_router(job_routes.router)
+    app.include_router(job_routes.pages)
     return app

@@ -28,6 +28,7 @@ from collections.abc import Callable
 from concurrent.futures import Executor, ProcessPoolExecutor, ThreadPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
+from typing import Any
 
 from sqlalchemy import select
 from sqlalchemy.orm import Session, sessionmaker
@@ -42,8 +43,13 @@ log = logging.getLogger("monoobs.jobs")
 Publish = Callable[[Session], dict]
 Handler = Callable[["JobContext"], Publish]
 
-#: job kind -> handler; filled by the domain modules (``register_handler``)
+#: check a submission's parameters (4xx on bad input) and return them normalised
+Validate = Callable[[Session, Any, dict], dict]
+
+#: job kind -> handler; filled by the domain modules (``register_kind``)
 HANDLERS: dict[str, Handler] = {}
+#: job kind -> parameter check run at submission
+VALIDATORS: dict[str, Validate] = {}
 
 #: log lines kept on a job row
 MAX_LOG_LINES = 200
@@ -51,6 +57,13 @@ MAX_LOG_LINES = 200
 
 def register_handler(kind: str, handler: Handler) -> None:
     """Make ``handler`` run the jobs of ``kind``."""
+    HANDLERS[kind] = handler
+
+
+def register_kind(kind: str, validate: Validate, handler: Handler) -> None:
+    """A job kind: ``validate(session, project, params) -> params`` runs at submission (it
+    raises the app's 4xx errors), ``handler`` in the runner."""
+    VALIDATORS[kind] = validate
     HANDLERS[kind] = handler
 
 
@@ -324,5 +337,6 @@ def job_error_message(exc: BaseException) -> str:
     return f"{name}: {text.splitlines()[0][:1500] if text else 'no message'}{at}"
 
 
-__all__ = ["HANDLERS", "JobCancelled", "JobContext", "JobError", "JobRunner", "Publish",
-           "default_workers", "job_error_message", "make_executor", "register_handler"]
+__all__ = ["HANDLERS", "VALIDATORS", "JobCancelled", "JobContext", "JobError", "JobRunner",
+           "Publish", "default_workers", "job_error_message", "make_executor", "register_handler",
+           "register_kind"]
