@@ -16,6 +16,8 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.staticfiles import StaticFiles
 from starlette.middleware.sessions import SessionMiddleware
 
+from app.cellmodels import kinds as model_kinds
+from app.cellmodels import routes as model_routes
 from app.config import Settings, get_settings
 from app.db import TIMINGS, Checkpointer, make_engine, make_session_factory
 from app.error_handlers import install_error_handlers
@@ -112,6 +114,7 @@ def create_app(settings: Settings | None = None, *, migrate: bool = True) -> Fas
     app.mount("/static", StaticFiles(directory=str(ROOT / "static")), name="static")
     for module in (auth, pages, admin, api_users, api_projects, api_videos, api_labels):
         app.include_router(module.router)
-    app.include_router(job_routes.router)
-    app.include_router(job_routes.pages)
+    model_kinds.register()
+    for router in (job_routes.router, job_routes.pages, model_routes.router, model_routes.pages):
+        app.include_router(router)
     return app

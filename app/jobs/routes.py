@@ -13,7 +13,7 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.sse import EventSourceResponse, ServerSentEvent
 from pydantic import BaseModel, ConfigDict, Field
 
-from app.deps import CurrentUserDep, PageUserDep, SessionDep
+from app.deps import CurrentUserDep, PageUserDep, SessionDep, SettingsDep
 from app.errors import Invalid, NotFound
 from app.jobs import service as job_svc
 from app.jobs.runner import VALIDATORS, JobRunner
@@ -64,14 +64,14 @@ def _visible_job(session, user: User, job_id: int) -> Job:
 @router.post("/api/projects/{project_id}/jobs", status_code=202,
              summary="Submit a job (extract, train, predict)")
 def submit_job(project_id: Id, body: JobSubmit, request: Request, response: Response,
-               session: SessionDep, user: CurrentUserDep) -> dict:
+               session: SessionDep, settings: SettingsDep, user: CurrentUserDep) -> dict:
     """Validate and queue a job; answers 202 with the job and its URL in ``Location``.
     Bad parameters are a 4xx here, never a failed job later."""
     project = _reviewable_project(session, user, project_id)
     if body.kind not in JOB_KINDS or body.kind not in VALIDATORS:
         raise Invalid(f"unknown job kind {body.kind!r} (one of "
                       f"{', '.join(k for k in JOB_KINDS if k in VALIDATORS)})")
-    params = VALIDATORS[body.kind](session, project, dict(body.params))
+    params = VALIDATORS[body.kind](session, project, dict(body.params), settings)
     job = job_svc.create_job(session, _runner(request), project, body.kind, params, user=user)
     response.headers["Location"] = f"/api/jobs/{job.id}"
     session.refresh(job)

@@ -44,7 +44,7 @@ Publish = Callable[[Session], dict]
 Handler = Callable[["JobContext"], Publish]
 
 #: check a submission's parameters (4xx on bad input) and return them normalised
-Validate = Callable[[Session, Any, dict], dict]
+Validate = Callable[[Session, Any, dict, Settings], dict]
 
 #: job kind -> handler; filled by the domain modules (``register_kind``)
 HANDLERS: dict[str, Handler] = {}
@@ -61,8 +61,8 @@ def register_handler(kind: str, handler: Handler) -> None:
 
 
 def register_kind(kind: str, validate: Validate, handler: Handler) -> None:
-    """A job kind: ``validate(session, project, params) -> params`` runs at submission (it
-    raises the app's 4xx errors), ``handler`` in the runner."""
+    """A job kind: ``validate(session, project, params, settings) -> params`` runs at
+    submission (it raises the app's 4xx errors), ``handler`` in the runner."""
     VALIDATORS[kind] = validate
     HANDLERS[kind] = handler
 

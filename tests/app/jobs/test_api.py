@@ -19,7 +19,7 @@ def kinds():
     are tested in their domains)."""
     saved_h, saved_v = dict(runner_mod.HANDLERS), dict(runner_mod.VALIDATORS)
 
-    def validate(session, project, params):
+    def validate(session, project, params, settings):
         n = params.get("n", 10)
         if not isinstance(n, int) or isinstance(n, bool) or n < 1:
             raise Invalid("n must be a whole number >= 1")

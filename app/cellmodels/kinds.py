@@ -1,0 +1,314 @@
+"""The ``train`` and ``predict`` job kinds: parameter checks at submission (a 4xx, never a
+failed job later) and the handlers the runner calls."""
+
+from __future__ import annotations
+
+import shutil
+from collections import defaultdict
+from pathlib import Path
+
+import cv2
+import numpy as np
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from app.cellmodels import service as model_svc
+from app.cellmodels.training import CLASSIFIERS, check_model_file, train_from_sets
+from app.config import Settings
+from app.errors import Invalid
+from app.jobs.runner import JobCancelled, JobContext, JobError, Publish, register_kind
+from app.jobs.worker import job_folder, run_in_worker
+from app.models import CellModel, Frame, Job, PredictionFrame, Project, Video
+from app.services import export as export_svc
+from app.services import videos as video_svc
+
+FEATURE_SETS = ("all", "fd", "bss", "brightness")
+
+
+def _flag(params: dict, key: str, default: bool) -> bool:
+    value = params.get(key, default)
+    if not isinstance(value, bool):
+        raise Invalid(f"{key} must be true or false")
+    return value
+
+
+def _whole(params: dict, key: str, default: int, *, low: int = 1) -> int:
+    value = params.get(key, default)
+    if isinstance(value, bool) or not isinstance(value, int) or value < low:
+        raise Invalid(f"{key} must be a whole number >= {low}, got {value!r}")
+    return value
+
+
+def _number(params: dict, key: str, default: float) -> float:
+    value = params.get(key, default)
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise Invalid(f"{key} must be a number, got {value!r}")
+    return float(value)
+
+
+# -- train -------------------------------------------------------------------------------------
+TRAIN_KEYS = {"videos", "labels", "features", "classifier", "kernel", "C", "gamma", "coef0",
+              "mode", "search", "min_votes", "name"}
+
+
+def validate_train(session: Session, project: Project, params: dict,
+                   settings: Settings) -> dict:
+    """``{"videos": [ids] | None, "labels": "consensus" | "gold" | "annotator:NAME",
+    "features": "all", "classifier": "svm" | "boosting", "kernel", "C", "gamma", "coef0",
+    "mode": "wall_object" | "four", "search": bool, "min_votes": 1, "name": str}``."""
+    unknown = sorted(set(params) - TRAIN_KEYS)
+    if unknown:
+        raise Invalid(f"unknown train parameters: {', '.join(unknown)}")
+    from monoobs.extract import resolve_families
+    from monoobs.training import split_feature_spec
+
+    features = params.get("features", "all")
+    try:
+        base, _ = split_feature_spec(str(features))
+        resolve_families(base)
+    except ValueError as exc:
+        raise Invalid(f"features {features!r}: {exc}") from None
+    classifier = params.get("classifier", "svm")
+    if classifier not in CLASSIFIERS:
+        raise Invalid(f"classifier must be one of {', '.join(CLASSIFIERS)}")
+    kernel = params.get("kernel", "sigmoid")
+    if kernel not in ("sigmoid", "rbf", "linear"):
+        raise Invalid("kernel must be sigmoid, rbf or linear")
+    gamma = params.get("gamma", "scale")
+    if gamma not in ("scale", "auto") and (isinstance(gamma, bool)
+                                           or not isinstance(gamma, int | float) or gamma <= 0):
+        raise Invalid("gamma must be 'scale', 'auto' or a positive number")
+    mode = params.get("mode", "wall_object")
+    if mode not in ("wall_object", "four"):
+        raise Invalid("mode must be wall_object or four")
+    labels = params.get("labels", "consensus")
+    source, annotator_id = model_svc.parse_label_source(session, project, labels)
+    videos = model_svc.project_video_ids(session, project, params.get("videos"))
+    min_votes = _whole(params, "min_votes", 1)
+    grids = model_svc.label_grids(session, project, videos, source, annotator_id,
+                                  min_votes=min_votes)
+    if not grids:
+        raise Invalid(f"no labelled frame in the chosen videos for labels={labels!r}; label "
+                      "some cells first (or pick another label source)")
+    C = _number(params, "C", 1.0)
+    if C <= 0:
+        raise Invalid("C must be > 0")
+    name = params.get("name", "")
+    if not isinstance(name, str) or len(name) > 128:
+        raise Invalid("name must be text of at most 128 characters")
+    return {"videos": videos, "labels": labels, "features": str(features),
+            "classifier": classifier, "kernel": kernel, "C": C, "gamma": gamma,
+            "coef0": _number(params, "coef0", 0.0), "mode": mode,
+            "search": _flag(params, "search", False), "min_votes": min_votes, "name": name,
+            "labelled_frames": len(grids)}
+
+
+def _write_set(settings, frames: list[tuple[Frame, np.ndarray]], cell_size: int,
+               out: Path) -> None:
+    """A labelled set folder (images/, masks/, prev/) of the given frames and cell grids."""
+    for sub in ("images", "masks", "prev"):
+        (out / sub).mkdir(parents=True, exist_ok=True)
+    for frame, grid in frames:
+        stem = f"{frame.index:06d}"
+        shutil.copyfile(video_svc.frame_file(settings, frame), out / "images" / f"{stem}.png")
+        mask = export_svc.grid_to_mask(frame, grid, cell_size)
+        if not cv2.imwrite(str(out / "masks" / f"{stem}.png"), mask):
+            raise OSError(f"could not write the mask of frame {frame.id}")
+        prev = video_svc.prev_file(settings, frame)
+        if prev is not None:
+            shutil.copyfile(prev, out / "prev" / f"{stem}.png")
+
+
+def split_holdout(by_video: dict[int, list[tuple[Frame, np.ndarray]]]
+                  ) -> tuple[dict[int, list], dict[int, list]]:
+    """Hold-out frames for the registry's evaluation: with two or more labelled videos the
+    last one (unseen video, the honest case); with one video its last fifth of labelled
+    frames in time (at least one frame when it has two or more)."""
+    vids = sorted(by_video)
+    if len(vids) >= 2:
+        return {v: by_video[v] for v in vids[:-1]}, {vids[-1]: by_video[vids[-1]]}
+    v = vids[0]
+    frames = sorted(by_video[v], key=lambda fg: fg[0].index)
+    k = len(frames) // 5 if len(frames) >= 10 else (1 if len(frames) >= 2 else 0)
+    return {v: frames[:len(frames) - k]}, ({v: frames[len(frames) - k:]} if k else {})
+
+
+def run_train(ctx: JobContext) -> Publish:
+    p = ctx.params
+    with ctx.session_factory() as session:
+        project = session.get(Project, ctx.project_id)
+        if project is None:
+            raise JobError("the project was deleted")
+        source, annotator_id = model_svc.parse_label_source(session, project, p["labels"])
+        grids = model_svc.label_grids(session, project, p["videos"], source, annotator_id,
+                                      min_votes=p.get("min_votes", 1))
+        frames = {f.id: f for f in session.scalars(select(Frame).where(Frame.id.in_(grids)))}
+        by_video: dict[int, list[tuple[Frame, np.ndarray]]] = defaultdict(list)
+        for fid, grid in grids.items():
+            by_video[frames[fid].video_id].append((frames[fid], grid))
+        cell_size = project.cell_size
+        project_name = project.name
+    if not by_video:
+        raise JobError("the chosen labels were removed before the job started")
+    train, hold = split_holdout(by_video)
+    folder = job_folder(ctx)
+    train_dirs, hold_dirs = [], []
+    for v, items in train.items():
+        _write_set(ctx.settings, items, cell_size, folder / f"video{v}")
+        train_dirs.append(str(folder / f"video{v}"))
+    for v, items in hold.items():
+        _write_set(ctx.settings, items, cell_size, folder / f"video{v}-holdout")
+        hold_dirs.append(str(folder / f"video{v}-holdout"))
+    ctx.log(f"{sum(len(i) for i in train.values())} training frames, "
+            f"{sum(len(i) for i in hold.values())} held out")
+    ctx.check_cancelled()
+    final, tmp = model_svc.new_model_path(ctx.settings)
+    spec = {k: p[k] for k in ("features", "classifier", "kernel", "C", "gamma", "coef0", "mode",
+                              "search")}
+    try:
+        info = run_in_worker(ctx, train_from_sets, train_dirs, hold_dirs, spec, str(tmp),
+                             folder=folder)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+    ev = info["evaluation"]
+    if ev:
+        ctx.log(f"held-out misclassification {ev['misclassification_pct']:.1f}% "
+                f"(majority {ev['majority_baseline_pct']:.1f}%)")
+    info.update(feature_set=p["features"], classifier=p["classifier"],
+                params={**spec, "labels": p["labels"], "videos": p["videos"]})
+    info["training_summary"].update(videos=sorted(train), holdout_videos=sorted(hold),
+                                    labels=p["labels"])
+
+    def publish(session: Session) -> dict:
+        project = session.get(Project, ctx.project_id)
+        if project is None:
+            tmp.unlink(missing_ok=True)
+            raise JobError("the project was deleted")
+        job = session.get(Job, ctx.job_id)
+        created_by = job.created_by_id if job is not None else None
+        row = model_svc.register_model(session, ctx.settings, project, tmp_file=tmp,
+                                       final_file=final, source="train", info=info,
+                                       user_id=created_by, job_id=ctx.job_id,
+                                       name=p.get("name") or f"{project_name} (job {ctx.job_id})")
+        return {"model_id": row.id, "version": row.version, "evaluation": ev}
+
+    return publish
+
+
+# -- predict -----------------------------------------------------------------------------------
+PREDICT_KEYS = {"model_id", "video_id", "every", "smooth"}
+
+
+def validate_predict(session: Session, project: Project, params: dict,
+                     settings: Settings) -> dict:
+    """``{"model_id", "video_id", "every": project's step, "smooth": true}``; the model file is
+    loaded and checked against this code's feature layout, the video must be a stored video
+    file with frames."""
+    unknown = sorted(set(params) - PREDICT_KEYS)
+    if unknown:
+        raise Invalid(f"unknown predict parameters: {', '.join(unknown)}")
+    model_id = _whole(params, "model_id", 0)
+    video_id = _whole(params, "video_id", 0)
+    model = session.get(CellModel, model_id)
+    if model is None or model.project_id != project.id:
+        raise Invalid(f"model {model_id} is not a model of project {project.name!r}")
+    video = session.get(Video, video_id)
+    if video is None or video.project_id != project.id:
+        raise Invalid(f"video {video_id} is not in project {project.name!r}")
+    if video.kind != "video" or not video.stored_name:
+        raise Invalid(f"video {video_id} ({video.original_name}) is an image set: prediction "
+                      "jobs need a video file")
+    path = Path(settings.uploads_dir) / video.stored_name
+    if not path.is_file():
+        raise Invalid(f"the file of video {video_id} ({video.original_name}) is missing")
+    if video.frame_count < 1:
+        raise Invalid(f"video {video_id} has no frames")
+    every = _whole(params, "every", project.every)
+    if every > video.frame_count:
+        raise Invalid(f"every {every} is more than the video's {video.frame_count} frames")
+    try:
+        check_model_file(str(model_svc.model_file(settings, model)))
+    except ValueError as exc:
+        raise Invalid(f"model {model_id}: {str(exc).splitlines()[0]}") from None
+    return {"model_id": model_id, "video_id": video_id, "every": every,
+            "smooth": _flag(params, "smooth", True),
+            "frames": len(range(0, video.frame_count, every))}
+
+
+def _frame_margin(scores: np.ndarray | None) -> float:
+    """Mean over cells of the top-two decision-value gap (small: the model hesitates)."""
+    if scores is None or scores.shape[-1] < 2:
+        return 0.0
+    top = np.sort(scores, axis=-1)
+    return float(np.mean(top[..., -1] - top[..., -2]))
+
+
+def predict_frames(ctx: JobContext, video_path: Path, model_path: Path, every: int,
+                   smooth: bool) -> tuple[list[tuple[int, np.ndarray, np.ndarray | None]],
+                                          list[int]]:
+    """``(frame index, labels, scores)`` of every ``every``-th frame (the library's one
+    prediction path), with progress and cancellation; and the model's class codes (the
+    order of the scores)."""
+    from monoobs.pipeline import iter_video
+    from monoobs.smooth import smooth_scores
+    from monoobs.training import load_cell_model, smoothing_weights
+
+    model = load_cell_model(model_path)
+    ext, clf = model.named_steps["features"], model.named_steps["classifier"]
+    out: list[tuple[int, np.ndarray, np.ndarray | None]] = []
+    for r in iter_video(video_path, ext, clf, every=every, executor=ctx.executor,
+                        progress=lambda d, t: ctx.progress(d, t)):
+        if ctx.cancelled():
+            raise JobCancelled()
+        out.append((r.index, np.asarray(r.labels),
+                    None if r.scores is None else np.asarray(r.scores)))
+    if smooth and out and out[0][2] is not None:
+        spatial, temporal = smoothing_weights(clf)
+        grid = np.stack([s for _, _, s in out])  # type: ignore[misc]
+        labels = smooth_scores(grid, classes=list(clf.classes_),
+                               unknown_threshold=clf.unknown_threshold,
+                               spatial=spatial, temporal=temporal)
+        out = [(i, np.asarray(lab), s) for (i, _, s), lab in zip(out, labels, strict=True)]
+    return out, [int(c) for c in clf.classes_]
+
+
+def run_predict(ctx: JobContext) -> Publish:
+    p = ctx.params
+    with ctx.session_factory() as session:
+        model = session.get(CellModel, p["model_id"])
+        video = session.get(Video, p["video_id"])
+        if model is None or video is None:
+            raise JobError("the model or the video was deleted before the job started")
+        model_path = model_svc.model_file(ctx.settings, model)
+        video_path = Path(ctx.settings.uploads_dir) / video.stored_name
+        video_id = video.id
+    results, classes = predict_frames(ctx, video_path, model_path, p["every"], p["smooth"])
+    ctx.log(f"{len(results)} frames predicted")
+
+    def publish(session: Session) -> dict:
+        counts = np.zeros(5, np.int64)
+        for index, labels, scores in results:
+            counts += np.bincount(labels.ravel().astype(np.int64), minlength=5)[:5]
+            session.add(PredictionFrame(
+                job_id=ctx.job_id, video_id=video_id, frame_index=int(index),
+                rows=int(labels.shape[0]), cols=int(labels.shape[1]),
+                labels=labels.astype(int).tolist(),
+                scores=[] if scores is None else np.round(scores, 5).tolist(),
+                margin=_frame_margin(scores)))
+        return {"frames": len(results), "model_id": p["model_id"], "video_id": video_id,
+                "classes": classes,
+                "label_counts": {str(k): int(v) for k, v in enumerate(counts) if v}}
+
+    return publish
+
+
+def register() -> None:
+    register_kind("train", validate_train, run_train)
+    register_kind("predict", validate_predict, run_predict)
+
+
+__all__ = ["register", "run_predict", "run_train", "split_holdout", "validate_predict",
+           "validate_train"]
