@@ -15,6 +15,7 @@ from fastapi.responses import FileResponse
 from sqlalchemy import select
 
 from app.cellmodels import service as model_svc
+from app.cellmodels.scoring import score_job
 from app.cellmodels.training import check_model_file
 from app.db import write_transaction
 from app.deps import AdminDep, CurrentUserDep, PageUserDep, SessionDep, SettingsDep
@@ -164,6 +165,16 @@ def job_predictions_csv(job_id: Id, session: SessionDep, user: CurrentUserDep) -
     return Response(buf.getvalue(), media_type="text/csv",
                     headers={"Content-Disposition":
                              f'attachment; filename="job{job.id}-predictions.csv"'})
+
+
+@router.get("/api/jobs/{job_id}/score", summary="A prediction job scored against the labels "
+            "(as one more annotator)")
+def job_score(job_id: Id, session: SessionDep, user: CurrentUserDep,
+              labels: Annotated[str, Query(max_length=80)] = "consensus") -> dict:
+    """The paper's percent misclassification per labelled frame and over the video, with
+    object and wall recall; ``labels``: ``consensus`` (gold overrides), ``gold`` or
+    ``annotator:NAME``."""
+    return score_job(session, _prediction_job(session, user, job_id), labels)
 
 
 # -- pages -------------------------------------------------------------------------------------

@@ -84,6 +84,25 @@ def test_train_then_predict_through_the_api(ctx, project, video, trained):
                                                for v in row}
     assert rows[0].keys() >= {"frame", "row", "col", "label", "name"}
 
+    # scored as one more annotator: the labelled frames 0, 10, 20 are among those predicted
+    score = ctx.client.get(f"/api/jobs/{job['id']}/score", headers=H).json()
+    assert [f["frame_index"] for f in score["frames"]] == [0, 10, 20]
+    by_index = {f["frame_index"]: f for f in pred["frames"]}
+    truth = {f["index"]: f for f in video["frames"]}
+    wrong = 0
+    for i in (0, 10, 20):
+        x0 = 10 + 5 * i
+        for r in range(3):
+            for c in range(4):
+                obj = r <= 1 and c * 80 < x0 + 70 and (c + 1) * 80 > x0
+                p = by_index[i]["labels"][r][c]
+                wrong += (p == 4) or ((p == 3) != obj)
+    assert truth.keys() >= {0, 10, 20}
+    assert score["video"]["n"] == 36
+    assert score["video"]["misclassification_pct"] == pytest.approx(100 * wrong / 36)
+    none = ctx.client.get(f"/api/jobs/{job['id']}/score?labels=gold", headers=H).json()
+    assert none["video"] is None and "no sampled frame" in none["reason"]
+
 
 def test_bad_submissions_are_4xx_at_submission(ctx, project, video, trained, tmp_path):
     H = project["admin"]["headers"]
