@@ -19,6 +19,7 @@ from sqlalchemy import (
     UniqueConstraint,
 )
 from sqlalchemy.orm import Mapped, mapped_column, relationship
+from sqlalchemy.sql.expression import true as sa_true
 
 from app.db import Base
 
@@ -86,6 +87,9 @@ class Project(Base):
     every: Mapped[int] = mapped_column(Integer, default=50)
     overlap: Mapped[int] = mapped_column(Integer, default=1)
     blind: Mapped[bool] = mapped_column(Boolean, default=True)
+    #: annotators may start a frame from a model's predictions (off for blind agreement
+    #: studies)
+    prelabel: Mapped[bool] = mapped_column(Boolean, default=True, server_default=sa_true())
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
 
     __table_args__ = (
