@@ -36,7 +36,7 @@
 // user zooms.  Keys (`keyBindings()`, for static/js/keys.js): + / - zoom, F fit, H (hold) hides
 // the overlay, Space (hold) pans, [ / ] change the opacity.
 //
-// DOM and test hooks (data-testid): `viewer` (the root: data-scale = screen px per frame px,
+// DOM and test hooks (data-testid): `viewer` (the root, built inside `container`: data-scale = screen px per frame px,
 // data-fitted, data-mode, data-overlay-hidden, data-opacity), `viewer-content`, `frame-image`,
 // `overlay` (the canvas; its pixels are the fills, at alpha = opacity), `grid` (the cell hit
 // layer: data-rows, data-cols) and `cell-R-C` (data-row, data-col, data-label = value or "").
@@ -102,10 +102,7 @@ export class FrameViewer {
   // ------------------------------------------------------------------ DOM
 
   build(container) {
-    const root = container;
-    root.classList.add("fv");
-    root.setAttribute("data-testid", "viewer");
-    root.tabIndex = -1;
+    const root = el("div", "fv", { "data-testid": "viewer" });
     const content = el("div", "fv-content", { "data-testid": "viewer-content" });
     const img = el("img", "fv-image", { "data-testid": "frame-image", alt: this.opts.alt || "frame", draggable: "false" });
     img.width = this.width;
@@ -130,7 +127,8 @@ export class FrameViewer {
     }
     grid.appendChild(frag);
     content.append(img, canvas, grid);
-    root.replaceChildren(content);
+    root.append(content);
+    container.replaceChildren(root);
     Object.assign(this, { root, content, img, canvas, grid, ctx: canvas.getContext("2d") });
     img.addEventListener("load", () => {
       if (img.naturalWidth && img.naturalHeight && (img.naturalWidth !== this.width || img.naturalHeight !== this.height)) {
@@ -507,7 +505,12 @@ export class FrameViewer {
   }
 
   pointerUp(e) {
-    if (this.drag && e.pointerId === this.drag.pointerId) this.finish();
+    if (!this.drag || e.pointerId !== this.drag.pointerId) return;
+    this.finish();
+    if (e.type === "pointerup") {
+      const hit = this.cellAt(e.clientX, e.clientY);
+      this.hover(hit ? hit[0] * this.cols + hit[1] : -1);
+    }
   }
 
   finish() {

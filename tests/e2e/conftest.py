@@ -123,11 +123,15 @@ def _log_in(browser, url: str, acc: Account) -> dict:
 
 @pytest.fixture
 def make_context(chromium, site) -> Iterator[Callable]:
-    """``make_context(user_name or None, **options)``: a fresh browser context (closed after)."""
+    """``make_context(user_name or None, **options)``: a fresh browser context (closed after).
+
+    ``options`` go to ``Browser.new_context`` (``viewport`` overrides the default 1280x900).
+    """
     made = []
 
     def make(who: str | None, **options):
-        ctx = chromium.new_context(base_url=site.url, viewport=VIEWPORT,
+        options.setdefault("viewport", VIEWPORT)
+        ctx = chromium.new_context(base_url=site.url,
                                    storage_state=site.storage[who] if who else None, **options)
         ctx.set_default_timeout(10_000)
         made.append(ctx)
@@ -176,5 +180,13 @@ def bob(site, make_context) -> Iterator[_User]:
 @pytest.fixture
 def alice_touch(site, make_context) -> Iterator[_User]:
     ann = _annotator(site, make_context, site.alice, has_touch=True)
+    yield _User(ann)
+    assert not ann.page_errors, f"JavaScript errors on the page: {ann.page_errors}"
+
+
+@pytest.fixture
+def alice_hd(site, make_context) -> Iterator[_User]:
+    """Alice on a 1920x1080 window."""
+    ann = _annotator(site, make_context, site.alice, viewport={"width": 1920, "height": 1080})
     yield _User(ann)
     assert not ann.page_errors, f"JavaScript errors on the page: {ann.page_errors}"

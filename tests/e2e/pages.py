@@ -99,6 +99,15 @@ class HeldPuts:
         self.page.unroute(self.pattern, self._handle)
 
 
+_PIXEL = """([sel, r, c, fx, fy]) => {
+  const cv = document.querySelector(sel);
+  const g = cv.parentElement.querySelector('[data-testid="grid"]');
+  const rows = +g.dataset.rows, cols = +g.dataset.cols;
+  const x = Math.floor((c + fx) * cv.width / cols), y = Math.floor((r + fy) * cv.height / rows);
+  return Array.from(cv.getContext("2d").getImageData(x, y, 1, 1).data);
+}"""
+
+
 class Annotator:
     """The annotation page as one user sees it."""
 
@@ -191,6 +200,29 @@ class Annotator:
             expect(self.cell(r, c)).to_have_attribute("data-label", label)
         labelled = self.page.locator('[data-testid^="cell-"][data-row]:not([data-label=""])')
         expect(labelled).to_have_count(len(want))
+
+    def config(self) -> dict:
+        """The page's JSON context (``#annotate-config``)."""
+        return self.page.evaluate("JSON.parse(document.getElementById('annotate-config').textContent)")
+
+    def pixel(self, r: int, c: int, fx: float = 0.5, fy: float = 0.5,
+              canvas: str = '#annotate [data-testid="overlay"]') -> list[int]:
+        """``[r, g, b, a]`` of the overlay canvas at fraction ``(fx, fy)`` of cell ``(r, c)``."""
+        return self.page.evaluate(_PIXEL, [canvas, r, c, fx, fy])
+
+    def wait_pixel(self, r: int, c: int, test: str, canvas: str = '#annotate [data-testid="overlay"]',
+                   fx: float = 0.5, fy: float = 0.5) -> list[int]:
+        """Wait until ``test`` (JS on ``p`` = ``[r, g, b, a]``) holds for that pixel; returns it.
+
+        The viewer redraws on the next animation frame, so a read right after a change may
+        still see the old drawing.
+        """
+        fn = f"""(args) => {{ const p = ({_PIXEL})(args); return ({test}) ? p : null; }}"""
+        handle = self.page.wait_for_function(fn, arg=[canvas, r, c, fx, fy], timeout=5_000)
+        return handle.json_value()
+
+    def scale(self) -> float:
+        return float(self.page.get_by_test_id("viewer").get_attribute("data-scale") or "nan")
 
     def api_cells(self, frame: FrameInfo | None = None) -> dict[tuple[int, int], str]:
         assert self.account is not None
