@@ -238,7 +238,7 @@ export class FrameViewer {
   }
 
   set opacity(v) {
-    this._opacity = Math.max(0, Math.min(1, Number(v) || 0));
+    this._opacity = Math.round(100 * Math.max(0, Math.min(1, Number(v) || 0))) / 100;
     this.redraw();
     this.changed();
   }
