@@ -1,6 +1,8 @@
 // FrameViewer: one frame with its cell grid drawn over it.  The one viewer of the app: the
 // annotation page uses it now; the reviewer view, adjudication and prediction review reuse it.
 //
+// Drawing lives in frame-viewer-draw.js, the controls and key bindings in frame-viewer-controls.js.
+//
 // API (docs/annotation.md, "The frame viewer")
 //
 //   import { FrameViewer } from "/static/js/frame-viewer.js";
@@ -43,21 +45,10 @@
 // Controls from `renderControls`: `zoom-out`, `zoom-level`, `zoom-in`, `zoom-fit`, `opacity`
 // (a range 0..100), `overlay-toggle` (aria-pressed).
 
-const MAX_BACKING_PX = 4096; // the canvas's longest side: crisp at 4x on a 960 px frame, bounded
+import { renderControls, syncControls, viewerKeyBindings } from "./frame-viewer-controls.js";
+import { drawOverlay, hexToRgb } from "./frame-viewer-draw.js";
+
 const ZOOM_STEP = 1.25;
-
-function hexToRgb(color) {
-  const m = /^#?([0-9a-f]{3}|[0-9a-f]{6})$/i.exec(String(color || "").trim());
-  if (!m) return null;
-  let h = m[1];
-  if (h.length === 3) h = [...h].map((ch) => ch + ch).join("");
-  const n = parseInt(h, 16);
-  return [(n >> 16) & 255, (n >> 8) & 255, n & 255];
-}
-
-function isLight([r, g, b]) {
-  return 0.299 * r + 0.587 * g + 0.114 * b > 186;
-}
 
 function el(tag, cls, attrs = {}) {
   const e = document.createElement(tag);
@@ -190,13 +181,7 @@ export class FrameViewer {
     d.opacity = this._opacity.toFixed(2);
     d.panning = String(Boolean(this.drag && this.drag.kind === "pan"));
     d.spaceHeld = String(this.spaceHeld);
-    if (this.controls) {
-      const c = this.controls;
-      c.level.textContent = `${Math.round(this.scale * 100)}%`;
-      c.opacity.value = String(Math.round(this._opacity * 100));
-      c.toggle.setAttribute("aria-pressed", String(this._hidden));
-      c.toggle.textContent = this._hidden ? "Show overlay" : "Hide overlay";
-    }
+    if (this.controls) syncControls(this.controls, this);
   }
 
   // ------------------------------------------------------------------ values
@@ -269,96 +254,9 @@ export class FrameViewer {
     });
   }
 
-  /** Draw fills, hatching, outlines, letters and grid lines at the current zoom. */
+  /** Draw the overlay at the current zoom (frame-viewer-draw.js). */
   draw() {
-    const gw = this.cols * this.cellSize;
-    const gh = this.rows * this.cellSize;
-    const dpr = window.devicePixelRatio || 1;
-    const k = Math.min(this.scale * dpr, MAX_BACKING_PX / Math.max(gw, gh)); // backing px per frame px
-    const bw = Math.max(1, Math.round(gw * k));
-    const bh = Math.max(1, Math.round(gh * k));
-    if (this.canvas.width !== bw || this.canvas.height !== bh) {
-      this.canvas.width = bw;
-      this.canvas.height = bh;
-    }
-    const ctx = this.ctx;
-    const px = k / (this.scale || 1); // backing px per screen px
-    const s = this.cellSize * k;
-    ctx.setTransform(1, 0, 0, 1, 0, 0);
-    ctx.clearRect(0, 0, bw, bh);
-    const a = this._opacity;
-    for (let r = 0; r < this.rows; r += 1) {
-      for (let c = 0; c < this.cols; c += 1) {
-        const i = r * this.cols + c;
-        const v = this.values[i];
-        const x = c * s;
-        const y = r * s;
-        const rgb = v === null ? null : this.rgb[v] || [128, 128, 128];
-        if (rgb) {
-          ctx.fillStyle = `rgba(${rgb[0]},${rgb[1]},${rgb[2]},${a})`;
-          ctx.fillRect(x, y, s, s);
-          if (isLight(rgb)) {
-            ctx.strokeStyle = `rgba(0,0,0,${Math.min(1, a + 0.3)})`;
-            ctx.lineWidth = px;
-            ctx.strokeRect(x + px / 2, y + px / 2, s - px, s - px);
-          }
-        }
-        if (this.hatched.has(i) || (v !== null && this.hatchValues.has(v))) this.hatch(x, y, s, px, rgb);
-        const o = this.outline ? this.outline[i] : null;
-        if (o !== null && o !== undefined) {
-          const orgb = this.rgb[o] || [128, 128, 128];
-          const w = 3 * px;
-          ctx.strokeStyle = `rgb(${orgb[0]},${orgb[1]},${orgb[2]})`;
-          ctx.lineWidth = w;
-          ctx.strokeRect(x + 1.5 * w, y + 1.5 * w, s - 3 * w, s - 3 * w);
-        }
-        const letter = v === null ? null : this.letters[v];
-        if (letter) this.letter(letter, x, y, px);
-      }
-    }
-    // grid lines, one screen pixel wide, light over dark
-    ctx.lineWidth = px;
-    ctx.strokeStyle = "rgba(255,255,255,.45)";
-    ctx.beginPath();
-    for (let c = 1; c < this.cols; c += 1) {
-      ctx.moveTo(c * s, 0);
-      ctx.lineTo(c * s, bh);
-    }
-    for (let r = 1; r < this.rows; r += 1) {
-      ctx.moveTo(0, r * s);
-      ctx.lineTo(bw, r * s);
-    }
-    ctx.stroke();
-  }
-
-  hatch(x, y, s, px, rgb) {
-    const ctx = this.ctx;
-    ctx.save();
-    ctx.beginPath();
-    ctx.rect(x, y, s, s);
-    ctx.clip();
-    ctx.strokeStyle = rgb && !isLight(rgb) ? "rgba(255,255,255,.85)" : "rgba(0,0,0,.7)";
-    ctx.lineWidth = 1.5 * px;
-    const step = 8 * px;
-    ctx.beginPath();
-    for (let d = -s; d < s; d += step) {
-      ctx.moveTo(x + d, y + s);
-      ctx.lineTo(x + d + s, y);
-    }
-    ctx.stroke();
-    ctx.restore();
-  }
-
-  letter(text, x, y, px) {
-    const ctx = this.ctx;
-    const size = 11 * px;
-    ctx.font = `700 ${size}px system-ui, sans-serif`;
-    const w = ctx.measureText(text).width + 6 * px;
-    ctx.fillStyle = "rgba(255,255,255,.85)";
-    ctx.fillRect(x + 3 * px, y + 3 * px, w, size + 4 * px);
-    ctx.fillStyle = "#1d232a";
-    ctx.textBaseline = "top";
-    ctx.fillText(text, x + 6 * px, y + 5 * px);
+    drawOverlay(this.ctx, this.canvas, this);
   }
 
   // ------------------------------------------------------------------ zoom and pan
@@ -546,68 +444,12 @@ export class FrameViewer {
 
   /** Zoom buttons, the zoom level, the opacity slider and the overlay toggle, into `container`. */
   renderControls(container) {
-    const button = (testid, text, title, fn) => {
-      const b = el("button", "fv-btn", { type: "button", "data-testid": testid, title });
-      b.textContent = text;
-      b.addEventListener("click", fn);
-      return b;
-    };
-    const level = el("span", "fv-level", { "data-testid": "zoom-level", title: "screen pixels per frame pixel" });
-    const opacity = el("input", "fv-opacity", { type: "range", min: "0", max: "100", step: "5", "data-testid": "opacity", "aria-label": "Overlay opacity", title: "Overlay opacity ([ and ])" });
-    opacity.addEventListener("input", () => {
-      this.opacity = Number(opacity.value) / 100;
-    });
-    const opLabel = el("label", "fv-opacity-label");
-    opLabel.append("Opacity ", opacity);
-    const toggle = button("overlay-toggle", "Hide overlay", "Hide or show the overlay (hold H to peek)", () => {
-      this.hidden = !this.hidden;
-    });
-    container.classList.add("fv-controls");
-    container.replaceChildren(
-      button("zoom-out", "−", "Zoom out (-)", () => this.zoomOut()),
-      level,
-      button("zoom-in", "+", "Zoom in (+)", () => this.zoomIn()),
-      button("zoom-fit", "Fit", "Fit the frame to the window (F)", () => this.fit()),
-      opLabel,
-      toggle,
-    );
-    this.controls = { level, opacity, toggle };
+    this.controls = renderControls(this, container);
     this.syncAttrs();
   }
 
   /** The viewer's shortcuts, as bindings for keys.js's Keymap (they list themselves in help). */
   keyBindings() {
-    const group = "View";
-    let hiddenBefore = false;
-    return [
-      { keys: ["+", "="], show: "+", label: "Zoom in", group, down: () => this.zoomIn() },
-      { keys: ["-", "_"], show: "−", label: "Zoom out", group, down: () => this.zoomOut() },
-      { keys: ["f"], show: "F", label: "Fit the frame to the window", group, repeat: false, down: () => this.fit() },
-      { keys: ["["], show: "[", label: "Overlay more transparent", group, down: () => { this.opacity -= 0.1; } },
-      { keys: ["]"], show: "]", label: "Overlay more opaque", group, down: () => { this.opacity += 0.1; } },
-      {
-        keys: ["h"],
-        show: "H (hold)",
-        label: "Hide the overlay while held",
-        group,
-        repeat: false,
-        down: () => {
-          hiddenBefore = this.hidden;
-          this.hidden = true;
-        },
-        up: () => {
-          this.hidden = hiddenBefore;
-        },
-      },
-      {
-        keys: [" "],
-        show: "Space (hold) + drag",
-        label: "Pan (or drag with the middle button)",
-        group,
-        repeat: false,
-        down: () => this.setSpaceHeld(true),
-        up: () => this.setSpaceHeld(false),
-      },
-    ];
+    return viewerKeyBindings(this);
   }
 }
