@@ -343,10 +343,10 @@ def fleiss_kappa(coded: Coded, *, n_boot: int = 0, seed: int | None = 0,
     m = modal_rater_count(counts_i)
     multi = int((counts_i >= 2).sum())
     if m is None:
-        reason = ("fewer than two annotators" if r.n_raters < 2
-                  else "no cell was rated by two or more annotators")
-        return FleissKappa(None, reason, 0, None, 0, None, None, None,
-                           [CategoryKappa(n, None, reason, None, None) for n in names])
+        why = ("fewer than two annotators" if r.n_raters < 2
+               else "no cell was rated by two or more annotators")
+        return FleissKappa(None, why, 0, None, 0, None, None, None,
+                           [CategoryKappa(n, None, why, None, None) for n in names])
     sel = counts_i == m
     n_ij = coded.counts[sel].astype(float)
     f = r.item_frame[sel]
