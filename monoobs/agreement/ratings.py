@@ -41,7 +41,7 @@ def _labels_to_codes(label: Any) -> np.ndarray:
         for name in names:
             key = name.strip().lower()
             if key not in lookup:
-                raise ValueError(f"unknown label {name!r}; expected one of {list(lookup)}")
+                raise ValueError(f"unknown label {str(name)!r}; expected one of {list(lookup)}")
             mapped.append(lookup[key])
         codes = np.asarray(mapped, dtype=np.int64)[inv.reshape(-1)]
     else:
@@ -188,7 +188,7 @@ class Ratings:
         if dups.size:
             dup = int(pair[dups[0]])
             i = int(first[dup // j])
-            raise ValueError(f"annotator {names[dup % j]!r} rated cell "
+            raise ValueError(f"annotator {str(names[dup % j])!r} rated cell "
                              f"(video {cols[0][i]}, frame {fi[i]}, row {r[i]}, col {c[i]}) twice")
         _, item_frame, frame_first = factorize(_combined_key([vid[first], fi[first]]))
         ff = first[frame_first]

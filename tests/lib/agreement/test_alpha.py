@@ -1,0 +1,81 @@
+"""Krippendorff's alpha against the `krippendorff` package and Krippendorff's own example."""
+
+from __future__ import annotations
+
+import krippendorff
+import numpy as np
+import pytest
+
+from monoobs.agreement import Coded, Ratings, krippendorff_alpha
+from monoobs.agreement.alpha import alpha_table
+from monoobs.labels import collapse_wall_object
+from tests.lib.agreement.sim import simulate
+
+TOL = 1e-9
+
+
+def _reliability(sim, classes: int) -> np.ndarray:
+    """raters x units matrix (NaN = not rated) for the krippendorff package."""
+    names = sorted(set(sim.annotator.tolist()))
+    keys = sorted(set(zip(sim.video.tolist(), sim.frame.tolist(), sim.row.tolist(),
+                          sim.col.tolist(), strict=True)))
+    pos = {k: i for i, k in enumerate(keys)}
+    data = np.full((len(names), len(keys)), np.nan)
+    labels = collapse_wall_object(sim.label) if classes == 2 else sim.label
+    for v, f, r, c, a, lab in zip(sim.video, sim.frame, sim.row, sim.col, sim.annotator,
+                                  labels, strict=True):
+        data[names.index(a), pos[(v, int(f), int(r), int(c))]] = lab
+    return data
+
+
+@pytest.mark.parametrize("classes", [4, 2])
+@pytest.mark.parametrize(("seed", "n_raters", "per_frame", "drop"),
+                         [(0, 2, (2, 2), 0.0), (1, 4, (2, 4), 0.1), (2, 5, (2, 5), 0.3),
+                          (5, 3, (1, 3), 0.5)])
+def test_alpha_matches_krippendorff_package(seed, n_raters, per_frame, drop, classes):
+    sim = simulate(n_frames=100, n_raters=n_raters, per_frame=per_frame, drop=drop, seed=seed)
+    coded = Coded.of(Ratings.from_arrays(*sim.arrays()), classes)
+    a = krippendorff_alpha(coded)
+    ref = krippendorff.alpha(reliability_data=_reliability(sim, classes),
+                             level_of_measurement="nominal")
+    assert abs(a.value - ref) < TOL
+    m = coded.ratings.rater_counts
+    assert a.n_items == int((m >= 2).sum())
+    assert a.n_pairable == int(m[m >= 2].sum())
+
+
+def test_krippendorff_2011_example():
+    """Krippendorff (2011), "Computing Krippendorff's alpha-reliability", nominal example:
+    4 observers, 12 units with missing values; alpha = 0.743."""
+    nan = np.nan
+    data = np.array([[1, 2, 3, 3, 2, 1, 4, 1, 2, nan, nan, nan],
+                     [1, 2, 3, 3, 2, 2, 4, 1, 2, 5, nan, 3],
+                     [nan, 3, 3, 3, 2, 3, 4, 2, 2, 5, 1, nan],
+                     [1, 2, 3, 3, 2, 4, 4, 1, 2, 5, 1, nan]])
+    counts = np.zeros((12, 5))
+    for u in range(12):
+        for v in data[:, u][~np.isnan(data[:, u])]:
+            counts[u, int(v) - 1] += 1
+    value = alpha_table(counts)
+    assert round(value, 3) == 0.743
+    assert abs(value - krippendorff.alpha(reliability_data=data,
+                                          level_of_measurement="nominal")) < TOL
+
+
+def test_alpha_with_two_raters_is_close_to_cohen_and_scott():
+    """With two raters and no missing values, alpha = 1 - (n-1)/n (1 - pi) where pi is
+    Scott's pi: check that identity on random data."""
+    rng = np.random.default_rng(3)
+    n = 300
+    a = rng.integers(0, 4, n)
+    b = np.where(rng.random(n) < 0.7, a, rng.integers(0, 4, n))
+    r = Ratings.from_arrays(["v"] * 2 * n, np.r_[np.arange(n), np.arange(n)], [0] * 2 * n,
+                            [0] * 2 * n, ["A"] * n + ["B"] * n, np.r_[a, b])
+    alpha = krippendorff_alpha(Coded.of(r)).value
+    po = np.mean(a == b)
+    p = np.bincount(np.r_[a, b], minlength=4) / (2 * n)
+    pe = (p ** 2).sum()
+    pi = (po - pe) / (1 - pe)
+    m = 2 * n
+    assert abs(alpha - (1 - (m - 1) / m * (1 - po) / (1 - pe))) < TOL
+    assert abs(alpha - pi) < 0.01
