@@ -25,6 +25,7 @@ COMMAND_MODULES = (
     "monoobs.cli.demo",
     "monoobs.cli.models",
     "monoobs.cli.serve",
+    "monoobs.cli.agreement",
 )
 
 
