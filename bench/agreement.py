@@ -4,7 +4,8 @@ Run ``.venv/bin/python bench/agreement.py [--annotators 5] [--frames 1000] [--ce
 [--boot 200] [--repeat 5]``.  Builds 240,000 simulated ratings (every annotator rates every
 cell, 80% correct), then times building the :class:`~monoobs.agreement.Ratings` table and
 :func:`~monoobs.agreement.agreement_report` (+ ``to_dict``) without and with the bootstrap;
-prints the best and median of ``--repeat`` runs and the load average (the machine is shared).
+prints the best and median wall time of ``--repeat`` runs, the best CPU time and the load
+average (the machine is shared).
 No assertions.
 """
 
@@ -44,13 +45,16 @@ def ratings_columns(n_raters: int, n_frames: int, n_cells: int, seed: int = 0):
     return video, c["f"], c["r"], c["c"], c["a"], c["l"]
 
 
-def _time(fn, repeat: int) -> tuple[float, float]:
-    times = []
+def _time(fn, repeat: int) -> tuple[float, float, float]:
+    """Best and median wall time, and the best CPU time of this process (less sensitive to
+    other processes on a shared machine)."""
+    times, cpu = [], []
     for _ in range(repeat):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         fn()
         times.append(time.perf_counter() - t)
-    return min(times), statistics.median(times)
+        cpu.append(time.process_time() - c)
+    return min(times), statistics.median(times), min(cpu)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -74,8 +78,9 @@ def main(argv: list[str] | None = None) -> int:
         ("report, 2 classes, no bootstrap",
          lambda: agreement_report(ratings, classes=2, n_boot=0).to_dict()),
     ):
-        best, med = _time(fn, args.repeat)
-        print(f"{label:<34} best {best * 1000:7.1f} ms   median {med * 1000:7.1f} ms")
+        best, med, cpu = _time(fn, args.repeat)
+        print(f"{label:<34} best {best * 1000:7.1f} ms   median {med * 1000:7.1f} ms   "
+              f"cpu {cpu * 1000:7.1f} ms")
     la = os.getloadavg()
     print(f"load average after: {la[0]:.2f} {la[1]:.2f} {la[2]:.2f} ({os.cpu_count()} CPUs)")
     return 0

@@ -147,3 +147,44 @@ def read_ratings(paths: Sequence[str | os.PathLike[str]], *,
     if len(ps) == 1:
         return read_export_csv(ps[0])
     raise ValueError("give one export CSV, or mask-set folders only")
+
+
+GOLD_COLUMNS = ("video", "frame_index", "row", "col", "label")
+
+
+def read_gold_csv(path: str | os.PathLike[str]) -> dict[tuple[str, int, int, int], int]:
+    """Gold labels from a CSV with columns ``video, frame_index, row, col, label`` (others,
+    e.g. ``project``, ``decided_by``, ``time``, are ignored); returns the mapping
+    :func:`~monoobs.agreement.agreement_report` takes.
+
+    Raises
+    ------
+    ValueError
+        An empty file, missing columns, a bad position or label, or one cell twice.
+    """
+    p = Path(path)
+    with p.open(newline="", encoding="utf-8-sig") as fh:
+        reader = csv.DictReader(fh)
+        if not reader.fieldnames:
+            raise ValueError(f"{p}: empty file (expected a header {', '.join(GOLD_COLUMNS)})")
+        fields = {f.strip().lower(): f for f in reader.fieldnames}
+        missing = [c for c in GOLD_COLUMNS if c not in fields]
+        if missing:
+            raise ValueError(f"{p}: missing column(s) {', '.join(missing)}")
+        lookup = {v: k for k, v in LABEL_NAMES.items()}
+        gold: dict[tuple[str, int, int, int], int] = {}
+        for line, row in enumerate(reader, start=2):
+            try:
+                key = (row[fields["video"]].strip(), int(row[fields["frame_index"]]),
+                       int(row[fields["row"]]), int(row[fields["col"]]))
+            except (TypeError, ValueError):
+                raise ValueError(f"{p}: line {line}: frame_index, row and col must be "
+                                 "integers") from None
+            name = (row[fields["label"]] or "").strip().lower()
+            if name not in lookup:
+                raise ValueError(f"{p}: line {line}: unknown label {name!r}; expected one of "
+                                 f"{', '.join(lookup)}")
+            if key in gold:
+                raise ValueError(f"{p}: line {line}: cell {key} has a gold label already")
+            gold[key] = lookup[name]
+    return gold

@@ -35,7 +35,7 @@ def _labels_to_codes(label: Any) -> np.ndarray:
     if arr.dtype.kind in "iu":
         codes = arr.astype(np.int64)
     elif arr.dtype.kind in "USO":
-        names, inv = np.unique(arr.astype(str), return_inverse=True)
+        names, inv, _ = factorize(arr)
         lookup = {v: k for k, v in LABEL_NAMES.items()}
         mapped = []
         for name in names:
@@ -43,7 +43,7 @@ def _labels_to_codes(label: Any) -> np.ndarray:
             if key not in lookup:
                 raise ValueError(f"unknown label {str(name)!r}; expected one of {list(lookup)}")
             mapped.append(lookup[key])
-        codes = np.asarray(mapped, dtype=np.int64)[inv.reshape(-1)]
+        codes = np.asarray(mapped, dtype=np.int64)[inv]
     else:
         raise ValueError(f"labels must be names or integer codes, got dtype {arr.dtype}")
     bad = ~np.isin(codes, ANNOTATION_LABELS)

@@ -74,6 +74,42 @@ class AgreementReport:
     def kappa_matrix(self) -> np.ndarray:
         return kappa_matrix(self.cohen, self.ratings.annotators)
 
+    def cell_rows(self, video: str | None = None,
+                  frame_index: int | None = None) -> list[dict[str, Any]]:
+        """Per cell (optionally of one video / one frame): position, number of raters, the
+        votes per label, each annotator's label, the share of agreeing pairs, the
+        majority-vote label (and whether it was a tie or gold), the Dawid-Skene label and
+        posterior.  For cell-level disagreement maps and adjudication."""
+        r = self.ratings
+        coded = Coded.of(r, self.classes)
+        sel = np.ones(r.n_items, dtype=bool)
+        if video is not None:
+            sel &= r.item_video == str(video)
+        if frame_index is not None:
+            sel &= r.item_frame_index == int(frame_index)
+        idx = np.flatnonzero(sel)
+        names = [LABEL_NAMES[c] for c in self.categories]
+        p_i = item_agreement(coded)
+        dense = coded.dense
+        cons, ds = self.consensus, self.dawid_skene
+        rows = []
+        for i in idx.tolist():
+            rows.append({
+                "video": str(r.item_video[i]), "frame_index": int(r.item_frame_index[i]),
+                "row": int(r.item_row[i]), "col": int(r.item_col[i]),
+                "n_raters": int(r.rater_counts[i]),
+                "votes": {n: int(v) for n, v in zip(names, coded.counts[i], strict=True)},
+                "labels": {a: names[int(k)] for a, k in zip(r.annotators, dense[i], strict=True)
+                           if k >= 0},
+                "agreement": float(p_i[i]) if np.isfinite(p_i[i]) else None,
+                "majority": LABEL_NAMES.get(int(cons.label[i])),
+                "tie": bool(cons.tie[i]), "gold": bool(cons.gold[i]),
+                "dawid_skene": None if ds is None else LABEL_NAMES[int(ds.label[i])],
+                "posterior": None if ds is None else
+                {n: float(p) for n, p in zip(names, ds.posterior[i], strict=True)},
+            })
+        return rows
+
     def per_class(self) -> list[dict[str, Any]]:
         """Per label: how often used, its share, Fleiss' per-category kappa."""
         r = self.ratings

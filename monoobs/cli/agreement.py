@@ -42,6 +42,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", default="0", metavar="S", help="bootstrap seed (default 0)")
     p.add_argument("--min-votes", default="1", metavar="K",
                    help="a consensus label needs at least K votes (default 1)")
+    p.add_argument("--gold", metavar="GOLD.csv", default=None,
+                   help="gold labels (video, frame_index, row, col, label) overriding both "
+                        "consensus methods")
     p.add_argument("--cell-size", default="80", metavar="PX",
                    help="cell size for mask sets (default 80, as in the paper)")
     p.add_argument("--per-frame", action="store_true",
@@ -63,7 +66,7 @@ def _line(name: str, d: dict[str, Any]) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from monoobs.agreement import agreement_report
-    from monoobs.agreement.io import read_ratings
+    from monoobs.agreement.io import read_gold_csv, read_ratings
 
     n_boot = _int("bootstrap", args.bootstrap, 0)
     seed = _int("seed", args.seed, 0)
@@ -71,10 +74,11 @@ def run(args: argparse.Namespace) -> int:
     cell_size = _int("cell-size", args.cell_size, 1)
     try:
         ratings = read_ratings(args.inputs, cell_size=cell_size)
+        gold = read_gold_csv(args.gold) if args.gold else None
     except (ValueError, OSError, UnicodeDecodeError) as exc:
         raise CLIError(str(exc).splitlines()[0] if str(exc) else type(exc).__name__) from None
     report = agreement_report(ratings, classes=int(args.classes), n_boot=n_boot, seed=seed,
-                              min_votes=min_votes)
+                              min_votes=min_votes, gold=gold)
     written = []
     if args.report:
         from monoobs.agreement.report import write_report

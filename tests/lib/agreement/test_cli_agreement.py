@@ -172,3 +172,19 @@ def test_read_export_csv_of_two_projects(tmp_path):
                     "p,1,0,0,0,a,wall,t\nq,1,0,0,0,a,Wall,t\n")
     r = read_export_csv(path)
     assert r.n_items == 2 and sorted(r.item_video.tolist()) == ["p/1", "q/1"]
+
+
+def test_cli_gold_overrides_the_consensus(tmp_path, capsys):
+    path = tmp_path / "e.csv"
+    path.write_text("project,video,frame_index,row,col,annotator,label,time\n"
+                    "p,1,0,0,0,a,wall,t\np,1,0,0,0,b,wall,t\np,1,0,0,1,a,floor,t\n"
+                    "p,1,0,0,1,b,object,t\n")
+    gold = tmp_path / "gold.csv"
+    gold.write_text("video,frame_index,row,col,label,decided_by\n1,0,0,0,ceiling,rev\n")
+    d = _json(capsys, ["agreement", str(path), "--json", "--gold", str(gold),
+                       "--bootstrap", "0"])
+    assert d["consensus"]["n_gold"] == 1
+    assert d["consensus"]["labels"] == {"wall": 0, "floor": 0, "ceiling": 1, "object": 1}
+    gold.write_text("video,frame_index,row,col,label\n1,0,0,0,sky\n")
+    assert main(["agreement", str(path), "--gold", str(gold)]) == 2
+    assert "line 2: unknown label 'sky'" in capsys.readouterr().err

@@ -99,3 +99,20 @@ def test_agreement_with_consensus():
     assert per["C"]["agreement"] == 0.0
     assert per["A"]["n_compared"] == 6
     assert per["A"]["dawid_skene_accuracy"] > per["C"]["dawid_skene_accuracy"]
+
+
+def test_cell_rows_of_one_frame():
+    recs = [("v", 0, 0, 0, "A", "wall"), ("v", 0, 0, 0, "B", "object"),
+            ("v", 0, 0, 1, "A", "floor"), ("v", 0, 0, 1, "B", "floor"), ("v", 0, 0, 1, "C", "wall"),
+            ("v", 1, 0, 0, "A", "wall")]
+    rep = agreement_report(Ratings.from_records(recs), n_boot=0)
+    rows = rep.cell_rows("v", 0)
+    assert [(c["row"], c["col"]) for c in rows] == [(0, 0), (0, 1)]
+    first, second = rows
+    assert first["majority"] == "object" and first["tie"] and first["agreement"] == 0.0
+    assert first["labels"] == {"A": "wall", "B": "object"}
+    assert second["votes"] == {"wall": 1, "floor": 2, "ceiling": 0, "object": 0}
+    assert abs(second["agreement"] - 1 / 3) < 1e-12 and second["majority"] == "floor"
+    assert abs(sum(second["posterior"].values()) - 1) < 1e-9
+    assert len(rep.cell_rows()) == 3
+    assert rep.cell_rows("v", 1)[0]["agreement"] is None
