@@ -188,3 +188,38 @@ def test_cli_gold_overrides_the_consensus(tmp_path, capsys):
     gold.write_text("video,frame_index,row,col,label\n1,0,0,0,sky\n")
     assert main(["agreement", str(path), "--gold", str(gold)]) == 2
     assert "line 2: unknown label 'sky'" in capsys.readouterr().err
+
+
+def test_cli_on_real_masks(tmp_path, capsys, data_dir):
+    """The NYUv2 test masks as one annotator ("gt", read in place) and two re-labellings
+    written here: one that dilates the object region by 40 px, one that calls every floor
+    pixel wall.  Checked against sklearn on the cell labels made by mask_to_cell_labels."""
+    from monoobs.grid import mask_to_cell_labels
+
+    src = data_dir / "nyuv2-test-4"
+    masks = sorted((src / "masks").glob("*.png"))
+    variants = {"dilated": lambda m: np.where(
+        cv2.dilate((m == 3).astype(np.uint8), np.ones((81, 81), np.uint8)) > 0, 3, m),
+        "nofloor": lambda m: np.where(m == 1, 0, m)}
+    cells = {"gt": [], "dilated": [], "nofloor": []}
+    for name, fn in variants.items():
+        (tmp_path / name / "masks").mkdir(parents=True)
+        for p in masks:
+            m = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
+            out = fn(m).astype(np.uint8)
+            cv2.imwrite(str(tmp_path / name / "masks" / p.name), out)
+            cells[name].append(mask_to_cell_labels(out))
+    for p in masks:
+        cells["gt"].append(mask_to_cell_labels(cv2.imread(str(p), cv2.IMREAD_UNCHANGED)))
+    d = _json(capsys, ["agreement", str(src), str(tmp_path / "dilated"),
+                       str(tmp_path / "nofloor"), "--json", "--bootstrap", "50"])
+    assert d["annotators"] == ["dilated", "nofloor", "nyuv2-test-4"]
+    assert d["n_frames"] == 4
+    names = {"nyuv2-test-4": "gt", "dilated": "dilated", "nofloor": "nofloor"}
+    for p in d["cohen_kappa"]:
+        a, b = (np.stack(cells[names[x]]).ravel() for x in (p["a"], p["b"]))
+        both = (a != 255) & (b != 255)
+        assert p["n"] == int(both.sum())
+        assert abs(p["value"] - cohen_kappa_score(a[both], b[both])) < TOL
+    dil = next(p for p in d["cohen_kappa"] if p["a"] == "dilated" and p["b"] == "nyuv2-test-4")
+    assert dil["value"] < 1.0 and dil["confusion"][0][3] == 0  # dilation only adds objects
