@@ -9,7 +9,7 @@ bootstrap), a *rater* is an annotator name.  Everything is integer-coded once wi
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property
 from typing import Any
 
@@ -40,6 +40,9 @@ def _labels_to_codes(label: Any) -> np.ndarray:
         mapped = []
         for name in names:
             key = name.strip().lower()
+            if key.isdigit() and int(key) in LABEL_NAMES:
+                mapped.append(int(key))
+                continue
             if key not in lookup:
                 raise ValueError(f"unknown label {str(name)!r}; expected one of {list(lookup)}")
             mapped.append(lookup[key])
@@ -170,9 +173,13 @@ class Ratings:
         for name, c in zip(("frame_index", "row", "col"), cols[1:4], strict=True):
             if n and c.dtype.kind not in "iu":
                 try:
-                    c = c.astype(np.int64)
+                    as_int = c.astype(np.int64)
+                    exact = np.array_equal(as_int, c.astype(float))
                 except (TypeError, ValueError):
-                    raise ValueError(f"{name} must be integers") from None
+                    exact = False
+                if not exact:
+                    raise ValueError(f"{name} must be integers")
+                c = as_int
             c = c.astype(np.int64)
             if n and c.min() < 0:
                 raise ValueError(f"{name} must be >= 0, got {int(c.min())}")
@@ -230,7 +237,7 @@ class Ratings:
 
     def collapsed(self) -> Ratings:
         """The same ratings with floor and ceiling mapped to wall (the paper's two classes)."""
-        return Ratings(**{**self.__dict__, "label": collapse_wall_object(self.label)})
+        return replace(self, label=collapse_wall_object(self.label))
 
     def select(self, mask: np.ndarray) -> Ratings:
         """The ratings where the boolean ``mask`` (per rating) holds, re-coded (annotators and
@@ -267,7 +274,7 @@ class Coded:
     @classmethod
     def of(cls, ratings: Ratings, classes: int = 4) -> Coded:
         cats = categories_for(classes)
-        labels = collapse_wall_object(ratings.label) if classes == 2 else ratings.label
+        labels = collapse_wall_object(ratings.label) if len(cats) == 2 else ratings.label
         lookup = np.full(max(ANNOTATION_LABELS) + 1, -1, dtype=np.int64)
         lookup[list(cats)] = np.arange(len(cats))
         return cls(ratings=ratings, categories=cats, cat=lookup[labels])

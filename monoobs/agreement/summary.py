@@ -27,7 +27,7 @@ from monoobs.agreement.kappa import (
     pairwise_cohen,
     percent_agreement,
 )
-from monoobs.agreement.ratings import Coded, Ratings
+from monoobs.agreement.ratings import Coded, Ratings, categories_for
 from monoobs.labels import LABEL_NAMES, collapse_wall_object
 
 
@@ -229,6 +229,7 @@ def agreement_report(ratings: Ratings, *, classes: int = 4, n_boot: int = 200,
     -------
     AgreementReport
     """
+    classes = len(categories_for(classes))
     coded = Coded.of(ratings, classes)
     w = frame_weights(ratings.n_frames, n_boot, seed) if n_boot else None
     cohen = pairwise_cohen(coded, weights=w)

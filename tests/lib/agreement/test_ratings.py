@@ -117,3 +117,20 @@ def test_report_same_seed_same_output():
                                                 (None, None)])
 def test_landis_koch(value, reading):
     assert landis_koch(value) == reading
+
+
+def test_collapse_after_cached_counts_and_classes_as_text():
+    r = Ratings.from_records([("v", 0, 0, 0, "A", "floor"), ("v", 0, 0, 0, "B", "object")])
+    assert r.rater_counts.tolist() == [2]  # cached on the instance
+    assert r.collapsed().label.tolist() == [0, 3]
+    rep = agreement_report(r, classes="2", n_boot=0)  # type: ignore[arg-type]
+    assert rep.classes == 2 and rep.to_dict()["labels"] == ["wall", "object"]
+    with pytest.raises(ValueError, match="classes must be 4 or 2"):
+        agreement_report(r, classes=3)
+
+
+def test_positions_must_be_whole_numbers():
+    with pytest.raises(ValueError, match="row must be integers"):
+        Ratings.from_arrays(["v"], [0], [1.5], [0], ["A"], ["wall"])
+    r = Ratings.from_arrays(["v"], [2.0], [1], [0], ["A"], ["3"])
+    assert r.frame_index.tolist() == [2] and r.label.tolist() == [3]
