@@ -223,7 +223,8 @@ def agreement_report(ratings: Ratings, *, classes: int = 4, n_boot: int = 200,
     gold : mapping, optional
         ``(video, frame_index, row, col) -> label`` overriding both consensus methods.
     with_dawid_skene : bool
-        Also run Dawid-Skene.
+        Also run Dawid-Skene (only with two or more annotators: one annotator's confusion
+        matrix cannot be told from the class priors).
 
     Returns
     -------
@@ -237,7 +238,7 @@ def agreement_report(ratings: Ratings, *, classes: int = 4, n_boot: int = 200,
     alpha = krippendorff_alpha(coded, weights=w)
     percent = percent_agreement(coded, weights=w)
     cons = majority_vote(coded, min_votes=min_votes, gold=gold)
-    ds = dawid_skene(coded, gold=gold) if with_dawid_skene and ratings.n_items else None
+    ds = dawid_skene(coded, gold=gold) if with_dawid_skene and ratings.n_raters >= 2 else None
     return AgreementReport(classes=classes, categories=coded.categories, ratings=ratings,
                            n_boot=n_boot, seed=seed, cohen=cohen, fleiss=fleiss, alpha=alpha,
                            percent=percent, consensus=cons, dawid_skene=ds,

@@ -30,6 +30,8 @@ def test_one_annotator():
         assert d[key]["value"] is None
         assert d[key]["reason"] == "fewer than two annotators"
     assert d["consensus"]["n_decided"] == 8  # one vote is still a majority (min_votes=1)
+    assert d["consensus"]["dawid_skene"] is None
+    assert d["per_annotator"][0]["dawid_skene_accuracy"] is None
 
 
 def test_no_overlapping_cells():
