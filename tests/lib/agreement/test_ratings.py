@@ -134,3 +134,17 @@ def test_positions_must_be_whole_numbers():
         Ratings.from_arrays(["v"], [0], [1.5], [0], ["A"], ["wall"])
     r = Ratings.from_arrays(["v"], [2.0], [1], [0], ["A"], ["3"])
     assert r.frame_index.tolist() == [2] and r.label.tolist() == [3]
+
+
+def test_the_statistics_import_numpy_only():
+    """`import monoobs.agreement` pulls in no OpenCV, scipy, scikit-learn or web module (the
+    readers and the PNG writer in .io/.report use OpenCV, imported on their own)."""
+    import subprocess
+    import sys
+
+    code = ("import sys, monoobs.agreement; bad = sorted(m for m in sys.modules if "
+            "m.split('.')[0] in ('cv2', 'scipy', 'sklearn', 'fastapi', 'sqlalchemy', "
+            "'starlette', 'uvicorn', 'app')); print(','.join(bad))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout.strip()
+    assert out == ""
