@@ -15,16 +15,16 @@ TOL = 1e-9
 
 
 def _reliability(sim, classes: int) -> np.ndarray:
-    """raters x units matrix (NaN = not rated) for the krippendorff package."""
-    names = sorted(set(sim.annotator.tolist()))
-    keys = sorted(set(zip(sim.video.tolist(), sim.frame.tolist(), sim.row.tolist(),
-                          sim.col.tolist(), strict=True)))
-    pos = {k: i for i, k in enumerate(keys)}
-    data = np.full((len(names), len(keys)), np.nan)
+    """raters x units matrix (NaN = not rated) for the krippendorff package (numpy grouping,
+    independent of monoobs.agreement)."""
+    names, rater = np.unique(sim.annotator, return_inverse=True)
+    key = np.array([f"{v}/{f}/{r}/{c}" for v, f, r, c in
+                    zip(sim.video.tolist(), sim.frame.tolist(), sim.row.tolist(),
+                        sim.col.tolist(), strict=True)])
+    _, unit = np.unique(key, return_inverse=True)
+    data = np.full((len(names), unit.max() + 1), np.nan)
     labels = collapse_wall_object(sim.label) if classes == 2 else sim.label
-    for v, f, r, c, a, lab in zip(sim.video, sim.frame, sim.row, sim.col, sim.annotator,
-                                  labels, strict=True):
-        data[names.index(a), pos[(v, int(f), int(r), int(c))]] = lab
+    data[rater.reshape(-1), unit.reshape(-1)] = labels
     return data
 
 
@@ -79,3 +79,34 @@ def test_alpha_with_two_raters_is_close_to_cohen_and_scott():
     m = 2 * n
     assert abs(alpha - (1 - (m - 1) / m * (1 - po) / (1 - pe))) < TOL
     assert abs(alpha - pi) < 0.01
+
+
+def test_full_scale_against_every_reference():
+    """Real-shaped: 1,000 frames x 48 cells, 5 annotators, 2-5 per frame, 5% cells skipped.
+    Cohen (sklearn), Fleiss (statsmodels) and alpha (krippendorff) to 1e-9 in one report."""
+    from sklearn.metrics import cohen_kappa_score
+    from statsmodels.stats.inter_rater import aggregate_raters
+    from statsmodels.stats.inter_rater import fleiss_kappa as sm_fleiss
+
+    from monoobs.agreement import agreement_report
+
+    sim = simulate(n_frames=1000, n_raters=5, per_frame=(2, 5), drop=0.05, seed=99, videos=4)
+    assert sim.label.size > 150_000
+    d = agreement_report(Ratings.from_arrays(*sim.arrays()), n_boot=0).to_dict()
+    rel = _reliability(sim, 4)  # raters x cells, NaN = not rated
+    rated = ~np.isnan(rel)
+    assert d["n_items"] == rel.shape[1] and d["n_frames"] == 1000
+    names = d["annotators"]
+    for p in d["cohen_kappa"]:
+        a, b = names.index(p["a"]), names.index(p["b"])
+        both = rated[a] & rated[b]
+        assert p["n"] == int(both.sum())
+        assert abs(p["value"] - cohen_kappa_score(rel[a, both], rel[b, both])) < TOL
+    m = d["fleiss_kappa"]["raters_per_item"]
+    cols = rated.sum(axis=0) == m
+    sub = rel[:, cols].T
+    table, _ = aggregate_raters(sub[~np.isnan(sub)].reshape(-1, m).astype(int))
+    assert d["fleiss_kappa"]["n_items"] == int(cols.sum())
+    assert abs(d["fleiss_kappa"]["value"] - sm_fleiss(table, method="fleiss")) < TOL
+    ref = krippendorff.alpha(reliability_data=rel, level_of_measurement="nominal")
+    assert abs(d["krippendorff_alpha"]["value"] - ref) < TOL
