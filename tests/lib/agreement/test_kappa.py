@@ -120,8 +120,34 @@ def test_fleiss_matches_statsmodels(seed, n_raters, per_frame, drop, classes):
         assert abs(cat.proportion - table[:, j].sum() / table.sum()) < TOL
 
 
+#: Fleiss (1971), table 1: 30 patients, 6 psychiatrists each, 5 diagnoses (1 depression,
+#: 2 personality disorder, 3 schizophrenia, 4 neurosis, 5 other); one row per patient
+FLEISS_1971 = """444444 222555 233335 555555 222444 113333 333355 113334 114444 555555
+                 144444 124444 222333 144444 224445 333335 111455 111112 224444 133555
+                 555555 244444 224555 114444 144445 222224 111155 224444 133333 555555"""
+
+
 def test_fleiss_1971_table():
-    """The table of Fleiss (1971) as reproduced on Wikipedia: 10 subjects, 14 raters, 5
+    """Fleiss (1971): kappa = 0.430, and per diagnosis 0.245, 0.245, 0.520, 0.471, 0.566."""
+    rows = [[int(ch) - 1 for ch in word] for word in FLEISS_1971.split()]
+    table = np.stack([np.bincount(r, minlength=5) for r in rows])
+    assert table.shape == (30, 5) and np.all(table.sum(axis=1) == 6)
+    kappa, per_cat = fleiss_kappa_table(table)
+    assert round(kappa, 3) == 0.430
+    assert abs(kappa - sm_fleiss(table, method="fleiss")) < TOL
+    assert [round(v, 3) for v in per_cat] == [0.245, 0.245, 0.520, 0.471, 0.566]
+    # the same through Ratings (the 6 ratings of a patient as 6 annotators; 5 categories do
+    # not fit the 4 labels, so "other" and "neurosis" are merged here and checked against
+    # statsmodels on the merged table)
+    merged = [[min(x, 3) for x in r] for r in rows]
+    recs = [("v", i, 0, 0, f"psy{j}", x) for i, r in enumerate(merged) for j, x in enumerate(r)]
+    fk = fleiss_kappa(Coded.of(Ratings.from_records(recs)))
+    mt = np.stack([np.bincount(r, minlength=4) for r in merged])
+    assert abs(fk.value - sm_fleiss(mt, method="fleiss")) < TOL and fk.n_items == 30
+
+
+def test_wikipedia_fleiss_example():
+    """The worked example on Wikipedia's Fleiss' kappa page: 10 subjects, 14 raters, 5
     categories; P = 0.378, P_e = 0.213, kappa = 0.210 (to 3 decimals)."""
     table = np.array([[0, 0, 0, 0, 14], [0, 2, 6, 4, 2], [0, 0, 3, 5, 6], [0, 3, 9, 2, 0],
                       [2, 2, 8, 1, 1], [7, 7, 0, 0, 0], [3, 2, 6, 3, 0], [2, 5, 3, 2, 2],
