@@ -1,4 +1,6 @@
-"""Dependencies: ``SessionDep``, ``SettingsDep``, ``CurrentUserDep`` (API), ``PageUserDep``."""
+"""Dependencies shared by every domain's routes: ``SessionDep``, ``SettingsDep``,
+``CurrentUserDep`` / ``AdminDep`` (API), ``PageUserDep`` / ``AdminPageDep`` (pages), the path
+id type ``Id`` and the form CSRF check."""
 
 from __future__ import annotations
 
@@ -6,16 +8,21 @@ from collections.abc import AsyncIterator
 from typing import Annotated
 
 from fastapi import Depends, Request
+from fastapi import Path as PathParam
 from sqlalchemy.orm import Session
 
 from app.config import Settings
 from app.errors import Forbidden, NotAuthenticated
 from app.models import User
+from app.policy import require_admin
 from app.security import csrf_matches
-from app.services import users as user_svc
 from app.templating import csrf_token
+from app.users import service as user_svc
 
 SAFE_METHODS = ("GET", "HEAD", "OPTIONS")
+
+#: a row id in a path (``/api/frames/{frame_id}``): 1 .. 2**31 - 1, else 422
+Id = Annotated[int, PathParam(ge=1, le=2**31 - 1)]
 
 
 async def get_settings_dep(request: Request) -> Settings:
@@ -94,14 +101,12 @@ def check_form_csrf(request: Request, token: str | None) -> None:
 
 
 def admin_user(user: Annotated[User, Depends(current_user)]) -> User:
-    if user.role != "admin":
-        raise Forbidden("this needs the admin role")
+    require_admin(user)
     return user
 
 
 def admin_page_user(user: Annotated[User, Depends(page_user)]) -> User:
-    if user.role != "admin":
-        raise Forbidden("this needs the admin role")
+    require_admin(user)
     return user
 
 
@@ -111,5 +116,5 @@ PageUserDep = Annotated[User, Depends(page_user)]
 OptionalPageUserDep = Annotated[User | None, Depends(optional_page_user)]
 AdminPageDep = Annotated[User, Depends(admin_page_user)]
 
-__all__ = ["SessionDep", "SettingsDep", "CurrentUserDep", "AdminDep", "PageUserDep",
+__all__ = ["Id", "SessionDep", "SettingsDep", "CurrentUserDep", "AdminDep", "PageUserDep",
            "OptionalPageUserDep", "AdminPageDep", "check_form_csrf", "csrf_token"]

@@ -16,17 +16,37 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.staticfiles import StaticFiles
 from starlette.middleware.sessions import SessionMiddleware
 
+from app.assignments import routes as assignment_routes
 from app.config import Settings, get_settings
 from app.db import TIMINGS, Checkpointer, make_engine, make_session_factory
 from app.error_handlers import install_error_handlers
-from app.routes import admin, api_labels, api_projects, api_users, api_videos, auth, pages
+from app.exports import routes as export_routes
+from app.frames import pages as frame_pages
+from app.frames import routes as frame_routes
+from app.labels import routes as label_routes
+from app.projects import pages as project_pages
+from app.projects import routes as project_routes
 from app.security import RateLimiter
 from app.templating import templates
+from app.users import pages as user_pages
+from app.users import routes as user_routes
+from app.videos import routes as video_routes
 
 ROOT = Path(__file__).resolve().parents[1]
 
 __all__ = ["create_app", "templates"]
 
+
+#: every router, pages first, then one API router per resource (a new domain adds its own here)
+ROUTERS = (
+    user_pages.router, project_pages.router, frame_pages.router,
+    user_pages.admin_router, project_pages.admin_router,
+    user_routes.me_router, user_routes.router, user_routes.tokens_router,
+    project_routes.router, assignment_routes.router,
+    video_routes.router, video_routes.project_router,
+    frame_routes.router, label_routes.router, label_routes.batch_router,
+    export_routes.router,
+)
 
 _SECURITY_HEADERS = [(b"x-content-type-options", b"nosniff"), (b"x-frame-options", b"DENY"),
                      (b"referrer-policy", b"same-origin")]
@@ -104,6 +124,6 @@ def create_app(settings: Settings | None = None, *, migrate: bool = True) -> Fas
 
     install_error_handlers(app)
     app.mount("/static", StaticFiles(directory=str(ROOT / "static")), name="static")
-    for module in (auth, pages, admin, api_users, api_projects, api_videos, api_labels):
-        app.include_router(module.router)
+    for router in ROUTERS:
+        app.include_router(router)
     return app

@@ -20,8 +20,11 @@ from sqlalchemy import (
 from sqlalchemy.orm import Mapped, mapped_column, relationship
 
 from app.db import Base
+from monoobs.grid import DEFAULT_CELL_SIZE
 
-ROLES = ("admin", "reviewer", "annotator")
+#: a new project's sampling step (every Nth frame) and annotators per frame
+DEFAULT_EVERY = 50
+DEFAULT_OVERLAP = 1
 
 
 def utcnow() -> datetime:
@@ -39,6 +42,7 @@ class User(Base):
     is_active: Mapped[bool] = mapped_column(Boolean, default=True)
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
 
+    #: the values of :class:`app.policy.Role` (as in the migration; a test checks they agree)
     __table_args__ = (CheckConstraint("role IN ('admin', 'reviewer', 'annotator')", name="role"),)
 
 
@@ -81,9 +85,9 @@ class Project(Base):
     name: Mapped[str] = mapped_column(String(64), unique=True)
     #: label names, a subset of wall/floor/ceiling/object in key order
     label_set: Mapped[list[str]] = mapped_column(JSON)
-    cell_size: Mapped[int] = mapped_column(Integer, default=80)
-    every: Mapped[int] = mapped_column(Integer, default=50)
-    overlap: Mapped[int] = mapped_column(Integer, default=1)
+    cell_size: Mapped[int] = mapped_column(Integer, default=DEFAULT_CELL_SIZE)
+    every: Mapped[int] = mapped_column(Integer, default=DEFAULT_EVERY)
+    overlap: Mapped[int] = mapped_column(Integer, default=DEFAULT_OVERLAP)
     blind: Mapped[bool] = mapped_column(Boolean, default=True)
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
 

@@ -17,7 +17,7 @@ from python_multipart.multipart import MultipartParser, parse_options_header
 
 from app.config import Settings
 from app.errors import BadRequest, Invalid, PayloadTooLarge, UnsupportedMedia
-from app.services.videos import MAX_FILE_NAME, check_file_name
+from app.videos.service import MAX_FILE_NAME, check_file_name
 
 MAX_FIELD = 64 * 1024
 #: the longest header line of a part: room for a file name far over ``MAX_FILE_NAME`` (so it
@@ -178,6 +178,19 @@ async def receive_upload(request: Request, settings: Settings, *, file_field: st
     if up.path is None:
         raise Invalid(f"multipart field {file_field!r} (a file) is required")
     return up
+
+
+def every_field(up: Upload) -> int | None:
+    """The upload form's ``every`` (sampling step): ``None`` when absent or blank (the
+    project's step is used); :class:`Invalid` unless it is an integer (its range is checked
+    where the video is ingested).  The API and the project page's form both use this."""
+    value = up.fields.get("every")
+    if value is None or value.strip() == "":
+        return None
+    try:
+        return int(value)
+    except ValueError:
+        raise Invalid(f"every must be an integer, got {value[:20]!r}") from None
 
 
 def _close(state: dict) -> None:

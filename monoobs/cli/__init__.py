@@ -18,14 +18,17 @@ from typing import Any
 
 from monoobs import __version__
 
-#: command modules, each with ``register(subparsers)``; missing ones are skipped
+#: the library's command modules, each with ``register(subparsers)``
 COMMAND_MODULES = (
     "monoobs.cli.features",
     "monoobs.cli.synth",
     "monoobs.cli.demo",
     "monoobs.cli.models",
-    "monoobs.cli.serve",
 )
+
+#: entry-point group of further command groups (each a ``register(subparsers)``), e.g. the web
+#: app's ``serve``, ``db``, ``user``, ``token``, ``project`` (``app = "app.cli:register"``)
+COMMANDS_GROUP = "monoobs.commands"
 
 
 class CLIError(Exception):
@@ -33,6 +36,14 @@ class CLIError(Exception):
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``monoobs`` parser: the library's :data:`COMMAND_MODULES`, then every
+    ``register`` of the :data:`COMMANDS_GROUP` entry points (sorted by name).
+
+    A module or entry point that fails to import raises: a broken install fails loudly rather
+    than silently missing commands.
+    """
+    from importlib.metadata import entry_points
+
     parser = argparse.ArgumentParser(
         prog="monoobs",
         description="Label, learn and review obstacles in indoor monocular video.",
@@ -40,13 +51,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"monoobs {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMAND_MODULES:
-        try:
-            module = importlib.import_module(name)
-        except ModuleNotFoundError as exc:  # a command group not built yet
-            if exc.name == name:
-                continue
-            raise
-        module.register(sub)
+        importlib.import_module(name).register(sub)
+    for ep in sorted(entry_points(group=COMMANDS_GROUP), key=lambda e: e.name):
+        ep.load()(sub)
     return parser
 
 

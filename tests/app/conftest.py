@@ -97,7 +97,7 @@ class Ctx:
 
     def user(self, name: str, role: str = "annotator", password: str | None = None) -> dict:
         """Create a user; returns ``{"name", "token", "headers"}`` for bearer requests."""
-        from app.services import users as user_svc
+        from app.users import service as user_svc
 
         with self.session() as s:
             u = user_svc.create_user(s, name, role, password or f"{name}-password")

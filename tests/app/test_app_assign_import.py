@@ -44,9 +44,9 @@ def _labels_of(ctx, name: str) -> int:
 def _demo_like(ctx, small_video, *, overlap: int) -> tuple[dict, int, list[int]]:
     """An admin, a project (every 5: 6 frames) whose every frame carries the labels of a
     login-less label source ``synth`` that is a member, as ``serve --demo`` builds it."""
-    from app.services import labels as label_svc
-    from app.services import projects as project_svc
-    from app.services import users as user_svc
+    from app.labels import service as label_svc
+    from app.projects import service as project_svc
+    from app.users import service as user_svc
 
     admin = ctx.user("admin", "admin")
     H = admin["headers"]
@@ -129,7 +129,7 @@ def test_started_frames_stay_with_their_annotator(ctx, small_video):
 
 def test_deactivated_annotators_hand_their_frames_over_and_label_sources_join_with_a_password(
         ctx, small_video):
-    from app.services import users as user_svc
+    from app.users import service as user_svc
 
     admin, pid, fids = _demo_like(ctx, small_video, overlap=1)
     H = admin["headers"]
@@ -250,7 +250,7 @@ def test_import_errors_name_files_within_the_set(ctx, project, case):
 def test_import_failure_after_validation_leaves_nothing(ctx, project, monkeypatch, where):
     """The video and frames are stored, then storing the annotator or its labels fails: the
     whole import rolls back and the extracted frames are removed."""
-    from app.services import export
+    from app.exports import service as export
 
     calls = []
 
@@ -281,7 +281,8 @@ def test_concurrent_rebalances_do_not_collide(ctx, small_video):
     upload) must not insert the same assignment twice (a unique violation -> 500)."""
     import threading
 
-    from app.services import projects as project_svc
+    from app.assignments import service as assignment_svc
+    from app.db import write_transaction
 
     admin, pid, fids = _demo_like(ctx, small_video, overlap=2)
     for name in ("ann1", "ann2", "ann3"):
@@ -299,7 +300,8 @@ def test_concurrent_rebalances_do_not_collide(ctx, small_video):
         try:
             with ctx.session() as s:
                 start.wait()
-                project_svc.rebalance_assignments(s, s.get(Project, pid))
+                with write_transaction(s):
+                    assignment_svc.rebalance_assignments(s, s.get(Project, pid))
         except BaseException as exc:  # noqa: BLE001 - reported below
             errors.append(exc)
 

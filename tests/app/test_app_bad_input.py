@@ -76,12 +76,12 @@ def test_upload_without_multipart_or_file(ctx, project):
 
 def test_failure_while_saving_rolls_back_rows_and_frames(ctx, project, small_video, monkeypatch):
     """A failure after the frames were extracted, inside the transaction, leaves nothing."""
-    from app.services import videos
+    from app.videos import service as videos
 
     def boom(*a, **kw):
         raise RuntimeError("simulated failure while saving")
 
-    monkeypatch.setattr(videos.project_svc, "rebalance_assignments", boom)
+    monkeypatch.setattr(videos, "rebalance_assignments", boom)
     tmp = ctx.settings.tmp_dir / "upload-test"
     tmp.write_bytes(small_video.read_bytes())
     with ctx.session() as s, pytest.raises(RuntimeError, match="simulated"):
@@ -301,7 +301,7 @@ def test_complete_video_is_accepted_with_decoded_fps(ctx, project, tmp_path, kin
 def test_header_count_slack_of_one_frame():
     """The rule: at most one frame fewer than the header lists is accepted."""
     from app.errors import Invalid
-    from app.services.videos import check_complete
+    from app.videos.service import check_complete
     from monoobs.video import VideoInfo
 
     def info(decoded, header, folder=False):
@@ -317,7 +317,7 @@ def test_header_count_slack_of_one_frame():
 def test_public_message_hides_relative_and_resolved_paths(tmp_path, monkeypatch):
     from pathlib import Path
 
-    from app.services.videos import public_message
+    from app.videos.service import public_message
 
     monkeypatch.chdir(tmp_path)
     rel = Path("data") / "tmp" / "a.png"

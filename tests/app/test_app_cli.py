@@ -47,7 +47,7 @@ def test_db_upgrade_user_add_and_token(data, capsys, monkeypatch):
     with TestClient(app) as c:
         me = c.get("/api/me", headers={"Authorization": f"Bearer {token}"}).json()
         assert (me["name"], me["role"]) == ("alice", "admin")
-        from app.services import users
+        from app.users import service as users
 
         with app.state.session_factory() as s:
             assert users.authenticate(s, "bob", generated) is not None

@@ -6,8 +6,8 @@ import threading
 
 from sqlalchemy import select
 
+from app.labels import service as label_svc
 from app.models import Frame, Label, LabelHistory, Project, User
-from app.services import labels as label_svc
 
 
 def _load(ctx, names):

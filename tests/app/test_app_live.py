@@ -21,7 +21,9 @@ def _seed(data: Path, video: Path) -> dict[str, str]:
     from app.config import Settings
     from app.db import make_engine, make_session_factory
     from app.migrate import upgrade
-    from app.services import projects, users, videos
+    from app.projects import service as projects
+    from app.users import service as users
+    from app.videos import service as videos
 
     settings = Settings(data_dir=data)
     upgrade(settings)

@@ -206,7 +206,7 @@ def test_labelled_set_import_prev_of_wrong_size_stores_nothing(ctx, project):
 
 def test_failure_while_saving_removes_prev_frames_too(ctx, project, texture_video, monkeypatch):
     """The prev files live in the video's frame folder and go with it on a failure."""
-    from app.services import videos
+    from app.videos import service as videos
 
     seen: list[Path] = []
 
@@ -214,7 +214,7 @@ def test_failure_while_saving_removes_prev_frames_too(ctx, project, texture_vide
         seen.extend(_prev_files(ctx))
         raise RuntimeError("simulated failure while saving")
 
-    monkeypatch.setattr(videos.project_svc, "rebalance_assignments", boom)
+    monkeypatch.setattr(videos, "rebalance_assignments", boom)
     tmp = ctx.settings.tmp_dir / "upload-test"
     tmp.write_bytes(texture_video.read_bytes())
     with ctx.session() as s, pytest.raises(RuntimeError, match="simulated"):
@@ -228,9 +228,9 @@ def test_failure_while_saving_removes_prev_frames_too(ctx, project, texture_vide
 
 def test_cli_mask_set_has_prev_frames(ctx, project, texture_video, tmp_path):
     """``monoobs project export-masks`` (write_mask_set) writes the same prev/ as the zip."""
+    from app.exports import service as export_svc
     from app.models import Project
-    from app.services import export as export_svc
-    from app.services import users as user_svc
+    from app.users import service as user_svc
 
     r = _upload(ctx, project, "pan.mp4", texture_video.read_bytes())
     vid = r.json()["id"]

@@ -134,7 +134,7 @@ def test_a_log_in_or_token_request_checked_before_a_deactivation_gets_nothing(ct
     session or token insert runs: it must not insert a credential that the deactivation's sweep
     missed (it would come back to life on re-activation)."""
     from app.errors import Conflict
-    from app.services import users as user_svc
+    from app.users import service as user_svc
 
     with ctx.session() as s:
         stale = user_svc.authenticate(s, "ann1", "ann1-password")
@@ -164,7 +164,7 @@ def test_a_log_in_during_a_deactivation_waits_for_it(ctx, project):
     import threading
 
     from app.db import write_transaction
-    from app.services import users as user_svc
+    from app.users import service as user_svc
 
     with ctx.session() as s:
         stale = user_svc.authenticate(s, "ann1", "ann1-password")

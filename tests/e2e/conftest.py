@@ -57,9 +57,9 @@ def _seed(data: Path, source: Path) -> tuple[dict[str, Account], list[FrameInfo]
     from app.config import Settings
     from app.db import make_engine, make_session_factory
     from app.migrate import upgrade
-    from app.services import projects as project_svc
-    from app.services import users as user_svc
-    from app.services import videos as video_svc
+    from app.projects import service as project_svc
+    from app.users import service as user_svc
+    from app.videos import service as video_svc
 
     settings = Settings(data_dir=data, database_url=None)  # what `monoobs serve --data` uses
     settings.ensure_dirs()

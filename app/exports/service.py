@@ -21,11 +21,13 @@ from sqlalchemy.orm import Session
 from app.config import Settings
 from app.db import write_transaction
 from app.errors import Invalid, NotFound, PayloadTooLarge
+from app.frames import service as frame_svc
+from app.labels import service as label_svc
 from app.models import Frame, Label, Project, User, Video
-from app.services import labels as label_svc
-from app.services import projects as project_svc
-from app.services import users as user_svc
-from app.services import videos as video_svc
+from app.policy import Role
+from app.projects import service as project_svc
+from app.users import service as user_svc
+from app.videos import service as video_svc
 from monoobs.grid import mask_to_cell_labels
 from monoobs.labels import LABEL_NAMES, UNLABELLED
 from monoobs.video import IMAGE_SUFFIXES, VideoError, list_images, read_image
@@ -104,9 +106,9 @@ def mask_files(session: Session, settings: Settings, project: Project, *,
         ok_m, mask_png = cv2.imencode(".png", grid_to_mask(frame, grid, project.cell_size))
         if not ok_m:  # pragma: no cover - encoder failure
             raise OSError(f"could not encode frame {frame.id}")
-        yield f"images/{stem}.png", _png(video_svc.frame_file(settings, frame), frame)
+        yield f"images/{stem}.png", _png(frame_svc.frame_file(settings, frame), frame)
         yield f"masks/{stem}.png", mask_png.tobytes()
-        prev = video_svc.prev_file(settings, frame)
+        prev = frame_svc.prev_file(settings, frame)
         if prev is not None:
             yield f"prev/{stem}.png", _png(prev, frame)
 
@@ -213,7 +215,7 @@ def import_labelled_set(session: Session, settings: Settings, project: Project, 
         with write_transaction(session):
             video = video_svc.save_extracted(session, project, ex, original_name=display,
                                              kind="set", every=1)
-            annotator = user_svc.ensure_user(session, annotator_name, "annotator")
+            annotator = user_svc.ensure_user(session, annotator_name, Role.ANNOTATOR)
             project_svc.add_member(session, project, annotator)
             for frame in video_svc.video_frames(session, video):
                 if frame.stem in grids:

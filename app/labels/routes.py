@@ -13,34 +13,36 @@ from typing import Annotated
 
 from fastapi import APIRouter, Query
 
-from app.deps import CurrentUserDep, SessionDep
+from app.deps import CurrentUserDep, Id, SessionDep
 from app.errors import Forbidden
-from app.models import User
-from app.routes.common import Id
-from app.schemas import (
-    PROBLEMS,
+from app.frames import service as frame_svc
+from app.labels import service as label_svc
+from app.labels.schemas import (
     BatchIn,
     BatchOut,
     Cell,
+    CellIn,
     HistoryOut,
     LabelsIn,
     LabelsOut,
     LabelsSaved,
-    Name,
 )
-from app.services import labels as label_svc
-from app.services import videos as video_svc
+from app.models import User
+from app.schemas import PROBLEMS, Name
 from monoobs.labels import LABEL_NAMES
 
-router = APIRouter(prefix="/api", tags=["labels"], responses=PROBLEMS)
+#: a frame's labels and their history (``/api/frames/{id}/labels``, ``.../history``)
+router = APIRouter(prefix="/api/frames/{frame_id}", tags=["labels"], responses=PROBLEMS)
+#: several frames at once (``/api/labels/batch``)
+batch_router = APIRouter(prefix="/api/labels", tags=["labels"], responses=PROBLEMS)
 
 
-@router.get("/frames/{frame_id}/labels", response_model=LabelsOut)
+@router.get("/labels", response_model=LabelsOut)
 async def get_labels(frame_id: Id, session: SessionDep, user: CurrentUserDep,
                annotator: Annotated[Name | None, Query()] = None) -> LabelsOut:
     """The caller's labels of the frame; reviewers and admins (or anyone when the project is
     not blind) may read another annotator's with ``?annotator=NAME``."""
-    frame = video_svc.get_frame(session, user, frame_id)
+    frame = frame_svc.get_frame(session, user, frame_id)
     project = frame.video.project
     who = label_svc.read_annotator(session, user, project, annotator)
     return LabelsOut(frame_id=frame.id, rows=frame.rows, cols=frame.cols,
@@ -48,26 +50,26 @@ async def get_labels(frame_id: Id, session: SessionDep, user: CurrentUserDep,
                      cells=[Cell(**c) for c in label_svc.get_cells(session, frame, who)])
 
 
-def _edits(cells) -> list[label_svc.CellEdit]:
+def _edits(cells: list[CellIn]) -> list[label_svc.CellEdit]:
     return [label_svc.CellEdit(c.row, c.col, c.label) for c in cells]
 
 
-@router.put("/frames/{frame_id}/labels", response_model=LabelsSaved)
+@router.put("/labels", response_model=LabelsSaved)
 async def put_labels(frame_id: Id, body: LabelsIn, session: SessionDep,
                user: CurrentUserDep) -> LabelsSaved:
     """Upsert the caller's labels of these cells (``label: null`` clears); all or nothing."""
-    frame = video_svc.get_frame(session, user, frame_id)
+    frame = frame_svc.get_frame(session, user, frame_id)
     after: list[dict] = []
     saved = label_svc.put_cells(session, frame.video.project, frame, user, _edits(body.cells),
                                 result=after)
     return LabelsSaved(saved=saved, cells=[Cell(**c) for c in after], client_seq=body.client_seq)
 
 
-@router.get("/frames/{frame_id}/history", response_model=list[HistoryOut])
+@router.get("/history", response_model=list[HistoryOut])
 def get_history(frame_id: Id, session: SessionDep, user: CurrentUserDep,
                 annotator: Annotated[Name | None, Query()] = None) -> list[HistoryOut]:
     """Every change of the caller's (or, as for labels, ``annotator``'s) labels of the frame."""
-    frame = video_svc.get_frame(session, user, frame_id)
+    frame = frame_svc.get_frame(session, user, frame_id)
     who = label_svc.read_annotator(session, user, frame.video.project, annotator)
     names: dict[int, str] = {}
 
@@ -84,12 +86,12 @@ def get_history(frame_id: Id, session: SessionDep, user: CurrentUserDep,
             for h in label_svc.history(session, frame, who)]
 
 
-@router.post("/labels/batch", response_model=BatchOut)
+@batch_router.post("/batch", response_model=BatchOut)
 def put_batch(body: BatchIn, session: SessionDep, user: CurrentUserDep) -> BatchOut:
     """The caller's labels of several frames in one transaction; any bad cell stores nothing."""
     items = []
     for item in body.frames:
-        frame = video_svc.get_frame(session, user, item.frame_id)
+        frame = frame_svc.get_frame(session, user, item.frame_id)
         items.append((frame, _edits(item.cells)))
     if not items:
         raise Forbidden("no frames")

@@ -1,105 +1,99 @@
-"""Admin pages: users (create, deactivate), API tokens (revoke), projects, members and frame
-assignment."""
+"""The projects' pages: the project list, a project's videos and frames with the upload form
+(admins), and the admin pages of projects (create, settings, members)."""
 
 from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Form, Path, Request
+from fastapi import APIRouter, Form, Request
+from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import RedirectResponse, Response
 
-from app.deps import AdminPageDep, SessionDep, check_form_csrf
-from app.errors import AppError
-from app.routes.common import Id
-from app.schemas import Name
-from app.services import projects as project_svc
-from app.services import users as user_svc
-from app.services import videos as video_svc
+from app.assignments import service as assignment_svc
+from app.deps import AdminPageDep, Id, PageUserDep, SessionDep, SettingsDep, check_form_csrf
+from app.errors import AppError, Invalid
+from app.models import DEFAULT_EVERY, DEFAULT_OVERLAP
+from app.policy import require_admin
+from app.projects import service as project_svc
+from app.templating import render
+from app.uploads import every_field, receive_upload
+from app.users import service as user_svc
+from app.videos import service as video_svc
+from monoobs.grid import DEFAULT_CELL_SIZE
 
-router = APIRouter(prefix="/admin", tags=["pages"], include_in_schema=False)
+router = APIRouter(tags=["pages"], include_in_schema=False)
+admin_router = APIRouter(prefix="/admin", tags=["pages"], include_in_schema=False)
 Text = Annotated[str, Form(max_length=200)]
 
 
-def _users_page(request, session, error=None, status=200, created=None) -> Response:
-    from app.templating import render
-
-    return render(request, "admin_users.html", {"users": user_svc.list_users(session),
-                                                "sessions": user_svc.live_session_counts(session),
-                                                "error": error, "created": created},
-                  status_code=status)
+@router.get("/")
+def index(request: Request, session: SessionDep, user: PageUserDep) -> Response:
+    projects = project_svc.visible_projects(session, user)
+    rows = [(p, assignment_svc.progress(session, p, user)) for p in projects]
+    return render(request, "index.html", {"projects": rows})
 
 
-@router.get("/users")
-def users_page(request: Request, session: SessionDep, _admin: AdminPageDep) -> Response:
-    return _users_page(request, session)
+def _project_context(session, user, project_id: int) -> dict:
+    project = project_svc.get_visible(session, user, project_id)
+    videos = []
+    for v in video_svc.project_videos(session, project):
+        frames = video_svc.video_frames(session, v)
+        mine = assignment_svc.assigned_ids(session, user, [f.id for f in frames])
+        videos.append((v, [(f, f.id in mine) for f in frames]))
+    return {"project": project, "videos": videos,
+            "progress": assignment_svc.progress(session, project, user),
+            "members": project_svc.members(session, project), "error": None}
 
 
-@router.post("/users")
-def create_user(request: Request, session: SessionDep, _admin: AdminPageDep,
-                name: Text = "", role: Text = "annotator", password: Text = "",
-                csrf_token: Text = "") -> Response:
-    check_form_csrf(request, csrf_token)
+@router.get("/projects/{project_id}")
+def project_page(project_id: Id, request: Request, session: SessionDep,
+                 user: PageUserDep) -> Response:
+    return render(request, "project.html", _project_context(session, user, project_id))
+
+
+@router.post("/projects/{project_id}/videos")
+async def upload_page(project_id: Id, request: Request, session: SessionDep,
+                      settings: SettingsDep, user: PageUserDep) -> Response:
+    """The project page's upload form (admins); errors are shown on the page."""
+    require_admin(user, "only admins upload videos")
+    project = await run_in_threadpool(project_svc.get_visible, session, user, project_id)
     try:
-        user = user_svc.create_user(session, name.strip(), role, password)
+        up = await receive_upload(request, settings)
     except AppError as exc:
-        return _users_page(request, session, exc.detail, exc.status)
-    return _users_page(request, session, created=user.name, status=201)
-
-
-@router.post("/users/{name}/active")
-def set_user_active(name: Annotated[Name, Path()], request: Request, session: SessionDep,
-                    admin: AdminPageDep, active: Text = "", csrf_token: Text = "") -> Response:
-    """``active=0`` deactivates (revokes the user's sessions and tokens), ``active=1`` re-enables."""
-    check_form_csrf(request, csrf_token)
+        return await _project_error(request, session, user, project_id, exc)
     try:
-        if active not in ("0", "1"):
-            from app.errors import Invalid
-
-            raise Invalid("active must be 0 or 1")
-        user_svc.set_active(session, user_svc.require_by_name(session, name), active == "1",
-                            by=admin)
+        check_form_csrf(request, up.fields.get("csrf_token"))
+        await run_in_threadpool(video_svc.ingest_upload, session, settings, project,
+                                up.file_path, original_name=up.file_name,
+                                every=every_field(up))
     except AppError as exc:
-        return _users_page(request, session, exc.detail, exc.status)
-    return RedirectResponse("/admin/users", status_code=303)
+        if exc.status == 403:
+            raise
+        return await _project_error(request, session, user, project_id, exc)
+    finally:
+        up.discard()
+    return RedirectResponse(f"/projects/{project_id}", status_code=303)
 
 
-def _tokens_page(request, session, error=None, status=200) -> Response:
-    from app.templating import render
-
-    return render(request, "admin_tokens.html", {"tokens": user_svc.list_tokens(session),
-                                                 "error": error}, status_code=status)
-
-
-@router.get("/tokens")
-def tokens_page(request: Request, session: SessionDep, _admin: AdminPageDep) -> Response:
-    return _tokens_page(request, session)
+async def _project_error(request, session, user, project_id, exc: AppError) -> Response:
+    context = await run_in_threadpool(_project_context, session, user, project_id)
+    return render(request, "project.html", {**context, "error": exc.detail},
+                  status_code=exc.status)
 
 
-@router.post("/tokens/{token_id}/revoke")
-def revoke_token(token_id: Id, request: Request, session: SessionDep, _admin: AdminPageDep,
-                 csrf_token: Text = "") -> Response:
-    check_form_csrf(request, csrf_token)
-    try:
-        user_svc.revoke_token(session, user_svc.require_token(session, token_id))
-    except AppError as exc:
-        return _tokens_page(request, session, exc.detail, exc.status)
-    return RedirectResponse("/admin/tokens", status_code=303)
-
-
+# -- admin: projects ---------------------------------------------------------------------
 def _projects_page(request, session, admin, error=None, status=200) -> Response:
-    from app.templating import render
-
     return render(request, "admin_projects.html",
                   {"projects": project_svc.visible_projects(session, admin), "error": error,
                    "label_names": project_svc.DEFAULT_LABEL_SET}, status_code=status)
 
 
-@router.get("/projects")
+@admin_router.get("/projects")
 def projects_page(request: Request, session: SessionDep, admin: AdminPageDep) -> Response:
     return _projects_page(request, session, admin)
 
 
-@router.post("/projects")
+@admin_router.post("/projects")
 async def create_project(request: Request, session: SessionDep, admin: AdminPageDep) -> Response:
     form = await request.form(max_files=0, max_fields=20)
     check_form_csrf(request, str(form.get("csrf_token", "")))
@@ -111,10 +105,10 @@ async def create_project(request: Request, session: SessionDep, admin: AdminPage
             return int(value)
 
         try:
-            every, cell, overlap = as_int("every", 50), as_int("cell_size", 80), as_int("overlap", 1)
+            every, cell, overlap = (as_int("every", DEFAULT_EVERY),
+                                    as_int("cell_size", DEFAULT_CELL_SIZE),
+                                    as_int("overlap", DEFAULT_OVERLAP))
         except ValueError as exc:
-            from app.errors import Invalid
-
             raise Invalid(f"{exc} must be a positive integer") from None
         labels = [str(v) for v in form.getlist("label_set")] or None
         project = project_svc.create_project(
@@ -126,25 +120,23 @@ async def create_project(request: Request, session: SessionDep, admin: AdminPage
 
 
 def _project_page(request, session, admin, project_id, error=None, status=200) -> Response:
-    from app.templating import render
-
     project = project_svc.get_visible(session, admin, project_id)
     members = project_svc.members(session, project)
     member_ids = {u.id for u in members}
     others = [u for u in user_svc.list_users(session) if u.id not in member_ids]
-    progress = [(u, project_svc.progress(session, project, u)) for u in members]
+    progress = [(u, assignment_svc.progress(session, project, u)) for u in members]
     return render(request, "admin_project.html", {
         "project": project, "members": progress, "others": others, "error": error,
         "videos": video_svc.project_videos(session, project)}, status_code=status)
 
 
-@router.get("/projects/{project_id}")
-def project_page(project_id: Id, request: Request, session: SessionDep,
+@admin_router.get("/projects/{project_id}")
+def admin_project_page(project_id: Id, request: Request, session: SessionDep,
                  admin: AdminPageDep) -> Response:
     return _project_page(request, session, admin, project_id)
 
 
-@router.post("/projects/{project_id}/members")
+@admin_router.post("/projects/{project_id}/members")
 def add_member(project_id: Id, request: Request, session: SessionDep, admin: AdminPageDep,
                user: Text = "", csrf_token: Text = "") -> Response:
     check_form_csrf(request, csrf_token)
@@ -156,7 +148,7 @@ def add_member(project_id: Id, request: Request, session: SessionDep, admin: Adm
     return RedirectResponse(f"/admin/projects/{project_id}", status_code=303)
 
 
-@router.post("/projects/{project_id}/members/remove")
+@admin_router.post("/projects/{project_id}/members/remove")
 def remove_member(project_id: Id, request: Request, session: SessionDep, admin: AdminPageDep,
                   user: Text = "", csrf_token: Text = "") -> Response:
     check_form_csrf(request, csrf_token)
@@ -168,7 +160,7 @@ def remove_member(project_id: Id, request: Request, session: SessionDep, admin: 
     return RedirectResponse(f"/admin/projects/{project_id}", status_code=303)
 
 
-@router.post("/projects/{project_id}/settings")
+@admin_router.post("/projects/{project_id}/settings")
 def project_settings(project_id: Id, request: Request, session: SessionDep, admin: AdminPageDep,
                      overlap: Text = "", blind: Text = "", csrf_token: Text = "") -> Response:
     check_form_csrf(request, csrf_token)

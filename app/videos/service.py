@@ -18,14 +18,15 @@ from typing import Any
 
 import cv2
 import numpy as np
-from sqlalchemy import bindparam, select
-from sqlalchemy.orm import Session, contains_eager
+from sqlalchemy import func, select
+from sqlalchemy.orm import Session
 
+from app.assignments.service import rebalance_assignments
 from app.config import Settings
 from app.db import write_transaction
 from app.errors import BadRequest, Invalid, NotFound, PayloadTooLarge, UnsupportedMedia
 from app.models import Frame, Project, User, Video
-from app.services import projects as project_svc
+from app.policy import can_see_project
 from monoobs.grid import grid_shape
 from monoobs.video import (
     IMAGE_SUFFIXES,
@@ -87,7 +88,7 @@ def check_complete(info: VideoInfo, display: str) -> None:
 
 
 @dataclass
-class _Extracted:
+class Extracted:
     folder: Path           # data_dir/frames/<uuid>
     frames: list[dict]     # index, stem, image_path, width, height, rows, cols
     frame_count: int
@@ -135,7 +136,7 @@ def _write_prev(folder: Path, index: int, name: str, rgb: np.ndarray, fmt: str) 
 
 def _extract(settings: Settings, source: Path, display: str, every: int, cell_size: int,
              stems: list[str] | None = None, prevs: dict[int, Path] | None = None,
-             prev_display: dict[int, str] | None = None) -> _Extracted:
+             prev_display: dict[int, str] | None = None) -> Extracted:
     """Decode ``source``, write its sampled frames and, for a video, the frame before each
     (index - 1; none for frame 0).  An image folder has no frame before another unless
     ``prevs`` gives one (image index -> file), as a labelled set's ``prev/`` does."""
@@ -191,7 +192,7 @@ def _extract(settings: Settings, source: Path, display: str, every: int, cell_si
     if not frames:
         shutil.rmtree(folder, ignore_errors=True)
         raise Invalid(f"{display}: no frames could be decoded")
-    return _Extracted(folder, frames, info.frame_count, info.fps, info.width, info.height)
+    return Extracted(folder, frames, info.frame_count, info.fps, info.width, info.height)
 
 
 def _in_prev(member: str) -> bool:
@@ -260,7 +261,7 @@ def _unzip_images(settings: Settings, archive: Path, display: str) -> _Unzipped:
     return _Unzipped(folder, stems, prevs, prev_names)
 
 
-def _save_rows(session: Session, project: Project, ex: _Extracted, *, original_name: str,
+def _save_rows(session: Session, project: Project, ex: Extracted, *, original_name: str,
                stored_name: str, kind: str, every: int, size: int) -> Video:
     """Insert the video, its frames and their assignments in one transaction."""
     try:
@@ -272,7 +273,7 @@ def _save_rows(session: Session, project: Project, ex: _Extracted, *, original_n
             session.flush()
             session.add_all([Frame(video_id=video.id, **f) for f in ex.frames])
             session.flush()
-            project_svc.rebalance_assignments(session, project)
+            rebalance_assignments(session, project)
     except BaseException:
         shutil.rmtree(ex.folder, ignore_errors=True)
         raise
@@ -329,7 +330,7 @@ def ingest_folder(session: Session, settings: Settings, project: Project, source
 def extract_folder(settings: Settings, project: Project, source: Path, *, error_name: str,
                    every: int = 1, stems: list[str] | None = None,
                    prevs: dict[int, Path] | None = None,
-                   prev_names: dict[int, str] | None = None) -> _Extracted:
+                   prev_names: dict[int, str] | None = None) -> Extracted:
     """Decode ``source`` and write its sampled frames into ``DATA/frames/<uuid>/`` (no rows).
 
     ``prevs`` (image index -> file) gives an image folder's frames the frame before each
@@ -341,7 +342,7 @@ def extract_folder(settings: Settings, project: Project, source: Path, *, error_
                     prev_names)
 
 
-def save_extracted(session: Session, project: Project, ex: _Extracted, *, original_name: str,
+def save_extracted(session: Session, project: Project, ex: Extracted, *, original_name: str,
                    kind: str, every: int) -> Video:
     """The rows of an extracted server-side source (joins an enclosing write transaction)."""
     return _save_rows(session, project, ex, original_name=original_name[:255], stored_name="",
@@ -355,22 +356,9 @@ def image_stems(folder: Path) -> list[str]:
 # -- reading --------------------------------------------------------------------------------------
 def get_video(session: Session, user: User, video_id: int) -> Video:
     video = session.get(Video, video_id)
-    if video is None or not project_svc.can_see(session, user, video.project):
+    if video is None or not can_see_project(session, user, video.project):
         raise NotFound(f"video {video_id} not found")
     return video
-
-
-_FRAME = (select(Frame).join(Frame.video).join(Video.project)
-          .options(contains_eager(Frame.video).contains_eager(Video.project))
-          .where(Frame.id == bindparam("f")))
-
-
-def get_frame(session: Session, user: User, frame_id: int) -> Frame:
-    """The frame with its video and project loaded (one query), if ``user`` may see it."""
-    frame = session.scalar(_FRAME, {"f": frame_id})
-    if frame is None or not project_svc.can_see(session, user, frame.video.project):
-        raise NotFound(f"frame {frame_id} not found")
-    return frame
 
 
 def project_videos(session: Session, project: Project) -> list[Video]:
@@ -378,33 +366,12 @@ def project_videos(session: Session, project: Project) -> list[Video]:
                                 .order_by(Video.id)))
 
 
+def count_frames(session: Session, video: Video) -> int:
+    """The number of sampled frames of ``video``."""
+    n = session.scalar(select(func.count()).select_from(Frame).where(Frame.video_id == video.id))
+    return int(n or 0)
+
+
 def video_frames(session: Session, video: Video) -> list[Frame]:
     return list(session.scalars(select(Frame).where(Frame.video_id == video.id)
                                 .order_by(Frame.index)))
-
-
-def neighbours(session: Session, frame: Frame) -> tuple[Frame | None, Frame | None]:
-    """The previous and next sampled frame of the same video."""
-    prev = session.scalar(select(Frame).where(Frame.video_id == frame.video_id,
-                                              Frame.index < frame.index)
-                          .order_by(Frame.index.desc()).limit(1))
-    nxt = session.scalar(select(Frame).where(Frame.video_id == frame.video_id,
-                                             Frame.index > frame.index)
-                         .order_by(Frame.index).limit(1))
-    return prev, nxt
-
-
-def frame_file(settings: Settings, frame: Frame) -> Path:
-    path = (settings.frames_dir / frame.image_path).resolve()
-    if settings.frames_dir.resolve() not in path.parents or not path.is_file():
-        raise NotFound(f"image of frame {frame.id} is missing")
-    return path
-
-
-def prev_file(settings: Settings, frame: Frame) -> Path | None:
-    """The stored frame just before ``frame`` in its video (index - 1), or ``None``: frame 0,
-    an image set without ``prev/``, or a frame extracted before these files were kept."""
-    path = (settings.frames_dir / prev_name(frame.image_path)).resolve()
-    if settings.frames_dir.resolve() not in path.parents or not path.is_file():
-        return None
-    return path

@@ -1,4 +1,5 @@
-"""Users, the caller, and API tokens (create, list, revoke)."""
+"""The users API: the caller (``/api/me``), accounts (``/api/users``) and API tokens
+(``/api/tokens``: create, list, revoke), one router each."""
 
 from __future__ import annotations
 
@@ -6,56 +7,47 @@ from typing import Annotated
 
 from fastapi import APIRouter, Path, Query, Response
 
-from app.deps import AdminDep, CurrentUserDep, SessionDep
-from app.errors import Forbidden
+from app.deps import AdminDep, CurrentUserDep, Id, SessionDep
 from app.models import ApiToken
-from app.routes.common import Id
-from app.schemas import (
-    PROBLEMS,
-    Name,
-    Problem,
-    TokenCreate,
-    TokenInfo,
-    TokenOut,
-    UserCreate,
-    UserOut,
-    UserUpdate,
-)
-from app.services import users as user_svc
+from app.policy import require_admin
+from app.schemas import PROBLEMS, Name, Problem
+from app.users import service as user_svc
+from app.users.schemas import TokenCreate, TokenInfo, TokenOut, UserCreate, UserOut, UserUpdate
 
-router = APIRouter(prefix="/api", tags=["users"], responses=PROBLEMS)
+me_router = APIRouter(prefix="/api/me", tags=["users"], responses=PROBLEMS)
+router = APIRouter(prefix="/api/users", tags=["users"], responses=PROBLEMS)
+tokens_router = APIRouter(prefix="/api/tokens", tags=["tokens"], responses=PROBLEMS)
 
 
-@router.get("/me", response_model=UserOut)
+@me_router.get("", response_model=UserOut)
 def me(user: CurrentUserDep) -> UserOut:
     return UserOut.model_validate(user)
 
 
-@router.get("/users", response_model=list[UserOut])
+@router.get("", response_model=list[UserOut])
 def list_users(session: SessionDep, _admin: AdminDep) -> list[UserOut]:
     return [UserOut.model_validate(u) for u in user_svc.list_users(session)]
 
 
-@router.post("/users", response_model=UserOut, status_code=201,
+@router.post("", response_model=UserOut, status_code=201,
              responses={409: {"model": Problem}, 422: {"model": Problem}})
 def create_user(body: UserCreate, session: SessionDep, _admin: AdminDep) -> UserOut:
     return UserOut.model_validate(user_svc.create_user(session, body.name, body.role, body.password))
 
 
-@router.post("/tokens", response_model=TokenOut, status_code=201,
+@tokens_router.post("", response_model=TokenOut, status_code=201,
              responses={404: {"model": Problem}, 409: {"model": Problem}})
 def create_token(body: TokenCreate, session: SessionDep, user: CurrentUserDep) -> TokenOut:
     """A new API token for the caller (or, for admins, for ``user``); shown once.
     409 if that user is deactivated."""
     target = user
     if body.user is not None and body.user != user.name:
-        if user.role != "admin":
-            raise Forbidden("only admins create tokens for other users")
+        require_admin(user, "only admins create tokens for other users")
         target = user_svc.require_by_name(session, body.user)
     return TokenOut(token=user_svc.create_token(session, target, body.name), user=target.name)
 
 
-@router.patch("/users/{name}", response_model=UserOut,
+@router.patch("/{name}", response_model=UserOut,
               responses={404: {"model": Problem}, 409: {"model": Problem}})
 def update_user(name: Annotated[Name, Path()], body: UserUpdate, session: SessionDep,
                 admin: AdminDep) -> UserOut:
@@ -70,7 +62,7 @@ def token_info(token: ApiToken) -> TokenInfo:
                      created_at=token.created_at, revoked_at=token.revoked_at)
 
 
-@router.get("/tokens", response_model=list[TokenInfo], responses={404: {"model": Problem}})
+@tokens_router.get("", response_model=list[TokenInfo], responses={404: {"model": Problem}})
 def list_tokens(session: SessionDep, _admin: AdminDep,
                 user: Annotated[Name | None, Query()] = None) -> list[TokenInfo]:
     """Every API token (revoked ones too, newest first), or only ``user``'s."""
@@ -78,7 +70,7 @@ def list_tokens(session: SessionDep, _admin: AdminDep,
     return [token_info(t) for t in user_svc.list_tokens(session, owner)]
 
 
-@router.delete("/tokens/{token_id}", status_code=204, response_class=Response,
+@tokens_router.delete("/{token_id}", status_code=204, response_class=Response,
                responses={404: {"model": Problem}})
 def revoke_token(token_id: Id, session: SessionDep, _admin: AdminDep) -> Response:
     """Revoke a token: requests carrying it get 401 from now on (revoking twice is a no-op)."""

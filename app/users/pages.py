@@ -1,21 +1,26 @@
-"""Log-in and log-out pages (session cookie, CSRF, rate limit per account and address)."""
+"""The users' pages: log-in and log-out (session cookie, CSRF, rate limit per account and
+address), and the admin pages of accounts (create, deactivate) and API tokens (revoke)."""
 
 from __future__ import annotations
 
 from typing import Annotated
 from urllib.parse import urlsplit
 
-from fastapi import APIRouter, Form, Request
+from fastapi import APIRouter, Form, Path, Request
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import RedirectResponse, Response
 
-from app.deps import OptionalPageUserDep, SessionDep, check_form_csrf
-from app.errors import RateLimited
+from app.deps import AdminPageDep, Id, OptionalPageUserDep, SessionDep, check_form_csrf
+from app.errors import AppError, Invalid, RateLimited
+from app.policy import Role
+from app.schemas import Name
 from app.security import new_csrf_token
-from app.services import users as user_svc
 from app.templating import render
+from app.users import service as user_svc
 
 router = APIRouter(tags=["pages"], include_in_schema=False)
+admin_router = APIRouter(prefix="/admin", tags=["pages"], include_in_schema=False)
+Text = Annotated[str, Form(max_length=200)]
 
 
 def _safe_next(target: str | None) -> str:
@@ -76,3 +81,64 @@ def logout(request: Request, session: SessionDep,
     user_svc.end_session(session, request.session.get("sid"))
     request.session.clear()
     return RedirectResponse("/login", status_code=303)
+
+
+# -- admin: accounts and tokens ----------------------------------------------------------
+def _users_page(request, session, error=None, status=200, created=None) -> Response:
+    return render(request, "admin_users.html", {"users": user_svc.list_users(session),
+                                                "sessions": user_svc.live_session_counts(session),
+                                                "error": error, "created": created},
+                  status_code=status)
+
+
+@admin_router.get("/users")
+def users_page(request: Request, session: SessionDep, _admin: AdminPageDep) -> Response:
+    return _users_page(request, session)
+
+
+@admin_router.post("/users")
+def create_user(request: Request, session: SessionDep, _admin: AdminPageDep,
+                name: Text = "", role: Text = Role.ANNOTATOR, password: Text = "",
+                csrf_token: Text = "") -> Response:
+    check_form_csrf(request, csrf_token)
+    try:
+        user = user_svc.create_user(session, name.strip(), role, password)
+    except AppError as exc:
+        return _users_page(request, session, exc.detail, exc.status)
+    return _users_page(request, session, created=user.name, status=201)
+
+
+@admin_router.post("/users/{name}/active")
+def set_user_active(name: Annotated[Name, Path()], request: Request, session: SessionDep,
+                    admin: AdminPageDep, active: Text = "", csrf_token: Text = "") -> Response:
+    """``active=0`` deactivates (revokes the user's sessions and tokens), ``active=1`` re-enables."""
+    check_form_csrf(request, csrf_token)
+    try:
+        if active not in ("0", "1"):
+            raise Invalid("active must be 0 or 1")
+        user_svc.set_active(session, user_svc.require_by_name(session, name), active == "1",
+                            by=admin)
+    except AppError as exc:
+        return _users_page(request, session, exc.detail, exc.status)
+    return RedirectResponse("/admin/users", status_code=303)
+
+
+def _tokens_page(request, session, error=None, status=200) -> Response:
+    return render(request, "admin_tokens.html", {"tokens": user_svc.list_tokens(session),
+                                                 "error": error}, status_code=status)
+
+
+@admin_router.get("/tokens")
+def tokens_page(request: Request, session: SessionDep, _admin: AdminPageDep) -> Response:
+    return _tokens_page(request, session)
+
+
+@admin_router.post("/tokens/{token_id}/revoke")
+def revoke_token(token_id: Id, request: Request, session: SessionDep, _admin: AdminPageDep,
+                 csrf_token: Text = "") -> Response:
+    check_form_csrf(request, csrf_token)
+    try:
+        user_svc.revoke_token(session, user_svc.require_token(session, token_id))
+    except AppError as exc:
+        return _tokens_page(request, session, exc.detail, exc.status)
+    return RedirectResponse("/admin/tokens", status_code=303)

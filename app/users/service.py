@@ -1,17 +1,19 @@
-"""Accounts and API tokens."""
+"""Accounts, browser sessions and API tokens."""
 
 from __future__ import annotations
 
 import re
 from datetime import timedelta
 
-from sqlalchemy import bindparam, delete, select, update
+from sqlalchemy import bindparam, delete, func, select, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
+from app.assignments.service import rebalance_projects_of
 from app.db import write_transaction
 from app.errors import Conflict, Invalid, NotFound
-from app.models import ROLES, ApiToken, User, UserSession, utcnow
+from app.models import ApiToken, User, UserSession, utcnow
+from app.policy import ROLES, Role
 from app.security import (
     burn_password_time,
     hash_password,
@@ -54,7 +56,7 @@ def create_user(session: Session, name: str, role: str, password: str | None) ->
     with write_transaction(session):
         if get_by_name(session, name) is not None:
             raise Conflict(f"a user named {name!r} exists")
-        user = User(name=name, role=role, password_hash=pw_hash)
+        user = User(name=name, role=str(role), password_hash=pw_hash)
         session.add(user)
         try:
             session.flush()
@@ -63,7 +65,7 @@ def create_user(session: Session, name: str, role: str, password: str | None) ->
     return user
 
 
-def ensure_user(session: Session, name: str, role: str = "annotator") -> User:
+def ensure_user(session: Session, name: str, role: str = Role.ANNOTATOR) -> User:
     """The user ``name``, created without a password if missing."""
     return get_by_name(session, name) or create_user(session, name, role, None)
 
@@ -76,10 +78,8 @@ def set_password(session: Session, user: User, password: str) -> None:
         user = session.merge(user)
         had_password = bool(user.password_hash)
         user.password_hash = pw_hash
-    if not had_password:  # a label source became a person: they may take frames now
-        from app.services.projects import rebalance_projects_of
-
-        rebalance_projects_of(session, user)
+        if not had_password:  # a label source became a person: they may take frames now
+            rebalance_projects_of(session, user)
 
 
 def authenticate(session: Session, name: str, password: str) -> User | None:
@@ -204,8 +204,6 @@ def end_session(session: Session, sid: object) -> None:
 
 def live_session_counts(session: Session) -> dict[int, int]:
     """``{user_id: number of live sessions}``."""
-    from sqlalchemy import func
-
     rows = session.execute(select(UserSession.user_id, func.count())
                            .where(UserSession.revoked_at.is_(None),
                                   UserSession.expires_at > utcnow())
@@ -216,7 +214,8 @@ def live_session_counts(session: Session) -> dict[int, int]:
 def set_active(session: Session, user: User, active: bool, *, by: User | None = None) -> User:
     """Activate or deactivate ``user``.  Deactivating revokes all their sessions and API tokens
     in the same transaction, so nothing they hold works any more, even after re-activation
-    (they log in again and get new tokens).  ``by``: the admin doing it, who may not
+    (they log in again and get new tokens); the projects they are a member of are rebalanced
+    in that transaction too (all or nothing).  ``by``: the admin doing it, who may not
     deactivate themselves (the CLI passes ``None``)."""
     if not active and by is not None and by.id == user.id:
         raise Conflict("you cannot deactivate your own account")
@@ -232,7 +231,6 @@ def set_active(session: Session, user: User, active: bool, *, by: User | None = 
                             .where(ApiToken.user_id == user.id, ApiToken.revoked_at.is_(None))
                             .values(revoked_at=now))
         user.is_active = active
-    from app.services.projects import rebalance_projects_of
-
-    rebalance_projects_of(session, user)  # a deactivated annotator's frames go to the others
+        # in the same transaction: a deactivated annotator's frames go to the others
+        rebalance_projects_of(session, user)
     return user

@@ -11,7 +11,8 @@ from sqlalchemy.orm import Session
 from app.db import write_transaction
 from app.errors import Forbidden, Invalid
 from app.models import Frame, Label, LabelHistory, Project, User, utcnow
-from app.services import projects as project_svc
+from app.policy import can_write_labels, may_read_labels_of_others
+from app.users.service import require_by_name
 from monoobs.labels import LABEL_NAMES, NAME_TO_LABEL
 
 
@@ -26,10 +27,8 @@ def read_annotator(session: Session, viewer: User, project: Project, name: str |
     """Whose labels ``viewer`` may read: their own, or (reviewer/admin, or not blind) ``name``."""
     if name is None or name == viewer.name:
         return viewer
-    if viewer.role == "annotator" and project.blind:
+    if not may_read_labels_of_others(viewer, project):
         raise Forbidden("blind mode: annotators see only their own labels")
-    from app.services.users import require_by_name
-
     return require_by_name(session, name)
 
 
@@ -165,4 +164,5 @@ def history(session: Session, frame: Frame, annotator: User) -> list[LabelHistor
 
 
 def can_write(session: Session, user: User, project: Project) -> bool:
-    return user.role in ("admin", "reviewer", "annotator") and project_svc.can_see(session, user, project)
+    """Whether ``user`` may store labels of their own in ``project`` (see :mod:`app.policy`)."""
+    return can_write_labels(session, user, project)

@@ -1,9 +1,11 @@
-"""``monoobs serve``, ``db upgrade``, ``user add|deactivate|activate``, ``token create|list|revoke``,
-``project ...``: the web app.
+"""The web app's commands in ``monoobs``: ``serve``, ``db upgrade``, ``user add|deactivate|activate``,
+``token create|list|revoke``, ``project ...``.
 
+The library's CLI finds this module through the entry point ``monoobs.commands`` (``app =
+"app.cli:register"`` in ``pyproject.toml``), so ``monoobs`` itself never imports ``app``.
 Every command takes ``--data DIR`` (default ``$MONOOBS_DATA_DIR`` or ``./monoobs-data``); the
-database is the SQLite file in it unless ``MONOOBS_DATABASE_URL`` names another.  The app
-package is imported lazily so the library CLI works without the web dependencies.
+database is the SQLite file in it unless ``MONOOBS_DATABASE_URL`` names another.  Service
+errors (:class:`app.errors.AppError`) become :class:`monoobs.cli.CLIError` (one line, exit 2).
 """
 
 from __future__ import annotations
@@ -14,11 +16,10 @@ import secrets
 import sys
 from pathlib import Path
 
+from app.models import DEFAULT_EVERY, DEFAULT_OVERLAP
+from app.policy import ROLES
 from monoobs.cli import CLIError
-
-DEMO_PROJECT = "demo"
-DEMO_ADMIN = "admin"
-DEMO_ANNOTATOR = "synth"
+from monoobs.grid import DEFAULT_CELL_SIZE
 
 
 def _data_arg(p: argparse.ArgumentParser) -> None:
@@ -51,7 +52,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     add = user.add_parser("add", help="create an account (prints a generated password unless "
                                       "--password-stdin)")
     add.add_argument("name")
-    add.add_argument("--role", choices=("admin", "reviewer", "annotator"), required=True)
+    add.add_argument("--role", choices=ROLES, required=True)
     add.add_argument("--password-stdin", action="store_true",
                      help="read the password from the first line of stdin")
     _data_arg(add)
@@ -86,9 +87,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         dest="project_cmd", metavar="COMMAND")
     pc = proj.add_parser("create", help="create a project")
     pc.add_argument("name")
-    pc.add_argument("--every", type=int, default=50, help="sampling step N (default 50)")
-    pc.add_argument("--overlap", type=int, default=1, help="annotators per frame (default 1)")
-    pc.add_argument("--cell-size", type=int, default=80)
+    pc.add_argument("--every", type=int, default=DEFAULT_EVERY,
+                    help=f"sampling step N (default {DEFAULT_EVERY})")
+    pc.add_argument("--overlap", type=int, default=DEFAULT_OVERLAP,
+                    help=f"annotators per frame (default {DEFAULT_OVERLAP})")
+    pc.add_argument("--cell-size", type=int, default=DEFAULT_CELL_SIZE)
     pc.add_argument("--open", action="store_true", help="not blind: annotators see each other's labels")
     _data_arg(pc)
     pc.set_defaults(func=run_project_create)
@@ -176,7 +179,7 @@ def run_db_upgrade(args: argparse.Namespace) -> int:
 
 
 def run_user_add(args: argparse.Namespace) -> int:
-    from app.services import users as user_svc
+    from app.users import service as user_svc
 
     generated = not args.password_stdin
     if args.password_stdin:
@@ -194,7 +197,7 @@ def run_user_add(args: argparse.Namespace) -> int:
 
 
 def run_token_create(args: argparse.Namespace) -> int:
-    from app.services import users as user_svc
+    from app.users import service as user_svc
 
     with _opened(args) as (settings, session):
         user = _run_service(user_svc.require_by_name, session, args.name)
@@ -204,7 +207,7 @@ def run_token_create(args: argparse.Namespace) -> int:
 
 
 def run_user_set_active(args: argparse.Namespace) -> int:
-    from app.services import users as user_svc
+    from app.users import service as user_svc
 
     with _opened(args) as (settings, session):
         user = _run_service(user_svc.require_by_name, session, args.name)
@@ -217,7 +220,7 @@ def run_user_set_active(args: argparse.Namespace) -> int:
 
 
 def run_token_list(args: argparse.Namespace) -> int:
-    from app.services import users as user_svc
+    from app.users import service as user_svc
 
     with _opened(args) as (settings, session):
         owner = _run_service(user_svc.require_by_name, session, args.name) if args.name else None
@@ -231,7 +234,7 @@ def run_token_list(args: argparse.Namespace) -> int:
 
 
 def run_token_revoke(args: argparse.Namespace) -> int:
-    from app.services import users as user_svc
+    from app.users import service as user_svc
 
     with _opened(args) as (settings, session):
         tokens = [_run_service(user_svc.require_token, session, i) for i in args.ids]
@@ -242,7 +245,7 @@ def run_token_revoke(args: argparse.Namespace) -> int:
 
 
 def run_project_create(args: argparse.Namespace) -> int:
-    from app.services import projects as project_svc
+    from app.projects import service as project_svc
 
     with _opened(args) as (settings, session):
         p = _run_service(project_svc.create_project, session, args.name, every=args.every,
@@ -252,8 +255,8 @@ def run_project_create(args: argparse.Namespace) -> int:
 
 
 def run_project_add_member(args: argparse.Namespace) -> int:
-    from app.services import projects as project_svc
-    from app.services import users as user_svc
+    from app.projects import service as project_svc
+    from app.users import service as user_svc
 
     with _opened(args) as (settings, session):
         project = _run_service(project_svc.get_by_name, session, args.project)
@@ -265,8 +268,8 @@ def run_project_add_member(args: argparse.Namespace) -> int:
 
 
 def run_project_add_video(args: argparse.Namespace) -> int:
-    from app.services import projects as project_svc
-    from app.services import videos as video_svc
+    from app.projects import service as project_svc
+    from app.videos import service as video_svc
 
     if not args.source.exists():
         raise CLIError(f"{args.source}: no such file or folder")
@@ -281,8 +284,8 @@ def run_project_add_video(args: argparse.Namespace) -> int:
 
 
 def run_project_import_set(args: argparse.Namespace) -> int:
-    from app.services import export as export_svc
-    from app.services import projects as project_svc
+    from app.exports import service as export_svc
+    from app.projects import service as project_svc
 
     with _opened(args) as (settings, session):
         project = _run_service(project_svc.get_by_name, session, args.project)
@@ -294,9 +297,9 @@ def run_project_import_set(args: argparse.Namespace) -> int:
 
 
 def run_project_export_masks(args: argparse.Namespace) -> int:
-    from app.services import export as export_svc
-    from app.services import projects as project_svc
-    from app.services import users as user_svc
+    from app.exports import service as export_svc
+    from app.projects import service as project_svc
+    from app.users import service as user_svc
 
     with _opened(args) as (settings, session):
         project = _run_service(project_svc.get_by_name, session, args.project)
@@ -308,62 +311,13 @@ def run_project_export_masks(args: argparse.Namespace) -> int:
     return 0
 
 
-def create_demo(settings, session, *, frames: int = 250, seed: int = 0, every: int = 50,
-                out=print) -> str | None:
-    """Create the demo project (once): a synthetic video, its masks as labels of ``synth``, and
-    an ``admin`` account.  Returns the admin's password when the account was created now."""
-    from app.services import labels as label_svc
-    from app.services import projects as project_svc
-    from app.services import users as user_svc
-    from app.services import videos as video_svc
-    from monoobs.grid import mask_to_cell_labels
-    from monoobs.video import read_image
-
-    password = None
-    admin = user_svc.get_by_name(session, DEMO_ADMIN)
-    if admin is None:
-        password = secrets.token_urlsafe(12)
-        admin = user_svc.create_user(session, DEMO_ADMIN, "admin", password)
-    if session.scalar(_project_exists(DEMO_PROJECT)) is not None:
-        return password
-    try:
-        from monoobs import synth
-    except ImportError as exc:
-        raise CLIError(f"--demo needs monoobs.synth ({exc})") from None
-    src = settings.data_dir / "demo-source"
-    if not (src / "video.mp4").is_file():
-        out(f"generating the synthetic demo video in {src} ...")
-        synth.generate(src, frames=frames, seed=seed, size=(640, 480), every=every, fps=25.0)
-    project = project_svc.create_project(session, DEMO_PROJECT, every=every, overlap=1)
-    video = video_svc.ingest_folder(session, settings, project, src / "video.mp4",
-                                    display_name=f"synthetic corridor (seed {seed})",
-                                    every=every)
-    project_svc.add_member(session, project, admin)
-    synth_user = user_svc.ensure_user(session, DEMO_ANNOTATOR, "annotator")
-    project_svc.add_member(session, project, synth_user)
-    n = 0
-    for frame in video_svc.video_frames(session, video):
-        mask_path = src / "masks" / f"{frame.index:06d}.png"
-        if mask_path.is_file():
-            grid = mask_to_cell_labels(read_image(mask_path), cell_size=project.cell_size)
-            label_svc.set_grid(session, frame, synth_user, grid, changed_by=synth_user)
-            n += 1
-    out(f"demo project {DEMO_PROJECT!r}: {n} frames labelled by {DEMO_ANNOTATOR!r}")
-    return password
-
-
-def _project_exists(name: str):
-    from sqlalchemy import select
-
-    from app.models import Project
-
-    return select(Project.id).where(Project.name == name)
-
-
 def run_serve(args: argparse.Namespace) -> int:
+    """``monoobs serve``.  The name matters: :func:`monoobs.cli.main` leaves SIGTERM to uvicorn
+    for a command function named ``run_serve``."""
     import uvicorn
 
     from app.db import make_engine, make_session_factory
+    from app.demo.service import DEMO_ADMIN, create_demo
     from app.main import create_app
     from app.migrate import upgrade
 

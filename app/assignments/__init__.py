@@ -1,0 +1,1 @@
+"""The assignments domain: routes (HTTP), service (plain functions), schemas."""

@@ -1,0 +1,1 @@
+"""The demo project of ``monoobs serve --demo``."""

@@ -1,0 +1,1 @@
+"""The exports domain: routes (HTTP), service (plain functions), schemas."""

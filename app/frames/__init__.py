@@ -1,0 +1,1 @@
+"""The frames domain: routes (HTTP), service (plain functions), schemas."""

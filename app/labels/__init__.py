@@ -1,0 +1,1 @@
+"""The labels domain: routes (HTTP), service (plain functions), schemas."""

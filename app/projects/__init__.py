@@ -1,0 +1,1 @@
+"""The projects domain: routes (HTTP), service (plain functions), schemas."""

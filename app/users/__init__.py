@@ -1,0 +1,1 @@
+"""The users domain: routes (HTTP), service (plain functions), schemas."""

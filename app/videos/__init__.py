@@ -1,0 +1,1 @@
+"""The videos domain: routes (HTTP), service (plain functions), schemas."""
