@@ -31,9 +31,6 @@ class Settings(BaseSettings):
     server_timing: bool = True
     login_max_attempts: int = 5
     login_window_seconds: float = 60.0
-    default_every: int = 50
-    default_cell_size: int = 80
-    default_overlap: int = 1
     frame_format: str = "png"
     sqlite_busy_timeout_ms: int = 10_000
 

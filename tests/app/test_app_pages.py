@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import re
 
+from markupsafe import escape
+
 from app.models import Frame, Video
 
 
@@ -80,3 +82,24 @@ def test_server_timing_can_be_switched_off(settings):
     app.state.engine.dispose()
     assert r.status_code == 200 and r.headers["x-frame-options"] == "DENY"
     assert "server-timing" not in r.headers
+
+
+def test_page_and_api_uploads_refuse_the_same_bad_every(ctx, project, small_video):
+    """One parser for ``every``: the page shows the API's message (no silent default)."""
+    token = _login(ctx.client, "admin", "admin-password")
+    H = project["admin"]["headers"]
+    for bad, message in (("abc", "every must be an integer, got 'abc'"),
+                         ("-3", "every must be in 1..100000, got -3"),
+                         ("²", "every must be an integer, got '²'"),
+                         ("0", "every must be in 1..100000, got 0")):
+        files = {"file": ("walk.mp4", small_video.read_bytes(), "video/mp4")}
+        api = ctx.client.post(f"/api/projects/{project['id']}/videos", data={"every": bad},
+                              files=files, headers=H)
+        page = ctx.client.post(f"/projects/{project['id']}/videos",
+                               data={"csrf_token": token, "every": bad}, files=files,
+                               follow_redirects=False)
+        assert api.status_code == page.status_code == 422, (bad, api.text)
+        assert api.json()["detail"] == message
+        assert 'data-testid="upload-error"' in page.text and str(escape(message)) in page.text
+    assert ctx.count(Video) == 0 and ctx.count(Frame) == 0
+    assert [p.name for p in ctx.settings.tmp_dir.iterdir()] == []
