@@ -16,8 +16,7 @@ import secrets
 import sys
 from pathlib import Path
 
-from app.models import DEFAULT_EVERY, DEFAULT_OVERLAP
-from app.policy import ROLES
+from app.constants import DEFAULT_EVERY, DEFAULT_OVERLAP, ROLES
 from monoobs.cli import CLIError
 from monoobs.grid import DEFAULT_CELL_SIZE
 

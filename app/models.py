@@ -19,12 +19,8 @@ from sqlalchemy import (
 )
 from sqlalchemy.orm import Mapped, mapped_column, relationship
 
+from app.constants import DEFAULT_CELL_SIZE, DEFAULT_EVERY, DEFAULT_OVERLAP, ROLES
 from app.db import Base
-from monoobs.grid import DEFAULT_CELL_SIZE
-
-#: a new project's sampling step (every Nth frame) and annotators per frame
-DEFAULT_EVERY = 50
-DEFAULT_OVERLAP = 1
 
 
 def utcnow() -> datetime:
@@ -42,8 +38,9 @@ class User(Base):
     is_active: Mapped[bool] = mapped_column(Boolean, default=True)
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
 
-    #: the values of :class:`app.policy.Role` (as in the migration; a test checks they agree)
-    __table_args__ = (CheckConstraint("role IN ('admin', 'reviewer', 'annotator')", name="role"),)
+    #: exactly :data:`app.constants.ROLES` (the migration spells it out; a test checks they agree)
+    __table_args__ = (CheckConstraint(f"role IN ({', '.join(repr(r) for r in ROLES)})",
+                                      name="role"),)
 
 
 class ApiToken(Base):

@@ -4,29 +4,21 @@ Admins see and manage everything.  Reviewers and annotators see the projects the
 of; reviewers (and admins) may read any annotator's labels and export; annotators read only
 their own labels while the project is blind, and never export.  Something the caller may not
 see is a 404 (:class:`~app.errors.NotFound`), not a 403, so its existence is not revealed;
-an action on something visible but not allowed is a 403.
+an action on something visible but not allowed is a 403.  :class:`Role` itself lives in
+:mod:`app.constants` (importable without SQLAlchemy) and is re-exported here.
 """
 
 from __future__ import annotations
 
-from enum import StrEnum
-
 from sqlalchemy.orm import Session
 
+from app.constants import ROLES, Role
 from app.errors import Forbidden
 from app.models import Project, ProjectMember, User
 
-
-class Role(StrEnum):
-    """A user's role (stored as its value; ``Role.ADMIN == "admin"``)."""
-
-    ADMIN = "admin"
-    REVIEWER = "reviewer"
-    ANNOTATOR = "annotator"
-
-
-#: the role names, in order (the ``users.role`` check constraint allows exactly these)
-ROLES: tuple[str, ...] = tuple(r.value for r in Role)
+__all__ = ["ROLES", "Role", "is_admin", "require_admin", "is_member", "can_see_project",
+           "can_review", "require_export", "may_read_labels_of_others", "can_write_labels",
+           "takes_assignments"]
 
 
 def is_admin(user: User) -> bool:

@@ -8,10 +8,13 @@ from fastapi import Request
 from fastapi.responses import HTMLResponse
 from fastapi.templating import Jinja2Templates
 
+from app.policy import Role, can_review, is_admin
 from app.security import new_csrf_token
 
 ROOT = Path(__file__).resolve().parents[1]
 templates = Jinja2Templates(directory=str(ROOT / "templates"))
+#: the roles and the policy's checks, so pages never spell role names out
+templates.env.globals.update(Role=Role, is_admin=is_admin, can_review=can_review)
 
 
 def csrf_token(request: Request) -> str:

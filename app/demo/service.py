@@ -12,8 +12,9 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from app.config import Settings
+from app.constants import DEFAULT_EVERY
 from app.labels import service as label_svc
-from app.models import DEFAULT_EVERY, Project
+from app.models import Project
 from app.policy import Role
 from app.projects import service as project_svc
 from app.users import service as user_svc

@@ -10,9 +10,9 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import RedirectResponse, Response
 
 from app.assignments import service as assignment_svc
+from app.constants import DEFAULT_EVERY, DEFAULT_OVERLAP
 from app.deps import AdminPageDep, Id, PageUserDep, SessionDep, SettingsDep, check_form_csrf
 from app.errors import AppError, Invalid
-from app.models import DEFAULT_EVERY, DEFAULT_OVERLAP
 from app.policy import require_admin
 from app.projects import service as project_svc
 from app.templating import render

@@ -7,7 +7,7 @@ from typing import Annotated
 from pydantic import BaseModel, ConfigDict, Field
 
 from app.assignments.schemas import Progress
-from app.models import DEFAULT_EVERY, DEFAULT_OVERLAP
+from app.constants import DEFAULT_EVERY, DEFAULT_OVERLAP
 from app.schemas import LabelName, Name, UTCDateTime
 from app.users.schemas import UserOut
 from app.videos.schemas import VideoOut

@@ -6,18 +6,10 @@ from sqlalchemy import delete, select
 from sqlalchemy.orm import Session
 
 from app.assignments.service import rebalance_assignments
+from app.constants import DEFAULT_EVERY, DEFAULT_OVERLAP
 from app.db import write_transaction
 from app.errors import Conflict, Invalid, NotFound
-from app.models import (
-    DEFAULT_EVERY,
-    DEFAULT_OVERLAP,
-    Frame,
-    FrameAssignment,
-    Project,
-    ProjectMember,
-    User,
-    Video,
-)
+from app.models import Frame, FrameAssignment, Project, ProjectMember, User, Video
 from app.policy import can_see_project, is_admin
 from app.users.service import check_name
 from monoobs.grid import DEFAULT_CELL_SIZE

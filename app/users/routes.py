@@ -36,7 +36,7 @@ def create_user(body: UserCreate, session: SessionDep, _admin: AdminDep) -> User
 
 
 @tokens_router.post("", response_model=TokenOut, status_code=201,
-             responses={404: {"model": Problem}, 409: {"model": Problem}})
+                    responses={404: {"model": Problem}, 409: {"model": Problem}})
 def create_token(body: TokenCreate, session: SessionDep, user: CurrentUserDep) -> TokenOut:
     """A new API token for the caller (or, for admins, for ``user``); shown once.
     409 if that user is deactivated."""
@@ -62,7 +62,8 @@ def token_info(token: ApiToken) -> TokenInfo:
                      created_at=token.created_at, revoked_at=token.revoked_at)
 
 
-@tokens_router.get("", response_model=list[TokenInfo], responses={404: {"model": Problem}})
+@tokens_router.get("", response_model=list[TokenInfo],
+                   responses={404: {"model": Problem}})
 def list_tokens(session: SessionDep, _admin: AdminDep,
                 user: Annotated[Name | None, Query()] = None) -> list[TokenInfo]:
     """Every API token (revoked ones too, newest first), or only ``user``'s."""
@@ -71,7 +72,7 @@ def list_tokens(session: SessionDep, _admin: AdminDep,
 
 
 @tokens_router.delete("/{token_id}", status_code=204, response_class=Response,
-               responses={404: {"model": Problem}})
+                      responses={404: {"model": Problem}})
 def revoke_token(token_id: Id, session: SessionDep, _admin: AdminDep) -> Response:
     """Revoke a token: requests carrying it get 401 from now on (revoking twice is a no-op)."""
     user_svc.revoke_token(session, user_svc.require_token(session, token_id))

@@ -51,9 +51,9 @@ def list_videos(project_id: Id, session: SessionDep, user: CurrentUserDep) -> li
 
 
 @project_router.post("", response_model=VideoOut, status_code=201,
-             openapi_extra=UPLOAD_OPENAPI,
-             responses={400: {"model": Problem}, 413: {"model": Problem},
-                        415: {"model": Problem}, 422: {"model": Problem}})
+                     openapi_extra=UPLOAD_OPENAPI,
+                     responses={400: {"model": Problem}, 413: {"model": Problem},
+                                415: {"model": Problem}, 422: {"model": Problem}})
 async def upload_video(project_id: Id, request: Request, session: SessionDep,
                        settings: SettingsDep, admin: AdminDep) -> VideoOut:
     """Upload a video or a zip of images (multipart ``file``); it is decoded to validate it and

@@ -53,7 +53,7 @@ def test_layers_are_one_way():
     """Services (and schemas, policy, models) import neither the web stack nor routes/pages."""
     for name, deps in _modules().items():
         leaf = name.rsplit(".", 1)[-1]
-        if leaf in ("service", "schemas") or name in ("app.policy", "app.models", "app.db"):
+        if leaf in ("service", "schemas") or name in ("app.policy", "app.models", "app.db", "app.constants"):
             web = sorted(d for d in deps if d.split(".")[0] in WEB)
             upward = sorted(d for d in deps if d.rsplit(".", 1)[-1] in ("routes", "pages")
                             or d.startswith(("app.main", "app.deps", "app.cli")))
@@ -76,6 +76,18 @@ def test_the_library_never_imports_app():
             "    if not m.name.endswith('__main__'):\n"
             "        importlib.import_module(m.name)\n"
             f"bad = sorted(n for n in sys.modules if n.split('.')[0] in {('app', 'sqlalchemy') + WEB!r})\n"
+            "assert not bad, bad\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT,
+                       timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+
+
+def test_registering_the_web_commands_stays_light():
+    """Every ``monoobs`` run registers the web commands: that imports no SQLAlchemy, FastAPI
+    or pydantic (they load when a web command runs)."""
+    code = ("import sys\nfrom monoobs.cli import build_parser\nbuild_parser()\n"
+            "bad = sorted({n.split('.')[0] for n in sys.modules} & "
+            "{'sqlalchemy', 'fastapi', 'starlette', 'pydantic', 'uvicorn'})\n"
             "assert not bad, bad\n")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT,
                        timeout=300)
