@@ -21,9 +21,8 @@ from sqlalchemy import (
 from sqlalchemy.orm import Mapped, mapped_column, relationship
 from sqlalchemy.sql.expression import true as sa_true
 
+from app.constants import DEFAULT_CELL_SIZE, DEFAULT_EVERY, DEFAULT_OVERLAP, ROLES
 from app.db import Base
-
-ROLES = ("admin", "reviewer", "annotator")
 
 
 def utcnow() -> datetime:
@@ -41,7 +40,9 @@ class User(Base):
     is_active: Mapped[bool] = mapped_column(Boolean, default=True)
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
 
-    __table_args__ = (CheckConstraint("role IN ('admin', 'reviewer', 'annotator')", name="role"),)
+    #: exactly :data:`app.constants.ROLES` (the migration spells it out; a test checks they agree)
+    __table_args__ = (CheckConstraint(f"role IN ({', '.join(repr(r) for r in ROLES)})",
+                                      name="role"),)
 
 
 class ApiToken(Base):
@@ -83,9 +84,9 @@ class Project(Base):
     name: Mapped[str] = mapped_column(String(64), unique=True)
     #: label names, a subset of wall/floor/ceiling/object in key order
     label_set: Mapped[list[str]] = mapped_column(JSON)
-    cell_size: Mapped[int] = mapped_column(Integer, default=80)
-    every: Mapped[int] = mapped_column(Integer, default=50)
-    overlap: Mapped[int] = mapped_column(Integer, default=1)
+    cell_size: Mapped[int] = mapped_column(Integer, default=DEFAULT_CELL_SIZE)
+    every: Mapped[int] = mapped_column(Integer, default=DEFAULT_EVERY)
+    overlap: Mapped[int] = mapped_column(Integer, default=DEFAULT_OVERLAP)
     blind: Mapped[bool] = mapped_column(Boolean, default=True)
     #: annotators may start a frame from a model's predictions (off for blind agreement
     #: studies)

@@ -16,11 +16,11 @@ from app.cellmodels import service as model_svc
 from app.cellmodels.training import CLASSIFIERS, check_model_file, train_from_sets
 from app.config import Settings
 from app.errors import Invalid
+from app.exports import service as export_svc
+from app.frames import service as frame_svc
 from app.jobs.runner import JobCancelled, JobContext, JobError, Publish, register_kind
 from app.jobs.worker import job_folder, run_in_worker
 from app.models import CellModel, Frame, Job, PredictionFrame, Project, Video
-from app.services import export as export_svc
-from app.services import videos as video_svc
 
 FEATURE_SETS = ("all", "fd", "bss", "brightness")
 
@@ -110,11 +110,11 @@ def _write_set(settings, frames: list[tuple[Frame, np.ndarray]], cell_size: int,
         (out / sub).mkdir(parents=True, exist_ok=True)
     for frame, grid in frames:
         stem = f"{frame.index:06d}"
-        shutil.copyfile(video_svc.frame_file(settings, frame), out / "images" / f"{stem}.png")
+        shutil.copyfile(frame_svc.frame_file(settings, frame), out / "images" / f"{stem}.png")
         mask = export_svc.grid_to_mask(frame, grid, cell_size)
         if not cv2.imwrite(str(out / "masks" / f"{stem}.png"), mask):
             raise OSError(f"could not write the mask of frame {frame.id}")
-        prev = video_svc.prev_file(settings, frame)
+        prev = frame_svc.prev_file(settings, frame)
         if prev is not None:
             shutil.copyfile(prev, out / "prev" / f"{stem}.png")
 

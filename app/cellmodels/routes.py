@@ -18,11 +18,10 @@ from app.cellmodels import service as model_svc
 from app.cellmodels.scoring import score_job
 from app.cellmodels.training import check_model_file
 from app.db import write_transaction
-from app.deps import AdminDep, CurrentUserDep, PageUserDep, SessionDep, SettingsDep
+from app.deps import AdminDep, CurrentUserDep, Id, PageUserDep, SessionDep, SettingsDep
 from app.errors import Conflict, Invalid, NotFound, PayloadTooLarge
 from app.jobs.routes import _reviewable_project, _visible_job
 from app.models import CellModel, Job, PredictionFrame
-from app.routes.common import Id
 from app.schemas import PROBLEMS
 from app.templating import render
 from monoobs.labels import PREDICTION_NAMES

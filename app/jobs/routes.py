@@ -13,14 +13,14 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.sse import EventSourceResponse, ServerSentEvent
 from pydantic import BaseModel, ConfigDict, Field
 
-from app.deps import CurrentUserDep, PageUserDep, SessionDep, SettingsDep
+from app.deps import CurrentUserDep, Id, PageUserDep, SessionDep, SettingsDep
 from app.errors import Invalid, NotFound
 from app.jobs import service as job_svc
 from app.jobs.runner import VALIDATORS, JobRunner
 from app.models import JOB_KINDS, Job, Project, User
-from app.routes.common import Id
+from app.policy import can_review
+from app.projects import service as project_svc
 from app.schemas import PROBLEMS
-from app.services import projects as project_svc
 from app.templating import render
 
 router = APIRouter(tags=["jobs"], responses=PROBLEMS)
@@ -45,7 +45,7 @@ def _runner(request: Request) -> JobRunner | None:
 def _reviewable_project(session, user: User, project_id: int) -> Project:
     """The project if ``user`` is an admin or a reviewer who may see it; 404 otherwise."""
     project = project_svc.get_visible(session, user, project_id)
-    if user.role not in ("admin", "reviewer"):
+    if not can_review(user):
         raise NotFound(f"project {project_id} not found")
     return project
 
