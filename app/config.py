@@ -23,6 +23,9 @@ class Settings(BaseSettings):
     database_url: str | None = None
     secret_key: str | None = None
     max_upload_mb: float = Field(default=500.0, gt=0)
+    #: every request body except uploads (label batches are the largest: ~1.7 MB for 1,000
+    #: frames of 48 cells)
+    max_body_kb: int = Field(default=4096, gt=0)
     max_zip_images: int = 5000
     session_max_age: int = 14 * 24 * 3600
     cookie_secure: bool = False

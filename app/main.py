@@ -23,6 +23,7 @@ from app.db import TIMINGS, Checkpointer, make_engine, make_session_factory
 from app.error_handlers import install_error_handlers
 from app.jobs import routes as job_routes
 from app.jobs.runner import JobRunner
+from app.limits import BodyLimits
 from app.routes import admin, api_labels, api_projects, api_users, api_videos, auth, pages
 from app.security import RateLimiter
 from app.templating import templates
@@ -34,6 +35,16 @@ __all__ = ["create_app", "templates"]
 
 _SECURITY_HEADERS = [(b"x-content-type-options", b"nosniff"), (b"x-frame-options", b"DENY"),
                      (b"referrer-policy", b"same-origin")]
+
+#: scripts and styles from this site only (page configuration travels as JSON in a
+#: ``<script type="application/json">``, which is not executed); style attributes are allowed
+#: (progress bars, the frame viewer's sizes)
+CONTENT_SECURITY_POLICY = (b"default-src 'self'; script-src 'self'; style-src 'self' "
+                           b"'unsafe-inline'; img-src 'self' data: blob:; connect-src 'self'; "
+                           b"object-src 'none'; base-uri 'self'; form-action 'self'; "
+                           b"frame-ancestors 'none'")
+#: the interactive API docs load their own inline script
+_NO_CSP_PATHS = ("/docs", "/redoc")
 
 
 class SecurityHeaders:
@@ -55,9 +66,18 @@ class SecurityHeaders:
         timings: dict[str, float] = {}
         TIMINGS.set(timings)  # this task's context: the route (or its worker thread) fills it
 
+        path = scope.get("path", "")
+
         async def send_with_headers(message) -> None:
             if message["type"] == "http.response.start":
                 headers = [*message.get("headers", []), *_SECURITY_HEADERS]
+                if not path.startswith(_NO_CSP_PATHS):
+                    headers.append((b"content-security-policy", CONTENT_SECURITY_POLICY))
+                ctype = next((v for k, v in headers if k.lower() == b"content-type"), b"")
+                if ctype.startswith(b"text/html") and not any(
+                        k.lower() == b"cache-control" for k, _ in headers):
+                    # pages show what the user may see: Back after log-out must not show them
+                    headers.append((b"cache-control", b"no-store"))
                 if self.timing:
                     parts = [f"app;dur={(time.perf_counter() - start) * 1000:.2f}"]
                     parts += [f"{k};dur={v:.2f}" for k, v in timings.items()]
@@ -108,6 +128,7 @@ def create_app(settings: Settings | None = None, *, migrate: bool = True) -> Fas
                        max_age=settings.session_max_age, same_site="lax",
                        https_only=settings.cookie_secure)
 
+    app.add_middleware(BodyLimits, max_body_bytes=settings.max_body_kb * 1024)
     app.add_middleware(SecurityHeaders, timing=settings.server_timing)
 
     install_error_handlers(app)
