@@ -69,10 +69,20 @@ def csrf_matches(expected: str | None, given: str | None) -> bool:
 
 
 class RateLimiter:
-    """Sliding-window limit on failed log-ins, per account and per client address.
+    """Log-in throttling, counted **before** the password is checked (so parallel guesses
+    cannot all slip past the check), after OWASP's advice: limit per account *and* address
+    together, per address, and per account with a slower, longer window.
 
-    ``check(keys)`` is true when every key is under ``max_attempts`` failures in the last
-    ``window`` seconds; ``fail(keys)`` records a failure; ``reset(keys)`` clears on success.
+    * ``pair:ACCOUNT|ADDRESS``: ``max_attempts`` in ``window`` seconds (5 in 60 s): one
+      client guessing one account.  The right password from another address still works.
+    * ``addr:ADDRESS``: ``4 x max_attempts`` in ``window``: one client spraying many accounts.
+    * ``acct:ACCOUNT``: ``20 x max_attempts`` in ``10 x window`` (100 in 10 min): many
+      clients guessing one account; only this one can refuse the right password, and only
+      after a hundred guesses.
+
+    :meth:`attempt` counts the attempt under every key and returns 0, or, when a key is full,
+    counts nothing and returns the seconds to wait; :meth:`succeeded` takes a successful
+    attempt back out (and clears the pair's failures).
     """
 
     def __init__(self, max_attempts: int, window: float) -> None:
@@ -81,32 +91,48 @@ class RateLimiter:
         self._hits: dict[str, deque[float]] = {}
         self._lock = threading.Lock()
 
-    def _prune(self, key: str, now: float) -> deque[float]:
+    def _limits(self, account: str, address: str) -> list[tuple[str, int, float]]:
+        m, w = self.max_attempts, self.window
+        return [(f"pair:{account}|{address}", m, w), (f"addr:{address}", 4 * m, w),
+                (f"acct:{account}", 20 * m, 10 * w)]
+
+    def _prune(self, key: str, now: float, window: float) -> deque[float]:
         q = self._hits.setdefault(key, deque())
-        while q and now - q[0] > self.window:
+        while q and now - q[0] > window:
             q.popleft()
         return q
 
-    def retry_after(self, keys: list[str]) -> float:
-        """Seconds until all keys are allowed again (0 when allowed now)."""
+    def attempt(self, account: str, address: str) -> float:
+        """Count one log-in attempt; 0 when it may go ahead, else seconds to wait."""
         now = time.monotonic()
-        wait = 0.0
+        limits = self._limits(account, address)
         with self._lock:
-            for k in keys:
-                q = self._prune(k, now)
-                if len(q) >= self.max_attempts:
-                    wait = max(wait, self.window - (now - q[0]))
-        return wait
-
-    def fail(self, keys: list[str]) -> None:
-        now = time.monotonic()
-        with self._lock:
-            for k in keys:
-                self._prune(k, now).append(now)
+            wait = 0.0
+            for key, most, window in limits:
+                q = self._prune(key, now, window)
+                if len(q) >= most:
+                    wait = max(wait, window - (now - q[0]))
+            if wait > 0:
+                return wait
+            for key, _, window in limits:
+                self._prune(key, now, window).append(now)
             if len(self._hits) > 100_000:  # bound memory under a flood of names
                 self._hits = {k: q for k, q in self._hits.items() if q}
+        return 0.0
+
+    def succeeded(self, account: str, address: str) -> None:
+        """A correct password: the pair's failures are cleared, the attempt is taken back
+        from the address's and the account's counts."""
+        with self._lock:
+            for key, _, _ in self._limits(account, address):
+                q = self._hits.get(key)
+                if key.startswith("pair:"):
+                    self._hits.pop(key, None)
+                elif q:
+                    q.pop()
 
     def reset(self, keys: list[str]) -> None:
+        """Forget the given keys (``addr:...``, ``acct:...``, ``pair:...``)."""
         with self._lock:
             for k in keys:
                 self._hits.pop(k, None)

@@ -42,18 +42,17 @@ async def login(request: Request, session: SessionDep,
     check_form_csrf(request, csrf_token)
     limiter = request.app.state.login_limiter
     client = request.client.host if request.client else "unknown"
-    keys = [f"user:{username.strip().lower()}", f"addr:{client}"]
-    wait = limiter.retry_after(keys)
+    account = username.strip().lower()
+    wait = limiter.attempt(account, client)  # counted before the password is checked
     if wait > 0:
         raise RateLimited(f"too many failed log-ins; try again in {int(wait) + 1} s",
                           headers={"Retry-After": str(int(wait) + 1)})
     user = await run_in_threadpool(user_svc.authenticate, session, username.strip(), password)
     if user is None:
-        limiter.fail(keys)
         return render(request, "login.html", {"next": _safe_next(next),
                                               "error": "wrong user name or password",
                                               "username": username}, status_code=400)
-    limiter.reset(keys[:1])
+    limiter.succeeded(account, client)
     previous = request.session.get("sid")
     if previous is not None:  # a session this browser held before is not left live
         await run_in_threadpool(user_svc.end_session, session, previous)

@@ -165,18 +165,17 @@ def test_login_form_needs_csrf(ctx, project):
     assert r.status_code == 403
 
 
-def test_login_is_rate_limited_per_account(ctx, project):
+def test_login_is_rate_limited_per_account_and_address(ctx, project):
     for _ in range(5):
         assert _login(ctx.client, "ann1", "wrong-password").status_code == 400
-    r = _login(ctx.client, "ann1", "ann1-password")  # even the right password, for now
+    r = _login(ctx.client, "ann1", "ann1-password")  # from this address, not for now
     assert r.status_code == 429 and "Retry-After" in r.headers
-    # another account from another address is not affected
-    ctx.app.state.login_limiter.reset(["addr:testclient"])
+    # another account from the same address is not affected (no lock-out of a whole office)
     assert _login(ctx.client, "ann2", "ann2-password").status_code == 303
 
 
 def test_login_is_rate_limited_per_address(ctx, project):
-    for i in range(5):
+    for i in range(20):  # one client spraying many accounts
         assert _login(ctx.client, f"nobody{i}", "wrong-password").status_code == 400
     assert _login(ctx.client, "ann2", "ann2-password").status_code == 429
 
