@@ -53,9 +53,13 @@ def _edits(cells) -> list[label_svc.CellEdit]:
 
 
 @router.put("/frames/{frame_id}/labels", response_model=LabelsSaved)
-async def put_labels(frame_id: Id, body: LabelsIn, session: SessionDep,
+def put_labels(frame_id: Id, body: LabelsIn, session: SessionDep,
                user: CurrentUserDep) -> LabelsSaved:
-    """Upsert the caller's labels of these cells (``label: null`` clears); all or nothing."""
+    """Upsert the caller's labels of these cells (``label: null`` clears); all or nothing.
+
+    A worker thread, not the event loop: the write may wait for the SQLite write lock (or a
+    PostgreSQL row lock) behind another annotator's long batch, and no request may stall the
+    others while it waits."""
     frame = video_svc.get_frame(session, user, frame_id)
     after: list[dict] = []
     saved = label_svc.put_cells(session, frame.video.project, frame, user, _edits(body.cells),
