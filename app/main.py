@@ -28,6 +28,7 @@ from app.frames import routes as frame_routes
 from app.jobs import routes as job_routes
 from app.jobs.runner import JobRunner
 from app.labels import routes as label_routes
+from app.limits import BodyLimits
 from app.projects import pages as project_pages
 from app.projects import routes as project_routes
 from app.security import RateLimiter
@@ -56,6 +57,16 @@ ROUTERS = (
 _SECURITY_HEADERS = [(b"x-content-type-options", b"nosniff"), (b"x-frame-options", b"DENY"),
                      (b"referrer-policy", b"same-origin")]
 
+#: scripts and styles from this site only (page configuration travels as JSON in a
+#: ``<script type="application/json">``, which is not executed); style attributes are allowed
+#: (progress bars, the frame viewer's sizes)
+CONTENT_SECURITY_POLICY = (b"default-src 'self'; script-src 'self'; style-src 'self' "
+                           b"'unsafe-inline'; img-src 'self' data: blob:; connect-src 'self'; "
+                           b"object-src 'none'; base-uri 'self'; form-action 'self'; "
+                           b"frame-ancestors 'none'")
+#: the interactive API docs load their own inline script
+_NO_CSP_PATHS = ("/docs", "/redoc")
+
 
 class SecurityHeaders:
     """Adds a few security headers to every HTTP response, and ``Server-Timing: app;dur=MS``
@@ -76,9 +87,18 @@ class SecurityHeaders:
         timings: dict[str, float] = {}
         TIMINGS.set(timings)  # this task's context: the route (or its worker thread) fills it
 
+        path = scope.get("path", "")
+
         async def send_with_headers(message) -> None:
             if message["type"] == "http.response.start":
                 headers = [*message.get("headers", []), *_SECURITY_HEADERS]
+                if not path.startswith(_NO_CSP_PATHS):
+                    headers.append((b"content-security-policy", CONTENT_SECURITY_POLICY))
+                ctype = next((v for k, v in headers if k.lower() == b"content-type"), b"")
+                if ctype.startswith(b"text/html") and not any(
+                        k.lower() == b"cache-control" for k, _ in headers):
+                    # pages show what the user may see: Back after log-out must not show them
+                    headers.append((b"cache-control", b"no-store"))
                 if self.timing:
                     parts = [f"app;dur={(time.perf_counter() - start) * 1000:.2f}"]
                     parts += [f"{k};dur={v:.2f}" for k, v in timings.items()]
@@ -129,6 +149,7 @@ def create_app(settings: Settings | None = None, *, migrate: bool = True) -> Fas
                        max_age=settings.session_max_age, same_site="lax",
                        https_only=settings.cookie_secure)
 
+    app.add_middleware(BodyLimits, max_body_bytes=settings.max_body_kb * 1024)
     app.add_middleware(SecurityHeaders, timing=settings.server_timing)
 
     install_error_handlers(app)
