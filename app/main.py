@@ -35,6 +35,7 @@ from app.security import RateLimiter
 from app.templating import templates
 from app.users import pages as user_pages
 from app.users import routes as user_routes
+from app.videos import jobs as extract_jobs
 from app.videos import routes as video_routes
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -155,6 +156,7 @@ def create_app(settings: Settings | None = None, *, migrate: bool = True) -> Fas
     install_error_handlers(app)
     app.mount("/static", StaticFiles(directory=str(ROOT / "static")), name="static")
     model_kinds.register()
+    extract_jobs.register()
     for router in ROUTERS:
         app.include_router(router)
     return app

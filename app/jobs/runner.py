@@ -296,7 +296,7 @@ class JobRunner:
                 raise JobError(f"no handler for jobs of kind {ctx.kind!r}")
             ctx.log(f"started ({ctx.kind})")
             publish = handler(ctx)
-            ctx.check_cancelled()
+            # the work is done: a cancel that arrives now is too late, the results are kept
             ctx.log("done")
             self._finish(ctx, "done", publish=publish)
         except JobCancelled:

@@ -66,18 +66,24 @@ def run_in_worker(ctx: JobContext, fn: Callable[..., Any], *args: Any,
     folder = folder or job_folder(ctx)
     future = ctx.executor.submit(fn, *args, progress=WorkerProgress(str(folder)))
     offset, overall = scale
-    while True:
-        try:
-            return future.result(timeout=POLL_SECONDS)
-        except TimeoutError:
-            pass
-        if ctx.cancelled():
-            (folder / "cancel").touch()
+
+    def report(force: bool = False) -> None:
         try:
             done, total = (int(v) for v in (folder / "progress").read_text("ascii").split())
         except (OSError, ValueError):
+            return
+        ctx.progress(offset + done, overall or total, force=force)
+
+    while True:
+        try:
+            result = future.result(timeout=POLL_SECONDS)
+        except TimeoutError:
+            if ctx.cancelled():
+                (folder / "cancel").touch()
+            report()
             continue
-        ctx.progress(offset + done, overall or total)
+        report(force=True)  # the worker's last count
+        return result
 
 
 __all__ = ["WorkerProgress", "job_folder", "run_in_worker"]

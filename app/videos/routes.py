@@ -3,18 +3,23 @@ uploads (``/api/projects/{id}/videos``)."""
 
 from __future__ import annotations
 
+from typing import Any
+
 from fastapi import APIRouter, Request
 from fastapi.concurrency import run_in_threadpool
+from fastapi.responses import JSONResponse
 from sqlalchemy.orm import Session
 
 from app.assignments.service import assigned_ids
 from app.deps import AdminDep, CurrentUserDep, Id, SessionDep, SettingsDep
 from app.frames.routes import frame_out
 from app.frames.schemas import FrameOut
+from app.jobs import service as job_svc
 from app.models import Video
 from app.projects import service as project_svc
 from app.schemas import PROBLEMS, Problem
 from app.uploads import UPLOAD_OPENAPI, every_field, receive_upload
+from app.videos import jobs as extract_jobs
 from app.videos import service as video_svc
 from app.videos.schemas import VideoOut
 
@@ -55,13 +60,25 @@ def list_videos(project_id: Id, session: SessionDep, user: CurrentUserDep) -> li
                      responses={400: {"model": Problem}, 413: {"model": Problem},
                                 415: {"model": Problem}, 422: {"model": Problem}})
 async def upload_video(project_id: Id, request: Request, session: SessionDep,
-                       settings: SettingsDep, admin: AdminDep) -> VideoOut:
+                       settings: SettingsDep, admin: AdminDep,
+                       background: bool = False) -> Any:
     """Upload a video or a zip of images (multipart ``file``); it is decoded to validate it and
-    its sampled frames (every ``every``-th, exact indices) are extracted once."""
+    its sampled frames (every ``every``-th, exact indices) are extracted once.
+
+    ``background=true``: the file is stored and an ``extract`` job decodes it off the request;
+    the answer is 202 with the job (``Location: /api/jobs/{id}``), whose ``result.video_id``
+    names the video once it is ``done`` (docs/jobs.md)."""
     project = await run_in_threadpool(project_svc.get_visible, session, admin, project_id)
     up = await receive_upload(request, settings)
     try:
         every = every_field(up)
+        if background:
+            job = await run_in_threadpool(
+                extract_jobs.start_extract_job, session, settings,
+                getattr(request.app.state, "job_runner", None), project, up.file_path,
+                original_name=up.file_name, every=every, user=admin)
+            view = job_svc.job_view(job)
+            return JSONResponse(view, status_code=202, headers={"Location": view["url"]})
         video = await run_in_threadpool(video_svc.ingest_upload, session, settings, project,
                                         up.file_path, original_name=up.file_name, every=every)
         return await run_in_threadpool(video_out, session, video)

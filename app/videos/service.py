@@ -11,7 +11,7 @@ import re
 import shutil
 import uuid
 import zipfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -136,15 +136,18 @@ def _write_prev(folder: Path, index: int, name: str, rgb: np.ndarray, fmt: str) 
 
 def _extract(settings: Settings, source: Path, display: str, every: int, cell_size: int,
              stems: list[str] | None = None, prevs: dict[int, Path] | None = None,
-             prev_display: dict[int, str] | None = None) -> Extracted:
+             prev_display: dict[int, str] | None = None,
+             progress: Callable[[int, int | None], None] | None = None) -> Extracted:
     """Decode ``source``, write its sampled frames and, for a video, the frame before each
     (index - 1; none for frame 0).  An image folder has no frame before another unless
-    ``prevs`` gives one (image index -> file), as a labelled set's ``prev/`` does."""
+    ``prevs`` gives one (image index -> file), as a labelled set's ``prev/`` does.
+    ``progress(done, total)`` is called per sampled frame (the extract job's progress)."""
     try:
         info = VideoReader(source, count_frames=True).info
     except VideoError as exc:
         raise Invalid(f"not a readable video: {public_message(str(exc), source, display)}") from None
     check_complete(info, display)
+    total = len(range(0, max(info.frame_count, 0), max(every, 1)))
     try:
         grid_shape(info.height, info.width, cell_size=cell_size)
     except ValueError as exc:
@@ -183,6 +186,8 @@ def _extract(settings: Settings, source: Path, display: str, every: int, cell_si
                 _write_prev(folder, fr.index, name, prev, fmt)
             frames.append({"index": fr.index, "stem": stem, "image_path": f"{folder.name}/{name}",
                            "width": w, "height": h, "rows": g.rows, "cols": g.cols})
+            if progress is not None:
+                progress(len(frames), max(total, len(frames)))
     except VideoError as exc:
         shutil.rmtree(folder, ignore_errors=True)
         raise Invalid(f"not a readable video: {public_message(str(exc), source, display)}") from None
@@ -315,6 +320,29 @@ def ingest_upload(session: Session, settings: Settings, project: Project, tmp_pa
         tmp_path.unlink(missing_ok=True)
         if unzipped is not None:
             shutil.rmtree(unzipped, ignore_errors=True)
+
+
+def extract_upload(settings: Settings, stored: Path, original_name: str, every: int,
+                   cell_size: int, *, progress: Callable[[int, int | None], None]) -> Extracted:
+    """The extract job's compute (run in a pool worker): decode a stored upload (a video, or a
+    zip of images) and write its sampled frames; the rows are saved when the job publishes."""
+    is_zip = Path(original_name).suffix.lower() in ARCHIVE_SUFFIXES
+    if not is_zip:
+        return _extract(settings, stored, original_name, every, cell_size, progress=progress)
+    uz = _unzip_images(settings, stored, original_name)
+    try:
+        return _extract(settings, uz.folder, original_name, every, cell_size, uz.stems, uz.prevs,
+                        uz.prev_names, progress=progress)
+    finally:
+        shutil.rmtree(uz.folder, ignore_errors=True)
+
+
+def save_upload_rows(session: Session, project: Project, ex: Extracted, *, original_name: str,
+                     stored_name: str, every: int, size: int) -> Video:
+    """The rows of an extracted upload (joins the enclosing write transaction)."""
+    kind = "images" if Path(original_name).suffix.lower() in ARCHIVE_SUFFIXES else "video"
+    return _save_rows(session, project, ex, original_name=original_name, stored_name=stored_name,
+                      kind=kind, every=every, size=size)
 
 
 def ingest_folder(session: Session, settings: Settings, project: Project, source: Path, *,
