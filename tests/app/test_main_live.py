@@ -109,6 +109,18 @@ def test_serve_demo_creates_project_admin_and_labels(tmp_path):
         labels = c.get(f"/api/frames/{frames[0]['id']}/labels?annotator=synth").json()
         assert len(labels["cells"]) > 0
         assert c.get(f"/annotate/{frames[0]['id']}").status_code == 200
+        second = c.get(f"/api/frames/{frames[0]['id']}/labels?annotator=synth-b").json()
+        assert len(second["cells"]) == len(labels["cells"])  # two annotators, some disagreement
+        assert second["cells"] != labels["cells"]
+        # a trained model and a finished prediction job, made by the app's own job kinds
+        pid = projects[0]["id"]
+        models = c.get(f"/api/projects/{pid}/models").json()
+        assert len(models) == 1 and models[0]["evaluation"]["n"] > 0
+        jobs = {j["kind"]: j for j in c.get(f"/api/projects/{pid}/jobs").json()}
+        assert jobs["train"]["status"] == jobs["predict"]["status"] == "done"
+        pred = c.get(f"/api/jobs/{jobs['predict']['id']}/predictions").json()
+        assert pred["total"] == 6  # every 10th of 60 frames
+        assert c.get(f"/jobs/{jobs['predict']['id']}").status_code == 200
     finally:
         stop(server)
     # a second start keeps the project and does not print a password again
