@@ -13,7 +13,7 @@ from app.assignments import service as assignment_svc
 from app.constants import DEFAULT_EVERY, DEFAULT_OVERLAP
 from app.deps import AdminPageDep, Id, PageUserDep, SessionDep, SettingsDep, check_form_csrf
 from app.errors import AppError, Invalid
-from app.policy import require_admin
+from app.policy import can_review, require_admin
 from app.projects import service as project_svc
 from app.templating import render
 from app.uploads import every_field, receive_upload
@@ -40,9 +40,19 @@ def _project_context(session, user, project_id: int) -> dict:
         frames = video_svc.video_frames(session, v)
         mine = assignment_svc.assigned_ids(session, user, [f.id for f in frames])
         videos.append((v, [(f, f.id in mine) for f in frames]))
+    pipeline = None
+    if can_review(user):
+        from app.cellmodels import service as model_svc
+        from app.jobs import service as job_svc
+
+        pipeline = {"models": [model_svc.model_view(m)
+                               for m in model_svc.list_models(session, project)],
+                    "jobs": [job_svc.job_view(j)
+                             for j in job_svc.list_jobs(session, project.id, limit=5)]}
     return {"project": project, "videos": videos,
             "progress": assignment_svc.progress(session, project, user),
-            "members": project_svc.members(session, project), "error": None}
+            "members": project_svc.members(session, project), "error": None,
+            "pipeline": pipeline}
 
 
 @router.get("/projects/{project_id}")
