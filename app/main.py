@@ -16,6 +16,7 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.staticfiles import StaticFiles
 from starlette.middleware.sessions import SessionMiddleware
 
+from app.agreement import routes as agreement_routes
 from app.cellmodels import kinds as model_kinds
 from app.cellmodels import routes as model_routes
 from app.config import Settings, get_settings
@@ -115,6 +116,7 @@ def create_app(settings: Settings | None = None, *, migrate: bool = True) -> Fas
     for module in (auth, pages, admin, api_users, api_projects, api_videos, api_labels):
         app.include_router(module.router)
     model_kinds.register()
-    for router in (job_routes.router, job_routes.pages, model_routes.router, model_routes.pages):
+    for router in (job_routes.router, job_routes.pages, model_routes.router, model_routes.pages,
+                   agreement_routes.router, agreement_routes.pages):
         app.include_router(router)
     return app

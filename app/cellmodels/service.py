@@ -6,7 +6,6 @@ from __future__ import annotations
 import hashlib
 import os
 import uuid
-from collections import defaultdict
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -16,7 +15,7 @@ from sqlalchemy.orm import Session
 
 from app.config import Settings
 from app.errors import Invalid, NotFound
-from app.models import CellModel, Frame, GoldLabel, Label, Project, User, Video
+from app.models import CellModel, Frame, Label, Project, User, Video
 from monoobs.labels import UNLABELLED
 
 #: where training labels come from
@@ -136,39 +135,26 @@ def label_grids(session: Session, project: Project, video_ids: list[int], source
                 annotator_id: int | None, *, min_votes: int = 1) -> dict[int, np.ndarray]:
     """``{frame id: (rows, cols) codes}`` for the frames of ``video_ids`` with labels.
 
-    ``annotator``: that annotator's labels.  ``consensus``: the per-cell majority over
-    annotators (at least ``min_votes`` votes; a tie goes to object, the paper's rule that an
-    obstacle must not be missed, else to the lowest code), with gold labels overriding it.
-    ``gold``: gold labels only.
+    ``annotator``: that annotator's labels.  ``consensus``: the app's one consensus rule
+    (:func:`app.agreement.service.consensus_grids`: the majority vote, whose winner needs
+    ``min_votes`` votes, a tie going to object, the paper's rule that an obstacle must not be
+    missed, else to the lowest code), with gold labels overriding it.  ``gold``: gold labels
+    only.
     """
+    from app.agreement.service import consensus_grids
+
+    if source in ("consensus", "gold"):
+        return consensus_grids(session, project, video_ids, min_votes=min_votes, use_gold=True,
+                               use_votes=source == "consensus")
     frames = {f.id: f for f in session.scalars(select(Frame).where(Frame.video_id.in_(video_ids)))}
     grids: dict[int, np.ndarray] = {}
-
-    def grid(fid: int) -> np.ndarray:
+    q = select(Label.frame_id, Label.row, Label.col, Label.label).where(
+        Label.frame_id.in_(list(frames)), Label.annotator_id == annotator_id)
+    for fid, r, c, lab in session.execute(q):
         if fid not in grids:
             f = frames[fid]
             grids[fid] = np.full((f.rows, f.cols), UNLABELLED, np.uint8)
-        return grids[fid]
-
-    if source in ("annotator", "consensus"):
-        q = select(Label.frame_id, Label.row, Label.col, Label.label).where(
-            Label.frame_id.in_(list(frames)))
-        if source == "annotator":
-            q = q.where(Label.annotator_id == annotator_id)
-        votes: dict[tuple[int, int, int], list[int]] = defaultdict(list)
-        for fid, r, c, lab in session.execute(q):
-            votes[(fid, r, c)].append(int(lab))
-        for (fid, r, c), labs in votes.items():
-            if len(labs) < min_votes:
-                continue
-            counts = np.bincount(labs, minlength=4)
-            best = np.flatnonzero(counts == counts.max())
-            grid(fid)[r, c] = 3 if 3 in best else int(best[0])
-    if source in ("gold", "consensus"):
-        for fid, r, c, lab in session.execute(
-                select(GoldLabel.frame_id, GoldLabel.row, GoldLabel.col, GoldLabel.label)
-                .where(GoldLabel.frame_id.in_(list(frames)))):
-            grid(fid)[r, c] = int(lab)
+        grids[fid][r, c] = int(lab)
     return {fid: g for fid, g in grids.items() if (g != UNLABELLED).any()}
 
 

@@ -191,16 +191,20 @@ def export_json(project_id: Id, session: SessionDep, user: CurrentUserDep) -> Re
 def export_masks(project_id: Id, session: SessionDep, settings: SettingsDep,
                  user: CurrentUserDep,
                  annotator: Annotated[Name | None, Query()] = None,
-                 consensus: bool = False) -> Response:
+                 consensus: bool = False,
+                 min_votes: Annotated[int | None, Query(ge=1, le=100)] = None) -> Response:
     """PNG masks in the labelled-set layout (``images/``, ``masks/``): one annotator's labels,
-    or the per-cell majority (``consensus=true``; ties stay unlabelled)."""
+    or the consensus (``consensus=true``: majority vote with at least ``min_votes`` votes,
+    default 2 when the project's overlap is 2 or more, else 1; ties go to object; gold labels
+    override), stated in ``manifest.json`` with the label codes."""
     project = _export_allowed(session, user, project_id)
     who = None
     if not consensus:
         if annotator is None:
             raise Invalid("give ?annotator=NAME or ?consensus=true")
         who = user_svc.require_by_name(session, annotator)
-    data = export_svc.masks_zip(session, settings, project, annotator=who, consensus=consensus)
+    data = export_svc.masks_zip(session, settings, project, annotator=who, consensus=consensus,
+                                min_votes=min_votes)
     tag = "consensus" if consensus else annotator
     return Response(data, media_type="application/zip", headers={
         "Content-Disposition": f'attachment; filename="{project.name}-{tag}-masks.zip"'})

@@ -18,6 +18,7 @@ import numpy as np
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
+from app.agreement import service as agree_svc
 from app.config import Settings
 from app.db import write_transaction
 from app.errors import Invalid, NotFound, PayloadTooLarge
@@ -61,29 +62,34 @@ def to_json(project: Project, rows: list[dict]) -> str:
 
 
 def cell_grids(session: Session, project: Project, *, annotator: User | None,
-               consensus: bool = False) -> Iterator[tuple[Frame, np.ndarray]]:
+               consensus: bool = False, min_votes: int | None = None
+               ) -> Iterator[tuple[Frame, np.ndarray]]:
     """``(frame, (rows, cols) uint8 codes)`` for each frame with labels: one annotator's, or the
-    per-cell majority over annotators (a tie leaves the cell unlabelled)."""
-    q = (select(Label.frame_id, Label.annotator_id, Label.row, Label.col, Label.label)
+    app's consensus (:func:`app.agreement.service.consensus_grids`: majority vote with at least
+    ``min_votes`` votes, default by the project's overlap, object winning ties, gold labels
+    overriding)."""
+    if consensus:
+        need = agree_svc.check_min_votes(min_votes, project)
+        for fid, grid in agree_svc.consensus_grids(session, project, None, min_votes=need).items():
+            frame = session.get(Frame, fid)
+            if frame is not None:  # deleted meanwhile
+                yield frame, grid
+        return
+    if annotator is None:
+        raise Invalid("name an annotator or ask for the consensus")
+    q = (select(Label.frame_id, Label.row, Label.col, Label.label)
          .join(Frame, Frame.id == Label.frame_id).join(Video, Video.id == Frame.video_id)
-         .where(Video.project_id == project.id))
-    if not consensus:
-        if annotator is None:
-            raise Invalid("name an annotator or ask for the consensus")
-        q = q.where(Label.annotator_id == annotator.id)
-    votes: dict[int, dict[tuple[int, int], list[int]]] = defaultdict(lambda: defaultdict(list))
-    for fid, _aid, r, c, lab in session.execute(q):
-        votes[fid][(r, c)].append(lab)
-    for fid in sorted(votes):
+         .where(Video.project_id == project.id, Label.annotator_id == annotator.id))
+    cells: dict[int, list[tuple[int, int, int]]] = defaultdict(list)
+    for fid, r, c, lab in session.execute(q):
+        cells[fid].append((r, c, lab))
+    for fid in sorted(cells):
         frame = session.get(Frame, fid)
         if frame is None:  # deleted meanwhile
             continue
         grid = np.full((frame.rows, frame.cols), UNLABELLED, dtype=np.uint8)
-        for (r, c), labs in votes[fid].items():
-            counts = np.bincount(labs, minlength=4)
-            best = np.flatnonzero(counts == counts.max())
-            if len(best) == 1:
-                grid[r, c] = best[0]
+        for r, c, lab in cells[fid]:
+            grid[r, c] = lab
         yield frame, grid
 
 
@@ -96,10 +102,12 @@ def grid_to_mask(frame: Frame, grid: np.ndarray, cell_size: int) -> np.ndarray:
 
 
 def mask_files(session: Session, settings: Settings, project: Project, *,
-               annotator: User | None, consensus: bool = False) -> Iterator[tuple[str, bytes]]:
+               annotator: User | None, consensus: bool = False,
+               min_votes: int | None = None) -> Iterator[tuple[str, bytes]]:
     """``(relative path, PNG bytes)`` of ``images/STEM.png`` and ``masks/STEM.png`` pairs, and
     ``prev/STEM.png`` (the frame before, for optical flow) for frames that have one stored."""
-    for frame, grid in cell_grids(session, project, annotator=annotator, consensus=consensus):
+    for frame, grid in cell_grids(session, project, annotator=annotator, consensus=consensus,
+                                  min_votes=min_votes):
         stem = f"v{frame.video_id:04d}_{frame.stem}"
         ok_m, mask_png = cv2.imencode(".png", grid_to_mask(frame, grid, project.cell_size))
         if not ok_m:  # pragma: no cover - encoder failure
@@ -122,25 +130,40 @@ def _png(path: Path, frame: Frame) -> bytes:
 
 
 def masks_zip(session: Session, settings: Settings, project: Project, *,
-              annotator: User | None, consensus: bool = False) -> bytes:
+              annotator: User | None, consensus: bool = False,
+              min_votes: int | None = None) -> bytes:
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w", zipfile.ZIP_STORED) as zf:
-        meta = {"project": project.name, "cell_size": project.cell_size,
-                "annotator": annotator.name if annotator is not None and not consensus else None,
-                "consensus": consensus}
+        meta: dict = {"project": project.name, "cell_size": project.cell_size,
+                      "annotator": annotator.name if annotator is not None and not consensus
+                      else None,
+                      "consensus": consensus, "label_codes": agree_svc.LABEL_CODES}
+        if consensus:
+            meta["min_votes"] = agree_svc.check_min_votes(min_votes, project)
+            meta["consensus_rule"] = ("majority vote of the annotators; the winner needs "
+                                      "min_votes votes; ties: object, then the lower code; "
+                                      "gold labels (adjudication) override")
         zf.writestr("manifest.json", json.dumps(meta))
         for rel, data in mask_files(session, settings, project, annotator=annotator,
-                                    consensus=consensus):
+                                    consensus=consensus, min_votes=min_votes):
             zf.writestr(rel, data)
     return buf.getvalue()
 
 
 def write_mask_set(session: Session, settings: Settings, project: Project, out_dir: Path, *,
-                   annotator: User | None, consensus: bool = False) -> int:
-    """Write a labelled set into ``out_dir`` (for ``monoobs train``); returns frames written."""
+                   annotator: User | None, consensus: bool = False,
+                   min_votes: int | None = None) -> int:
+    """Write a labelled set into ``out_dir`` (for ``monoobs train``); returns frames written.
+    A consensus set also gets ``manifest.json`` (min_votes, the label codes)."""
     n = 0
+    if consensus:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        (out_dir / "manifest.json").write_text(json.dumps({
+            "project": project.name, "cell_size": project.cell_size, "consensus": True,
+            "min_votes": agree_svc.check_min_votes(min_votes, project),
+            "label_codes": agree_svc.LABEL_CODES}))
     for rel, data in mask_files(session, settings, project, annotator=annotator,
-                                consensus=consensus):
+                                consensus=consensus, min_votes=min_votes):
         path = out_dir / rel
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_bytes(data)

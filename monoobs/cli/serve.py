@@ -120,7 +120,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     pe.add_argument("out", type=Path)
     who = pe.add_mutually_exclusive_group(required=True)
     who.add_argument("--annotator")
-    who.add_argument("--consensus", action="store_true", help="per-cell majority of annotators")
+    who.add_argument("--consensus", action="store_true",
+                     help="per-cell majority of annotators (ties: object; gold labels override)")
+    pe.add_argument("--min-votes", type=int, default=None, metavar="K",
+                    help="with --consensus: votes the winner needs (default 2 when the "
+                         "project's overlap is 2 or more, else 1)")
     _data_arg(pe)
     pe.set_defaults(func=run_project_export_masks)
 
@@ -303,7 +307,7 @@ def run_project_export_masks(args: argparse.Namespace) -> int:
         who = None if args.consensus else _run_service(user_svc.require_by_name, session,
                                                        args.annotator)
         n = _run_service(export_svc.write_mask_set, session, settings, project, args.out,
-                         annotator=who, consensus=args.consensus)
+                         annotator=who, consensus=args.consensus, min_votes=args.min_votes)
     print(f"wrote {n} masks to {args.out}")
     return 0
 
