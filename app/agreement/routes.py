@@ -233,13 +233,15 @@ def colour(value: float | None) -> str:
     return "#{:02x}{:02x}{:02x}".format(*rgb)
 
 
-def heatmap(d: dict, cell: int = 56) -> dict:
+def heatmap(d: dict, cell: int | None = None) -> dict:
     """Geometry of the pairwise Cohen's kappa heatmap: one square per pair ``a < b`` (upper
     triangle), axis labels, a colour bar."""
     names = d["annotators"]
+    if cell is None:
+        cell = 96 if len(names) <= 3 else 72 if len(names) <= 6 else 48
     pairs = {(p["a"], p["b"]): p for p in d["cohen_kappa"]}
     left = max([len(n) for n in names] + [4]) * 8 + 24
-    top = 30
+    top = 36
     rects = []
     for i, a in enumerate(names):
         for j, b in enumerate(names):
@@ -255,15 +257,18 @@ def heatmap(d: dict, cell: int = 56) -> dict:
                           "ink": "#000" if v is not None and v > 0.55 else
                           ("#000" if v is None else "#fff")})
     n = max(len(names) - 1, 1)
-    width = left + n * cell + 110
-    height = top + max(len(names) - 1, 1) * cell + 40
-    ticks = [{"v": v, "y": top + (1 - v) * (n * cell)} for v in (0.0, 0.2, 0.4, 0.6, 0.8, 1.0)]
+    bar_h = max(n * cell, 140)
+    width = left + n * cell + 24 + 190
+    height = top + bar_h + 30
+    ticks = [{"v": v, "y": top + (1 - v) * bar_h} for v in (0.0, 0.2, 0.4, 0.6, 0.8, 1.0)]
+    bands = [{"name": landis_koch(v), "y": top + (1 - v) * bar_h}
+             for v in (0.1, 0.3, 0.5, 0.7, 0.9)]
     return {"rects": rects, "rows": [{"name": a, "y": top + i * cell + cell / 2}
                                      for i, a in enumerate(names[:-1])],
             "cols": [{"name": b, "x": left + (j - 1) * cell + cell / 2}
                      for j, b in enumerate(names) if j >= 1],
             "cell": cell, "left": left, "top": top, "width": width, "height": height,
-            "bar_x": left + n * cell + 24, "bar_h": n * cell, "ticks": ticks,
+            "bar_x": left + n * cell + 24, "bar_h": bar_h, "ticks": ticks, "bands": bands,
             "stops": [colour(v / 10) for v in range(10, -1, -1)]}
 
 
