@@ -10,8 +10,10 @@ dropped afterwards) migrated by ``alembic upgrade head``, one project with one v
 report is requested through the app (in-process ASGI client, a reviewer's bearer token) with the
 default 200 bootstrap replicates, and, for comparison, without the bootstrap
 (``bootstrap=0``) and on one video's frame range.  Prints the best and median wall time of
-``--repeat`` requests, the server's own ``Server-Timing`` figure and the load average (the
-machine is shared: report the load with the figures).  The target is under 1 s.
+``--repeat`` requests, the best CPU time of this process (client and app run in it; on
+PostgreSQL the database server's own CPU is not included), the server's own ``Server-Timing``
+figure and the load average (the machine is shared: report the load with the figures; the CPU
+column is what an idle machine would need).  The target is under 1 s.
 """
 
 from __future__ import annotations
@@ -75,17 +77,19 @@ def _seed(settings, n_annotators: int, n_frames: int, seed: int = 0) -> tuple[in
         engine.dispose()
 
 
-def _time(client, url: str, headers: dict, repeat: int) -> tuple[list[float], list[str], dict]:
-    walls, timing = [], []
+def _time(client, url: str, headers: dict, repeat: int
+          ) -> tuple[list[float], list[float], list[str], dict]:
+    walls, cpus, timing = [], [], []
     body: dict = {}
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         r = client.get(url, headers=headers)
         walls.append(time.perf_counter() - t0)
+        cpus.append(time.process_time() - c0)
         assert r.status_code == 200, r.text[:300]
         timing.append(r.headers.get("server-timing", ""))
         body = r.json()
-    return walls, timing, body
+    return walls, cpus, timing, body
 
 
 def run_backend(name: str, settings, args) -> None:
@@ -113,13 +117,13 @@ def run_backend(name: str, settings, args) -> None:
             url = (f"/api/projects/{pid}/agreement?{query}" if query is not None
                    else f"/api/projects/{pid}/adjudication")
             load = os.getloadavg()
-            walls, timing, body = _time(client, url, H, args.repeat)
+            walls, cpus, timing, body = _time(client, url, H, args.repeat)
             best, med = min(walls), statistics.median(walls)
             extra = (f"n_ratings {body['n_ratings']:,}, Fleiss {body['fleiss_kappa']['value']:.4f}"
                      if "n_ratings" in body else f"{body.get('n_frames')} frames")
-            print(f"  {label:<38} best {best * 1000:7.0f} ms  median {med * 1000:7.0f} ms  "
-                  f"{'OK' if best < 1.0 else 'OVER 1 s'}  ({extra}; {timing[-1]}; "
-                  f"load {load[0]:.1f} {load[1]:.1f} {load[2]:.1f})")
+            print(f"  {label:<38} best {best * 1000:6.0f} ms  median {med * 1000:6.0f} ms  "
+                  f"CPU {min(cpus) * 1000:5.0f} ms  {'OK' if best < 1.0 else 'OVER 1 s'}  "
+                  f"({extra}; {timing[-1]}; load {load[0]:.1f} {load[1]:.1f} {load[2]:.1f})")
     app.state.engine.dispose()
 
 

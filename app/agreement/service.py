@@ -19,7 +19,7 @@ from datetime import UTC, datetime
 from typing import Any
 
 import numpy as np
-from sqlalchemy import delete, insert, select
+from sqlalchemy import BigInteger, Text, cast, delete, func, insert, select
 from sqlalchemy.orm import Session
 
 from app.db import write_transaction
@@ -117,35 +117,68 @@ def make_filter(session: Session, project: Project, *, video: int | None = None,
                   annotators=parse_annotators(session, project, annotators))
 
 
-# -- ratings -----------------------------------------------------------------------------------
-def _label_query(project: Project, flt: Filter):
-    q = (select(Video.id, Frame.index, Label.row, Label.col, User.name, Label.label)
-         .join(Frame, Frame.id == Label.frame_id).join(Video, Video.id == Frame.video_id)
-         .join(User, User.id == Label.annotator_id).where(Video.project_id == project.id))
+# -- ratings ----------------------------------------------------------------------------------
+#: a label row packed into two integers in SQL: (frame id, row, col) and (annotator id, label)
+_ROW_BITS = 12
+_FRAME_SHIFT = 2 * _ROW_BITS
+
+
+def _label_conditions(project: Project, flt: Filter) -> list:
+    cond = [Video.project_id == project.id]
     if flt.video_ids is not None:
-        q = q.where(Video.id.in_(flt.video_ids))
+        cond.append(Video.id.in_(flt.video_ids))
     if flt.frames is not None:
-        q = q.where(Frame.index >= flt.frames[0], Frame.index <= flt.frames[1])
+        cond += [Frame.index >= flt.frames[0], Frame.index <= flt.frames[1]]
     if flt.annotators is not None:
-        q = q.where(User.name.in_(flt.annotators))
-    return q.order_by(Video.id, Frame.index)
+        cond.append(Label.annotator_id.in_(select(User.id).where(User.name.in_(flt.annotators))))
+    return cond
+
+
+def label_arrays(session: Session, conditions: list) -> tuple[np.ndarray, ...]:
+    """``(frame_id, row, col, annotator_id, label)`` int64 columns of the labels matching
+    ``conditions`` (over Label, Frame, Video), in one query returning one row.
+
+    The database packs each label into ``"key,who"`` (``key = frame_id * 2^24 + row * 2^12 +
+    col``, ``who = annotator_id * 4 + label``) and concatenates them, so 240,000 labels cross
+    the driver as one string that numpy parses, instead of 240,000 row objects.
+    """
+    key = (cast(Label.frame_id, BigInteger) * (1 << _FRAME_SHIFT)
+           + cast(Label.row, BigInteger) * (1 << _ROW_BITS) + Label.col)
+    who = cast(Label.annotator_id, BigInteger) * 4 + Label.label
+    item = cast(key, Text).concat(",").concat(cast(who, Text))
+    agg = (func.string_agg(item, ",") if session.get_bind().dialect.name == "postgresql"
+           else func.group_concat(item, ","))
+    q = (select(agg).select_from(Label).join(Frame, Frame.id == Label.frame_id)
+         .join(Video, Video.id == Frame.video_id).where(*conditions))
+    text = session.scalar(q)
+    packed = (np.fromstring(text, dtype=np.int64, sep=",") if text
+              else np.zeros(0, np.int64)).reshape(-1, 2)
+    packed = packed[np.lexsort((packed[:, 1], packed[:, 0]))]  # by frame, cell, annotator
+    k, w = packed[:, 0], packed[:, 1]
+    mask = (1 << _ROW_BITS) - 1
+    return (k >> _FRAME_SHIFT, (k >> _ROW_BITS) & mask, k & mask, w >> 2, w & 3)
 
 
 def ratings(session: Session, project: Project, flt: Filter | None = None) -> Ratings:
     """The project's labels (filtered) as a :class:`~monoobs.agreement.Ratings` table.
 
-    One query; the rows go straight into numpy columns.  Items are keyed like the
-    ``export.csv`` rows (``video`` is the video id as text), so a report on the exported CSV
-    gives the same figures.
+    One query for the labels (:func:`label_arrays`), two small ones for the frames and the
+    annotator names; the rest is numpy.  Items are keyed like the ``export.csv`` rows
+    (``video`` is the video id as text, raters by name), so a report on the exported CSV gives
+    the same figures.
     """
-    rows = session.execute(_label_query(project, flt or Filter())).all()
-    if not rows:
+    flt = flt or Filter()
+    fid, row, col, aid, lab = label_arrays(session, _label_conditions(project, flt))
+    if fid.size == 0:
         return Ratings.from_arrays([], [], [], [], [], [])
-    vid, fi, r, c, who, lab = zip(*rows, strict=True)
-    return Ratings.from_arrays(np.asarray(vid, dtype=np.int64).astype(str),
-                               np.asarray(fi, dtype=np.int64), np.asarray(r, dtype=np.int64),
-                               np.asarray(c, dtype=np.int64), np.asarray(who, dtype=str),
-                               np.asarray(lab, dtype=np.int64))
+    frames = np.asarray(session.execute(
+        select(Frame.id, Frame.video_id, Frame.index).join(Video, Video.id == Frame.video_id)
+        .where(Video.project_id == project.id).order_by(Frame.id)).all(), dtype=np.int64)
+    pos = np.searchsorted(frames[:, 0], fid)
+    ids = np.unique(aid)
+    names = dict(session.execute(select(User.id, User.name).where(User.id.in_(ids.tolist()))).all())
+    who = np.asarray([names[int(i)] for i in ids], dtype=str)[np.searchsorted(ids, aid)]
+    return Ratings.from_arrays(frames[pos, 1].astype(str), frames[pos, 2], row, col, who, lab)
 
 
 def gold_map(session: Session, project: Project, flt: Filter | None = None
@@ -442,11 +475,9 @@ def consensus_grids(session: Session, project: Project, video_ids: list[int] | N
         select(Frame.id, Frame.rows, Frame.cols).where(Frame.video_id.in_(video_ids)))}
     grids: dict[int, np.ndarray] = {}
     if use_votes:
-        rows = session.execute(
-            select(Label.frame_id, Label.row, Label.col, Label.annotator_id, Label.label)
-            .join(Frame, Frame.id == Label.frame_id).where(Frame.video_id.in_(video_ids))).all()
-        if rows:
-            fid, r, c, who, lab = (np.asarray(x, dtype=np.int64) for x in zip(*rows, strict=True))
+        fid, r, c, who, lab = label_arrays(session, [Video.project_id == project.id,
+                                                     Frame.video_id.in_(video_ids)])
+        if fid.size:
             rat = Ratings.from_arrays(fid, np.zeros_like(fid), r, c, who, lab)
             cons = majority_vote(Coded.of(rat, 4), min_votes=min_votes)
             item_f = rat.item_video.astype(np.int64)
