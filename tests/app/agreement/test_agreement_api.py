@@ -149,3 +149,13 @@ def test_too_little_overlap_is_said_plainly(ctx, project, video):
     assert "overlap" in d["overlap_note"] and f"/admin/projects/{project['id']}" in d["overlap_note"]
     assert ctx.client.get(f"/api/projects/{project['id']}/adjudication",
                           headers=H).json()["frames"] == []
+
+
+def test_routes_are_in_the_openapi_schema(ctx):
+    paths = ctx.client.get("/openapi.json").json()["paths"]
+    assert set(paths["/api/projects/{project_id}/agreement"]) == {"get"}
+    assert set(paths["/api/projects/{project_id}/adjudication"]) == {"get"}
+    assert set(paths["/api/frames/{frame_id}/adjudication"]) == {"get"}
+    assert set(paths["/api/frames/{frame_id}/gold"]) == {"get", "put"}
+    assert not [p for p in paths if p.endswith("/adjudicate") or p.endswith("/agreement")
+                and not p.startswith("/api")]
