@@ -16,6 +16,7 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.staticfiles import StaticFiles
 from starlette.middleware.sessions import SessionMiddleware
 
+from app.agreement import routes as agreement_routes
 from app.assignments import routes as assignment_routes
 from app.cellmodels import kinds as model_kinds
 from app.cellmodels import routes as model_routes
@@ -53,6 +54,7 @@ ROUTERS = (
     frame_routes.router, label_routes.router, label_routes.batch_router,
     export_routes.router,
     job_routes.router, job_routes.pages, model_routes.router, model_routes.pages,
+    agreement_routes.router, agreement_routes.pages,
 )
 
 _SECURITY_HEADERS = [(b"x-content-type-options", b"nosniff"), (b"x-frame-options", b"DENY"),
