@@ -175,8 +175,7 @@ def end_to_end(ext: FeatureExtractor, pairs: list, tmp: Path) -> None:
     from threadpoolctl import threadpool_limits
 
     from monoobs import synth
-    from monoobs.boost import BoostedCellClassifier
-    from monoobs.classify import CellClassifier
+    from monoobs.classify import BoostedCellClassifier, CellClassifier
     from monoobs.dataset import read_labelled_set
     from monoobs.training import cell_table, model_size
 

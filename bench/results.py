@@ -141,7 +141,7 @@ def main() -> None:
                                 tune_smoothing=spec.get("tune_smoothing", "smoothing" not in spec))
             fit_s = time.time() - t0
             clf = model.named_steps["classifier"]
-            sm = {k: v for k, v in (getattr(clf, "smoothing_", None) or {}).items() if k != "table"}
+            sm = {k: v for k, v in (getattr(clf, "smoothing_", None) or {}).items() if k != "trials"}
             meta[name] = {"fit_s": fit_s, "search": getattr(clf, "search_results_", None),
                           "n_support": model_size(clf), "smoothing": sm,
                           "four_class": getattr(clf, "mode", None) == "four",

@@ -175,7 +175,7 @@ def run_experiment(train_dirs: Sequence[Path], test_dirs: Sequence[Path], *, eve
                         "params": {k: v for k, v in clf.get_params().items()
                                    if isinstance(v, str | int | float | bool) or v is None},
                         "smoothing": {k: v for k, v in (getattr(clf, "smoothing_", None) or {}).items()
-                                      if k != "table"} or None}
+                                      if k != "trials"} or None}
         for g, ev in evaluate_table(model, test_table, every=every,
                                     majority_label=majority).items():
             evals[g][name] = ev

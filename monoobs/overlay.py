@@ -15,20 +15,17 @@ import cv2
 import numpy as np
 
 from monoobs.grid import DEFAULT_CELL_SIZE
-from monoobs.labels import CEILING, FLOOR, OBJECT, UNKNOWN, WALL
+from monoobs.labels import UNKNOWN
+from monoobs.palette import DISTINCT_OVERLAY_COLOURS, OVERLAY_COLOURS, UNKNOWN_HATCH
 
 __all__ = ["COLOURS", "DISTINCT_COLOURS", "HATCH", "contact_sheet", "label_panel", "overlay_frame"]
 
-#: RGB colour per label code (the paper's scheme)
-COLOURS: dict[int, tuple[int, int, int]] = {
-    WALL: (255, 255, 255), FLOOR: (255, 255, 255), CEILING: (255, 255, 255), OBJECT: (255, 0, 0),
-}
+#: RGB colour per label code (the paper's scheme; :data:`monoobs.palette.OVERLAY_COLOURS`)
+COLOURS = OVERLAY_COLOURS
 #: with ``distinct=True``: floor blue-ish, ceiling yellow-ish
-DISTINCT_COLOURS: dict[int, tuple[int, int, int]] = {
-    **COLOURS, FLOOR: (90, 160, 255), CEILING: (255, 220, 60),
-}
+DISTINCT_COLOURS = DISTINCT_OVERLAY_COLOURS
 #: colour of the unknown hatch
-HATCH = (128, 128, 128)
+HATCH = UNKNOWN_HATCH
 
 
 def _rgb(frame: np.ndarray) -> np.ndarray:

@@ -34,6 +34,8 @@ loops are over sweeps.
 Unknown cells: with ``unknown_threshold`` (``kind="score"``) the MRF gets one more label with
 the constant score ``unknown_threshold``, so a cell no classifier claims is "unknown" unless
 its neighbours pull it to a class (and unknown spreads to neighbours only when that pays).
+
+Choosing the weights by the paper's metric is :func:`monoobs.tuning.tune_weights`.
 """
 
 from __future__ import annotations
@@ -45,7 +47,7 @@ import numpy as np
 from monoobs.labels import UNKNOWN
 
 __all__ = ["cells_to_grid", "exact_map", "grid_to_cells", "mrf_energy", "smooth_cells",
-           "smooth_scores", "tune_weights"]
+           "smooth_scores"]
 
 METHODS = ("icm", "mean_field", "exact")
 
@@ -256,57 +258,6 @@ def exact_map(scores: np.ndarray, *, spatial: float = 1.0, temporal: float = 0.5
     """The minimum-energy labelling by enumeration (tiny grids only); column indices."""
     return smooth_scores(scores, spatial=spatial, temporal=temporal, method="exact", kind=kind,
                          unknown_threshold=unknown_threshold, max_states=max_states)
-
-
-def tune_weights(videos: Sequence[tuple[np.ndarray, np.ndarray]], classes: Sequence[int], *,
-                 spatial: Sequence[float] = (0.0, 0.1, 0.25, 0.5, 1.0),
-                 temporal: Sequence[float] = (0.0, 0.1, 0.25, 0.5), method: str = "icm",
-                 kind: str = "score", unknown_threshold: float | None = None,
-                 n_iter: int = 10) -> dict:
-    """Pick ``spatial`` / ``temporal`` by the pooled percent misclassification over videos.
-
-    The weights are on the scale of the scores, so they must be tuned for each model.  Pass
-    **held-out** scores: from a model that did not see the video (e.g. grouped cross-validation),
-    or the tuning rewards trusting over-confident training scores.
-
-    Parameters
-    ----------
-    videos : sequence of ``(scores, truth)``
-        ``scores`` (frames, rows, cols, n_classes) of one video and ``truth`` (frames, rows,
-        cols) cell labels (0..3, 255 = not scored).
-    classes : label code of each score column (``CellClassifier.classes_``)
-    spatial, temporal : candidate weights (every pair is tried)
-
-    Returns
-    -------
-    dict
-        ``{"spatial", "temporal", "misclassification_pct", "table": [{"spatial", "temporal",
-        "misclassification_pct", "unknown_pct", "object_recall"}, ...]}``; ties go to the
-        smaller weights (listed first).
-    """
-    from monoobs.evaluate import Evaluation, evaluate
-
-    if not videos:
-        raise ValueError("tune_weights needs at least one video")
-    table = []
-    for ws in sorted(spatial):
-        for wt in sorted(temporal):
-            evs = []
-            for scores, truth in videos:
-                lab = smooth_scores(scores, spatial=ws, temporal=wt, method=method, kind=kind,
-                                    unknown_threshold=unknown_threshold, classes=classes,
-                                    n_iter=n_iter)
-                evs.append(evaluate(np.asarray(truth).ravel(), lab.ravel(), every=1))
-            ev = Evaluation.pool(evs)
-            table.append({"spatial": float(ws), "temporal": float(wt),
-                          "misclassification_pct": ev.misclassification_pct,
-                          "unknown_pct": ev.unknown_pct, "object_recall": ev.object_recall})
-    scored = [r for r in table if r["misclassification_pct"] is not None]
-    if not scored:
-        raise ValueError("no labelled cells to tune on")
-    best = min(scored, key=lambda r: float(r["misclassification_pct"] or 0.0))
-    return {"spatial": best["spatial"], "temporal": best["temporal"],
-            "misclassification_pct": best["misclassification_pct"], "table": table}
 
 
 # --------------------------------------------------------------------------------------------

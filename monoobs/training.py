@@ -3,24 +3,21 @@
 A *model* is a scikit-learn ``Pipeline([("features", FeatureExtractor), ("classifier",
 CellClassifier)])``: ``model.predict(frames)`` gives per-cell labels.  Training computes every
 frame's features once (the PCA bases are fitted on the training sets only) and fits the
-classifier on the rows of labelled cells.  Model files are written with
-:func:`monoobs.classify.save_model` (a JSON header with the feature layout, parameters,
-library versions and training summary) and checked on load against the feature layout this
-code produces (:func:`load_cell_model`).
+classifier on the rows of labelled cells.  Model files are :mod:`monoobs.classify.modelfile`
+(``save_cell_model`` / ``load_cell_model`` are importable from here too).
 """
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 from sklearn.pipeline import Pipeline
 
-from monoobs.classify import CellClassifier, ModelError, grouped_search, load_model, save_model
+from monoobs.classify import CellClassifier, VoteClassifier, grouped_search
+from monoobs.classify.modelfile import load_cell_model, save_cell_model
 from monoobs.context import ContextFeatureExtractor, context_features
 from monoobs.dataset import LabelledSet
 from monoobs.evaluate import Evaluation, evaluate, scored_frames
@@ -28,6 +25,29 @@ from monoobs.extract import FeatureExtractor
 from monoobs.grid import EdgePolicy, cell_view, grid_shape
 from monoobs.labels import OBJECT, UNLABELLED, WALL, collapse_wall_object
 from monoobs.smooth import smooth_scores
+
+__all__ = [
+    "BOOSTING_GRID",
+    "CLASSIFIER_KINDS",
+    "CONTEXT_SUFFIX",
+    "CellTable",
+    "cell_table",
+    "evaluate_table",
+    "load_cell_model",
+    "make_classifier",
+    "model_size",
+    "predict_table",
+    "resolve_grid",
+    "save_cell_model",
+    "scored_overlays",
+    "select_context",
+    "smoothing_weights",
+    "split_feature_spec",
+    "table_features",
+    "train_model",
+    "training_majority",
+    "tune_smoothing_weights",
+]
 
 Progress = Callable[[int], None]
 
@@ -155,14 +175,14 @@ CLASSIFIER_KINDS = ("svm", "boosting")
 BOOSTING_GRID: dict[str, list[Any]] = {"learning_rate": [0.05, 0.1], "max_leaf_nodes": [15, 31]}
 
 
-def make_classifier(params: Mapping[str, Any] | None = None) -> CellClassifier:
+def make_classifier(params: Mapping[str, Any] | None = None) -> VoteClassifier:
     """A classifier from a parameter dict: ``{"model": "svm" | "boosting", **params}``.
 
     ``"svm"`` (default) is :class:`monoobs.classify.CellClassifier` (the paper's scheme),
-    ``"boosting"`` :class:`monoobs.boost.BoostedCellClassifier`; the other keys are the
+    ``"boosting"`` :class:`monoobs.classify.BoostedCellClassifier`; the other keys are the
     estimator's parameters.
     """
-    from monoobs.boost import BoostedCellClassifier
+    from monoobs.classify import BoostedCellClassifier
 
     p = dict(params or {})
     kind = p.pop("model", "svm")
@@ -179,7 +199,7 @@ def model_size(clf: Any) -> int:
 
 
 def train_model(table: CellTable, *, features: str | Sequence[str] = "all",
-                classifier: CellClassifier | None = None,
+                classifier: VoteClassifier | None = None,
                 param_grid: Mapping[str, Sequence[Any]] | None = None,
                 extractor: FeatureExtractor | None = None,
                 context: str | Sequence[str] | None = None,
@@ -246,7 +266,7 @@ def train_model(table: CellTable, *, features: str | Sequence[str] = "all",
 
 
 def select_context(table: CellTable, features: str | Sequence[str],
-                   candidates: Sequence[str | None], classifier: CellClassifier, *,
+                   candidates: Sequence[str | None], classifier: VoteClassifier, *,
                    n_splits: int = 5) -> tuple[str | None, dict[str, float]]:
     """Pick context parts (``None`` = none) by grouped cross-validation on ``table``.
 
@@ -300,21 +320,21 @@ def tune_smoothing_weights(model: Pipeline, table: CellTable, *, X: np.ndarray |
 
     Each set (video) of ``table`` is scored by a clone of the model's classifier fitted on the
     *other* sets (same hyper-parameters; the feature extractor's PCA bases are the model's, fitted
-    on all training sets, which is label-free); :func:`monoobs.smooth.tune_weights` then picks the
+    on all training sets, which is label-free); :func:`monoobs.tuning.tune_weights` then picks the
     ``spatial`` / ``temporal`` pair with the lowest pooled misclassification.  With one set the
     weights are 0 (no held-out scores to tune on).  Returns ``{"spatial", "temporal",
-    "misclassification_pct", "table"}``.
+    "misclassification_pct", "trials"}``.
     """
     from sklearn.base import clone
 
-    from monoobs.smooth import tune_weights
+    from monoobs.tuning import tune_weights
 
     ext: FeatureExtractor = model.named_steps["features"]
-    clf: CellClassifier = model.named_steps["classifier"]
+    clf: VoteClassifier = model.named_steps["classifier"]
     X = table_features(ext, table) if X is None else X
     names = list(dict.fromkeys(table.groups.tolist()))
     if len(names) < 2:
-        return {"spatial": 0.0, "temporal": 0.0, "misclassification_pct": None, "table": [],
+        return {"spatial": 0.0, "temporal": 0.0, "misclassification_pct": None, "trials": [],
                 "note": "one training set: nothing held out to tune on"}
     labelled = table.y != UNLABELLED
     videos = []
@@ -343,7 +363,7 @@ def tune_smoothing_weights(model: Pipeline, table: CellTable, *, X: np.ndarray |
                        temporal=tuple(g.get("temporal", (0.0, 0.1, 0.25, 0.5))),
                        unknown_threshold=thr)
     return {"spatial": res["spatial"], "temporal": res["temporal"],
-            "misclassification_pct": res["misclassification_pct"], "table": res["table"]}
+            "misclassification_pct": res["misclassification_pct"], "trials": res["trials"]}
 
 
 def smoothing_weights(clf: Any) -> tuple[float, float]:
@@ -369,7 +389,7 @@ def predict_table(model: Pipeline, table: CellTable, *, smooth: bool = False,
     class, no unknown; smoothing then uses ``-log p`` as the unary cost (``kind="proba"``).
     """
     ext: FeatureExtractor = model.named_steps["features"]
-    clf: CellClassifier = model.named_steps["classifier"]
+    clf: VoteClassifier = model.named_steps["classifier"]
     if scores not in ("decision", "proba"):
         raise ValueError(f"scores must be 'decision' or 'proba', got {scores!r}")
     X = table_features(ext, table)
@@ -486,66 +506,3 @@ def training_majority(table: CellTable) -> int:
         return WALL
     vals, counts = np.unique(y, return_counts=True)
     return int(vals[np.argmax(counts)])
-
-
-def save_cell_model(model: Pipeline, path: str | os.PathLike[str], *, table: CellTable,
-                    sets: Sequence[str], extra: Mapping[str, Any] | None = None) -> Path:
-    """Write a trained pipeline with its feature layout and training summary."""
-    ext: FeatureExtractor = model.named_steps["features"]
-    clf: CellClassifier = model.named_steps["classifier"]
-    y = table.y[table.y != UNLABELLED]
-    meta = {
-        "kind": "monoobs-cell-pipeline",
-        "features": list(ext.families_),
-        "cell_size": ext.cell_size,
-        "edge": ext.edge,
-        "n_components": ext.n_components,
-        "training_sets": list(sets),
-        "training_cells": int(len(y)),
-        "training_label_counts": {str(int(k)): int(v) for k, v in zip(*np.unique(y, return_counts=True), strict=True)},
-        "search": getattr(clf, "search_results_", None),
-        "context": list(getattr(ext, "context_parts_", ()) or []) or None,
-        "smoothing": {k: v for k, v in (getattr(clf, "smoothing_", None) or {}).items()
-                      if k != "table"} or None,
-        **dict(extra or {}),
-    }
-    return save_model(model, path, metadata=meta, feature_names=list(ext.get_feature_names_out()))
-
-
-def load_cell_model(path: str | os.PathLike[str]) -> Pipeline:
-    """Load a model file and check it fits this code's feature layout.
-
-    Raises
-    ------
-    ModelError
-        Not a model file, another format version, not a cell pipeline, or a feature layout
-        (names / widths) that this version of the features does not produce.
-    """
-    model = load_model(path)
-    if not isinstance(model, Pipeline) or "features" not in model.named_steps:
-        raise ModelError(f"{path}: not a monoobs cell model (expected a features + classifier pipeline)")
-    ext: FeatureExtractor = model.named_steps["features"]
-    header = getattr(model, "model_header_", {}) or {}
-    names = header.get("feature_names")
-    probe = np.zeros((ext.cell_size, ext.cell_size), np.uint8)
-    probe[::7, ::5] = 200
-    try:
-        width = ext.transform_frame(probe).shape[1]
-    except Exception as exc:  # noqa: BLE001 - any failure here means the layout changed
-        raise ModelError(f"{path}: model's feature extractor no longer runs ({exc})") from None
-    if names is not None and width != len(names):
-        raise ModelError(
-            f"{path}: feature layout differs: model has {len(names)} features, "
-            f"this monoobs computes {width} for {list(ext.families_)}; re-train the model"
-        )
-    if names is not None:  # same width is not enough: the columns must mean the same
-        try:
-            ours = [str(n) for n in ext.get_feature_names_out()]
-        except Exception as exc:  # noqa: BLE001 - any failure here means the layout changed
-            raise ModelError(f"{path}: model's feature extractor no longer names its columns "
-                             f"({exc})") from None
-        if ours != [str(n) for n in names]:
-            k = next(i for i, (a, b) in enumerate(zip(names, ours, strict=False)) if a != b)
-            raise ModelError(f"{path}: feature layout differs: column {k} is {names[k]!r} in the "
-                             f"model but {ours[k]!r} here; re-train the model")
-    return model

@@ -298,7 +298,8 @@ def _executor(args: argparse.Namespace) -> tuple[Any, Callable[[], None]]:
 
 
 def run_evaluate(args: argparse.Namespace) -> int:
-    from monoobs.evaluate import results_table, table_markdown, write_report
+    from monoobs.evaluate import results_table, table_markdown
+    from monoobs.report import write_report
     from monoobs.training import evaluate_table, predict_table, scored_overlays
 
     if args.report and Path(args.report).exists() and not Path(args.report).is_dir():

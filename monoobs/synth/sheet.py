@@ -8,10 +8,14 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from monoobs.labels import ANNOTATION_LABELS
+from monoobs.overlay import contact_sheet as tile_sheet
+from monoobs.palette import label_rgb
 from monoobs.video import list_images, read_image
 
-#: overlay colours (RGB) of wall, floor, ceiling, object
-LABEL_COLOURS = np.array([[200, 200, 200], [60, 170, 60], [70, 70, 210], [230, 40, 40]], np.uint8)
+#: overlay colours (RGB) of wall, floor, ceiling, object: the annotation colours of
+#: :data:`monoobs.palette.LABEL_COLORS`, row = label code
+LABEL_COLOURS = np.array([label_rgb(c) for c in ANNOTATION_LABELS], np.uint8)
 
 
 def overlay(rgb: np.ndarray, mask: np.ndarray, alpha: float = 0.45) -> np.ndarray:
@@ -36,14 +40,12 @@ def contact_sheet(set_dir: str | os.PathLike[str], *, cols: int = 4, tile_width:
         tile = np.concatenate([rgb, overlay(rgb, mask)], axis=0)
         scale = tile_width / tile.shape[1]
         tile = cv2.resize(tile, (tile_width, round(tile.shape[0] * scale)), interpolation=cv2.INTER_AREA)
+        # the stem is drawn on the resized tile (tile_sheet keeps tiles of tile_width as they are)
         cv2.putText(tile, img_path.stem, (4, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 0), 1)
         tiles.append(tile)
     if not tiles:
         raise ValueError(f"{root / 'images'}: no images")
-    blank = np.zeros_like(tiles[0])
-    tiles += [blank] * (-len(tiles) % cols)
-    rows = [np.concatenate(tiles[i:i + cols], axis=1) for i in range(0, len(tiles), cols)]
-    return np.concatenate(rows, axis=0)
+    return tile_sheet(tiles, cols, thumb_width=tile_width, pad=0, background=(0, 0, 0))
 
 
 def save_contact_sheet(set_dir: str | os.PathLike[str], path: str | os.PathLike[str], **kw) -> Path:

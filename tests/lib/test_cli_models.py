@@ -266,8 +266,7 @@ def test_train_boosting_then_predict_and_evaluate(sets, tmp_path, capsys):
     assert main(["train", str(sets / "a"), str(sets / "b"), "--features", "hog,texture,flow",
                  "--classifier", "boosting", "--search", "--out", str(out), "--quiet"]) == 0
     assert "boosted-tree models" in capsys.readouterr().out
-    from monoobs.boost import BoostedCellClassifier
-    from monoobs.classify import read_model_header
+    from monoobs.classify import BoostedCellClassifier, read_model_header
     from monoobs.training import load_cell_model
 
     clf = load_cell_model(out).named_steps["classifier"]

@@ -202,15 +202,15 @@ def test_classifier_smoothing_evaluation_chain():
 
 
 def test_tune_weights_picks_smoothing_that_helps_and_zero_when_it_hurts():
-    from monoobs.smooth import tune_weights
+    from monoobs.tuning import tune_weights
 
     videos = []
     for seed in range(3):
         truth, s = noisy_field(seed)
         videos.append((s, np.where(truth == 1, OBJECT, WALL)))
     res = tune_weights(videos, [WALL, OBJECT], spatial=(0.0, 0.6), temporal=(0.0, 0.4))
-    assert len(res["table"]) == 4
-    raw = next(r for r in res["table"] if r["spatial"] == 0 and r["temporal"] == 0)
+    assert len(res["trials"]) == 4
+    raw = next(r for r in res["trials"] if r["spatial"] == 0 and r["temporal"] == 0)
     assert (res["spatial"], res["temporal"]) != (0.0, 0.0)
     assert res["misclassification_pct"] < 0.7 * raw["misclassification_pct"]
     # a checkerboard truth with clean scores: any smoothing only hurts, so (0, 0) wins

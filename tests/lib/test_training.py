@@ -101,7 +101,7 @@ def test_grid_in_feature_units_and_tuned_smoothing(table):
     assert clf.search_results_["best_params"]["C"] in (1.0, 3.0)
     assert clf.gamma == pytest.approx(1 / 3)
     sm = clf.smoothing_
-    assert sm["spatial"] in (0.0, 0.5) and sm["temporal"] in (0.0, 0.25) and len(sm["table"]) == 4
+    assert sm["spatial"] in (0.0, 0.5) and sm["temporal"] in (0.0, 0.25) and len(sm["trials"]) == 4
     # smooth=True uses the tuned weights; explicit weights override them
     tuned = predict_table(model, table, smooth=True)
     explicit = predict_table(model, table, smooth=True, spatial=sm["spatial"], temporal=sm["temporal"])

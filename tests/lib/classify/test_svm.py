@@ -1,33 +1,25 @@
-"""CellClassifier: the estimator contract, the fast decision function, the vote, grouped CV,
-model files."""
+"""CellClassifier: the estimator contract, the fast decision function, the vote."""
 
 from __future__ import annotations
 
-import json
-import pickle
 import warnings
 
 import numpy as np
 import pytest
-from sklearn.base import BaseEstimator, ClassifierMixin, clone
+from sklearn.base import clone
 from sklearn.metrics import accuracy_score
-from sklearn.model_selection import GridSearchCV, GroupKFold, KFold
+from sklearn.model_selection import GridSearchCV
 from sklearn.pipeline import make_pipeline
 from sklearn.preprocessing import FunctionTransformer
 from sklearn.svm import SVC
 from sklearn.utils.estimator_checks import parametrize_with_checks
 
-from monoobs import classify
 from monoobs.classify import (
     CellClassifier,
-    ModelError,
-    grouped_search,
     kernel_matrix,
-    load_model,
-    read_model_header,
-    save_model,
     vote,
 )
+from monoobs.classify import svm as svm_module
 from monoobs.labels import CEILING, FLOOR, OBJECT, UNKNOWN, UNLABELLED, WALL
 
 
@@ -213,182 +205,6 @@ def test_pipeline_and_gridsearch_default_mode():
 
 
 # --- grouped CV ---------------------------------------------------------------------------------
-class _GroupSpy(ClassifierMixin, BaseEstimator):
-    """Records which groups (column 0 of X) it is trained and scored on."""
-
-    log: list = []
-
-    def __init__(self, alpha=1):
-        self.alpha = alpha
-
-    def fit(self, X, y, groups=None):
-        self.classes_ = np.unique(y)
-        self.train_groups_ = set(np.unique(X[:, 0]).tolist())
-        return self
-
-    def predict(self, X):
-        return np.full(len(X), self.classes_[0])
-
-    def score(self, X, y, sample_weight=None):
-        type(self).log.append((self.train_groups_, set(np.unique(X[:, 0]).tolist())))
-        return 0.0
-
-
-def test_grouped_search_never_splits_a_group():
-    rng = np.random.default_rng(0)
-    groups = np.repeat(np.arange(7), rng.integers(20, 60, size=7))
-    X = np.column_stack([groups, rng.normal(size=len(groups))])
-    y = rng.choice([WALL, OBJECT], size=len(groups))
-    _GroupSpy.log = []
-    search = grouped_search(X, y, groups, {"alpha": [1, 2]}, estimator=_GroupSpy(), n_splits=3,
-                            refit=False)
-    assert isinstance(search.cv, GroupKFold)
-    assert len(_GroupSpy.log) == 2 * 3
-    for train, test in _GroupSpy.log:
-        assert train and test and not (train & test)
-        assert train | test == set(range(7))
-
-
-def test_grouped_search_scores_on_unseen_videos():
-    # each video has its own offset and one dominant label: a feature that identifies the
-    # video predicts the label only for videos seen in training.
-    rng = np.random.default_rng(3)
-    n_groups, per = 8, 40
-    groups = np.repeat(np.arange(n_groups), per)
-    label_of = np.array([WALL, OBJECT] * (n_groups // 2))
-    y = label_of[groups]
-    X = rng.normal(scale=0.05, size=(len(y), 2)) + rng.normal(size=(n_groups, 2))[groups] * 3
-    grid = {"kernel": ["rbf"], "C": [10.0], "gamma": [5.0]}
-    grouped = grouped_search(X, y, groups, grid, n_splits=4)
-    leaky = GridSearchCV(CellClassifier(), grid, cv=KFold(4, shuffle=True, random_state=0)).fit(X, y)
-    assert leaky.best_score_ > 0.95
-    assert grouped.best_score_ < leaky.best_score_ - 0.2
-    with pytest.raises(ValueError, match="at least 2 groups"):
-        grouped_search(X, y, np.zeros(len(y)), grid)
-
-
-# --- model files -------------------------------------------------------------------------------
-NAMES = [f"hog_{i:03d}" for i in range(4)] + ["bss_000", "bss_001"]
-
-
-@pytest.fixture(scope="module")
-def fitted():
-    X, y = blobs(200)
-    return CellClassifier(kernel="rbf").fit(X, y), X
-
-
-def test_save_load_round_trip(tmp_path, fitted):
-    clf, X = fitted
-    path = save_model(clf, tmp_path / "m.monoobs", metadata={"sets": ["obs3", "obs5"]},
-                      feature_names=NAMES)
-    header = read_model_header(path)
-    assert header["format_version"] == classify.FORMAT_VERSION
-    assert header["feature_names"] == NAMES and header["n_features"] == 6
-    assert header["params"]["kernel"] == "rbf" and header["classes"] == [WALL, OBJECT]
-    assert set(header["versions"]) >= {"numpy", "sklearn", "monoobs"}
-    assert header["training"]["n_rows"] == 200
-    assert header["metadata"] == {"sets": ["obs3", "obs5"]}
-    json.dumps(header)
-    back = load_model(path, expected_feature_names=NAMES)
-    np.testing.assert_array_equal(back.decision_function(X), clf.decision_function(X))
-    np.testing.assert_array_equal(back.predict(X), clf.predict(X))
-    assert back.model_header_["metadata"]["sets"] == ["obs3", "obs5"]
-    assert not (tmp_path / "m.monoobs.tmp").exists()
-
-
-def test_save_rejects_wrong_number_of_names(tmp_path, fitted):
-    with pytest.raises(ValueError, match="6 features"):
-        save_model(fitted[0], tmp_path / "m", feature_names=NAMES[:3])
-
-
-def _rewrite_header(path, **changes):
-    data = path.read_bytes()
-    rest = data[len(classify.MAGIC):]
-    line, _, rest = rest.partition(b"\n")
-    header = json.loads(rest[: int(line)])
-    header.update(changes)
-    head = json.dumps(header).encode()
-    path.write_bytes(classify.MAGIC + str(len(head)).encode() + b"\n" + head + rest[int(line):])
-
-
-def test_load_errors(tmp_path, fitted):
-    clf, _ = fitted
-    good = save_model(clf, tmp_path / "good", feature_names=NAMES)
-
-    with pytest.raises(ModelError, match="no such model file"):
-        load_model(tmp_path / "missing")
-
-    junk = tmp_path / "junk.png"
-    junk.write_bytes(b"\x89PNG\r\n\x1a\n not a model")
-    with pytest.raises(ModelError, match="not a monoobs model file"):
-        load_model(junk)
-
-    plain = tmp_path / "plain.pkl"
-    plain.write_bytes(pickle.dumps(clf))
-    with pytest.raises(ModelError, match="not a monoobs model file"):
-        load_model(plain)
-
-    bad_len = tmp_path / "bad_len"
-    bad_len.write_bytes(classify.MAGIC + b"99999\n{}")
-    with pytest.raises(ModelError, match="bad header length"):
-        load_model(bad_len)
-
-    bad_json = tmp_path / "bad_json"
-    bad_json.write_bytes(classify.MAGIC + b"5\n{nope")
-    with pytest.raises(ModelError, match="not valid JSON"):
-        load_model(bad_json)
-
-    v2 = tmp_path / "v2"
-    v2.write_bytes(good.read_bytes())
-    _rewrite_header(v2, format_version=2)
-    with pytest.raises(ModelError, match="format version 2 is not supported"):
-        load_model(v2)
-
-    corrupt = tmp_path / "corrupt"
-    data = bytearray(good.read_bytes())
-    data[-10] ^= 0xFF
-    corrupt.write_bytes(bytes(data))
-    with pytest.raises(ModelError, match="checksum"):
-        load_model(corrupt)
-
-    with pytest.raises(ModelError, match="model has 6 features, expected 5"):
-        load_model(good, expected_feature_names=NAMES[:5])
-    swapped = NAMES[:4] + ["bss_001", "bss_000"]
-    with pytest.raises(ModelError, match="column 4: model has 'bss_000', expected 'bss_001'"):
-        load_model(good, expected_feature_names=swapped)
-
-    nameless = save_model(clf, tmp_path / "nameless")
-    assert read_model_header(nameless)["feature_names"] is None
-    with pytest.raises(ModelError, match="records no feature names"):
-        load_model(nameless, expected_feature_names=NAMES)
-
-    old = tmp_path / "old"
-    old.write_bytes(good.read_bytes())
-    versions = read_model_header(good)["versions"] | {"sklearn": "0.1"}
-    _rewrite_header(old, versions=versions)
-    with pytest.warns(UserWarning, match="scikit-learn 0.1"):
-        load_model(old)
-
-    assert issubclass(ModelError, ValueError)
-
-
-def test_errors_are_one_line(tmp_path):
-    junk = tmp_path / "junk"
-    junk.write_text("hello\nworld\n")
-    with pytest.raises(ModelError) as info:
-        load_model(junk)
-    assert "\n" not in str(info.value) and str(junk) in str(info.value)
-
-
-def test_save_pipeline(tmp_path):
-    X, y = blobs(120)
-    pipe = make_pipeline(FunctionTransformer(), CellClassifier(kernel="linear")).fit(X, y)
-    path = save_model(pipe, tmp_path / "pipe")
-    header = read_model_header(path)
-    assert header["estimator"].endswith("Pipeline") and header["classes"] == [WALL, OBJECT]
-    np.testing.assert_array_equal(load_model(path).predict(X), pipe.predict(X))
-
-
 def test_clone_is_unfitted():
     X, y = blobs(100)
     clf = CellClassifier(kernel="linear", C=3.0).fit(X, y)
@@ -401,7 +217,7 @@ def test_decision_in_row_blocks_equals_one_block(monkeypatch):
     clf = CellClassifier(kernel="rbf").fit(X, y)
     whole = clf.decision_function(X)
     n_sv = len(clf.support_vectors_)
-    monkeypatch.setattr(classify, "_BLOCK_ELEMENTS", 7 * n_sv)  # blocks of 7 rows
+    monkeypatch.setattr(svm_module, "_BLOCK_ELEMENTS", 7 * n_sv)  # blocks of 7 rows
     blocked = clf.decision_function(X)
     np.testing.assert_allclose(blocked, whole, rtol=0, atol=1e-12)
     assert blocked.shape == (400, 2)
@@ -436,7 +252,7 @@ def test_fast_decision_matches_svc_on_real_features(data_dir, bedroom_frames, ke
 
 
 def test_labels_from_decision_equal_predict():
-    from monoobs.boost import BoostedCellClassifier
+    from monoobs.classify import BoostedCellClassifier
 
     X, y = blobs(300, codes=(WALL, FLOOR, CEILING, OBJECT), sep=1.0)
     for clf in (CellClassifier(), CellClassifier(mode="four", kernel="rbf"),

@@ -9,10 +9,15 @@ import pytest
 from sklearn.ensemble import HistGradientBoostingClassifier
 from sklearn.utils.estimator_checks import parametrize_with_checks
 
-from monoobs.boost import BoostedCellClassifier
-from monoobs.classify import CellClassifier, load_model, save_model, vote
+from monoobs.classify import (
+    BoostedCellClassifier,
+    VoteClassifier,
+    load_model,
+    save_model,
+    vote,
+)
 from monoobs.labels import CEILING, FLOOR, OBJECT, UNKNOWN, UNLABELLED, WALL
-from tests.lib.test_classify import _expected_failures, blobs
+from tests.lib.classify.test_svm import _expected_failures, blobs
 
 
 @parametrize_with_checks(
@@ -108,7 +113,7 @@ def test_model_file_round_trip(tmp_path):
     back = load_model(path)
     assert isinstance(back, BoostedCellClassifier)
     np.testing.assert_array_equal(back.decision_function(X), clf.decision_function(X))
-    assert isinstance(back, CellClassifier)  # the same interface everywhere a model is used
+    assert isinstance(back, VoteClassifier)  # the same interface everywhere a model is used
 
 
 def test_tuned_smoothing_weights_are_what_predict_uses():

@@ -1,9 +1,9 @@
 """Gradient-boosted trees in the paper's per-class scheme (not the paper's classifier).
 
-:class:`BoostedCellClassifier` keeps everything of :class:`monoobs.classify.CellClassifier`
-except the learner: the targets and modes (``wall_object``, ``four``, ``labels``), one binary
+:class:`BoostedCellClassifier` shares :class:`monoobs.classify.base.VoteClassifier` with
+:class:`monoobs.classify.CellClassifier`; only the learner differs: the targets and modes (``wall_object``, ``four``, ``labels``), one binary
 "class k vs rest" model per class, the **max vote** between their decision values and the
-**unknown rule** (:func:`monoobs.classify.vote`), :meth:`score`, and the decision values that
+**unknown rule** (:func:`monoobs.classify.base.vote`), :meth:`score`, and the decision values that
 :mod:`monoobs.smooth` reads.  Each binary model is scikit-learn's
 ``HistGradientBoostingClassifier``; its decision value is the model's log-odds
 ``d_k(x) = log p_k(x) / (1 - p_k(x))``, so "the model claims the cell" (``d_k > 0``) means
@@ -27,16 +27,14 @@ from numbers import Integral, Real
 import numpy as np
 from scipy.special import expit
 from sklearn.ensemble import HistGradientBoostingClassifier
-from sklearn.utils.multiclass import check_classification_targets
 from sklearn.utils.validation import check_is_fitted, validate_data
 
-from monoobs.classify import MODES, CellClassifier
-from monoobs.labels import UNKNOWN, label_name
+from monoobs.classify.base import VoteClassifier
 
 __all__ = ["BoostedCellClassifier"]
 
 
-class BoostedCellClassifier(CellClassifier):
+class BoostedCellClassifier(VoteClassifier):
     """Per-class binary gradient-boosted trees with a max vote and an unknown label.
 
     Parameters
@@ -83,8 +81,7 @@ class BoostedCellClassifier(CellClassifier):
         self.random_state = random_state
 
     def _check_params(self) -> None:
-        if self.mode not in MODES:
-            raise ValueError(f"mode must be one of {MODES}, got {self.mode!r}")
+        self._check_vote_params()
         if not isinstance(self.learning_rate, Real) or not self.learning_rate > 0:
             raise ValueError(f"learning_rate must be a positive number, got {self.learning_rate!r}")
         for name, lo in (("max_iter", 1), ("max_leaf_nodes", 2), ("min_samples_leaf", 1)):
@@ -96,13 +93,6 @@ class BoostedCellClassifier(CellClassifier):
                              f"got {self.random_state!r}")
         if not isinstance(self.l2_regularization, Real) or self.l2_regularization < 0:
             raise ValueError(f"l2_regularization must be a number >= 0, got {self.l2_regularization!r}")
-        if self.unknown_threshold is not None and not (
-            isinstance(self.unknown_threshold, Real) and np.isfinite(self.unknown_threshold)
-        ):
-            raise ValueError(f"unknown_threshold must be a finite number or None, got {self.unknown_threshold!r}")
-        if not (self.class_weight is None or self.class_weight == "balanced"
-                or isinstance(self.class_weight, Mapping)):
-            raise ValueError(f"class_weight must be None, 'balanced' or a dict, got {self.class_weight!r}")
 
     def _hgb(self) -> HistGradientBoostingClassifier:
         return HistGradientBoostingClassifier(
@@ -119,34 +109,15 @@ class BoostedCellClassifier(CellClassifier):
         X : array-like, shape (n_cells, n_features)
         y : array-like, shape (n_cells,)
             Cell labels; 255 (unlabelled) rows are dropped.
-        groups : ignored
-            Accepted for the same call as :class:`~monoobs.classify.CellClassifier`.
+        groups : array-like, shape (n_cells,), optional
+            Video / set id per row; only counted in ``training_summary_`` (the same call as
+            :class:`~monoobs.classify.CellClassifier`).
 
         Returns
         -------
         self
         """
-        self._check_params()
-        X, y = validate_data(self, X, y, dtype=np.float64)
-        check_classification_targets(y)
-        y, keep = self._target(y)
-        n_dropped = int((~keep).sum())
-        X, y = X[keep], y[keep]
-        self.classes_ = np.unique(y)
-        if len(self.classes_) < 2:
-            raise ValueError("BoostedCellClassifier needs at least two classes in the labelled "
-                             f"rows, got one class {self.classes_.tolist()}")
-        if self.unknown_threshold is not None and (
-            self.classes_.dtype.kind not in "iuf" or UNKNOWN in self.classes_
-        ):
-            raise ValueError(
-                f"unknown_threshold needs numeric classes without the UNKNOWN code {UNKNOWN}; "
-                "pass unknown_threshold=None")
-        if isinstance(self.class_weight, Mapping):
-            extra = set(self.class_weight) - set(self.classes_.tolist())
-            if extra:
-                raise ValueError(f"class_weight has keys {sorted(extra, key=str)} that are not "
-                                 f"classes {self.classes_.tolist()}")
+        X, y, groups, n_dropped = self._prepare_fit(X, y, groups)
         targets = self.classes_[1:] if len(self.classes_) == 2 else self.classes_
         self.estimators_ = []
         for c in targets:
@@ -154,12 +125,8 @@ class BoostedCellClassifier(CellClassifier):
             w = self._weights(y, yb)
             self.estimators_.append(self._hgb().fit(X, yb, sample_weight=w))
         self.n_iter_ = np.array([e.n_iter_ for e in self.estimators_])
-        counts = {str(label_name(c)) if self.mode != "labels" else str(c): int((y == c).sum())
-                  for c in self.classes_}
-        self.training_summary_ = {"n_rows": int(len(y)), "n_unlabelled_dropped": n_dropped,
-                                  "class_counts": counts,
-                                  "n_groups": None if groups is None else int(len(np.unique(groups))),
-                                  "n_trees": int(sum(e.n_iter_ for e in self.estimators_))}
+        self.training_summary_ = self._summary(
+            y, n_dropped, groups, n_trees=int(sum(e.n_iter_ for e in self.estimators_)))
         return self
 
     def _weights(self, y: np.ndarray, yb: np.ndarray) -> np.ndarray | None:
