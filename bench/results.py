@@ -1,7 +1,9 @@
 """Generate ``docs/results.md``: the paper's experiment on synthetic video, real frames, ablations.
 
 Not written by hand: run ``python bench/results.py`` (about 20 minutes on 2 cores).  It prints
-the tables and writes ``docs/results.md`` and ``docs/results.json``.
+the tables and writes ``docs/results.md`` (kept in git) and the per-frame data behind it,
+``results.json``, into ``--work`` (default ``/tmp/monoobs-results``; not kept in git: it is
+hundreds of KB rewritten by every run).
 
 1. The paper's protocol (section IV) on synthetic videos of one building (as the paper's nine
    videos were shot in one building's corridors): train on 2, test on the other 7, every 50th
@@ -73,6 +75,8 @@ def main() -> None:
     ap.add_argument("--extra-train-every", type=int, default=24)
     ap.add_argument("--mrmr", action="store_true", help="also the mRMR / cost section (slow)")
     ap.add_argument("--out", default=str(ROOT / "docs" / "results.md"))
+    ap.add_argument("--json", default=None,
+                    help="where the per-frame data goes (default WORK/results.json; not in git)")
     args = ap.parse_args()
     warnings.filterwarnings("ignore")
     t_start = time.time()
@@ -141,8 +145,8 @@ def main() -> None:
                                 tune_smoothing=spec.get("tune_smoothing", "smoothing" not in spec))
             fit_s = time.time() - t0
             clf = model.named_steps["classifier"]
-            sm = {k: v for k, v in (getattr(clf, "smoothing_", None) or {}).items() if k != "trials"}
-            meta[name] = {"fit_s": fit_s, "search": getattr(clf, "search_results_", None),
+            sm = {k: v for k, v in (getattr(clf, "smoothing", None) or {}).items() if k != "trials"}
+            meta[name] = {"fit_s": fit_s, "search": getattr(clf, "search_results", None),
                           "n_support": model_size(clf), "smoothing": sm,
                           "four_class": getattr(clf, "mode", None) == "four",
                           "model": model}
@@ -191,7 +195,7 @@ def main() -> None:
         f"(`DEFAULT_GRID` = `{DEFAULT_GRID}`, gamma in units of 1/n_features). "
         f"**{best_name}** is not the paper's scheme: the same ten families and the same "
         "per-class max vote and unknown rule, but each per-class model is gradient-boosted "
-        "trees (`monoobs.boost.BoostedCellClassifier`) instead of an SVM; whether to add the "
+        "trees (`monoobs.classify.BoostedCellClassifier`) instead of an SVM; whether to add the "
         "cell's position (`monoobs.context`), the learning rate and the leaves are chosen by "
         "grouped CV on the training videos, the MRF weights on their held-out scores.")
     say("")
@@ -342,8 +346,10 @@ def main() -> None:
     elapsed = time.time() - t_start
     text = "\n".join(lines).replace("{elapsed}", f"{elapsed / 60:.1f} min")
     Path(args.out).write_text(text + "\n")
-    Path(args.out).with_suffix(".json").write_text(json.dumps(out_json, indent=1, default=_json))
-    print(f"\nwritten {args.out} in {elapsed / 60:.1f} min")
+    json_path = Path(args.json) if args.json else Path(args.work) / "results.json"
+    json_path.parent.mkdir(parents=True, exist_ok=True)
+    json_path.write_text(json.dumps(out_json, indent=1, default=_json))
+    print(f"\nwritten {args.out} and {json_path} in {elapsed / 60:.1f} min")
 
 
 def _merge_tables(a: dict, b: dict) -> dict:

@@ -33,8 +33,11 @@ import numpy as np
 from numpy.typing import ArrayLike
 from sklearn.utils.validation import check_is_fitted
 
-from monoobs.extract import FeatureExtractor, FrameInput, _iter_inputs, raw_cell_features
-from monoobs.grid import grid_shape
+from monoobs.extract import FeatureExtractor, FrameInput, raw_cell_features
+
+# the frame iterator of monoobs.extract, under a public name here until extract.py exports one
+from monoobs.extract import _iter_inputs as iter_inputs
+from monoobs.grid import DEFAULT_CELL_SIZE, grid_shape
 
 #: the context blocks, in output order
 CONTEXT_PARTS: tuple[str, ...] = ("frame", "neighbour", "position")
@@ -201,7 +204,7 @@ class ContextFeatureExtractor(FeatureExtractor):
     ``frame_ids`` (and ``groups`` for several videos), e.g. from a ``CellTable``.
     """
 
-    def __init__(self, features: str | Sequence[str] = "all", *, cell_size: int = 80,
+    def __init__(self, features: str | Sequence[str] = "all", *, cell_size: int = DEFAULT_CELL_SIZE,
                  edge: Any = "drop", n_components: int = 8, random_state: int = 0,
                  context: str | Sequence[str] = "all") -> None:
         super().__init__(features, cell_size=cell_size, edge=edge, n_components=n_components,
@@ -248,12 +251,12 @@ class ContextFeatureExtractor(FeatureExtractor):
 
     def transform(self, X: Iterable[FrameInput]) -> np.ndarray:
         check_is_fitted(self, "context_parts_")
-        return np.concatenate([self.transform_frame(f, p) for f, p in _iter_inputs(X)], axis=0)
+        return np.concatenate([self.transform_frame(f, p) for f, p in iter_inputs(X)], axis=0)
 
     def fit(self, X: Iterable[FrameInput], y: Any = None) -> ContextFeatureExtractor:
         return self.fit_raw(self.raw_blocks(X))
 
     def fit_transform(self, X: Iterable[FrameInput], y: Any = None, **fit_params: Any) -> np.ndarray:
-        frames = list(_iter_inputs(X))
+        frames = list(iter_inputs(X))
         self.fit_raw(self.raw_blocks(frames))
         return np.concatenate([self.transform_frame(f, p) for f, p in frames], axis=0)

@@ -22,7 +22,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from monoobs.grid import EdgePolicy, mask_to_cell_labels
+from monoobs.grid import DEFAULT_CELL_SIZE, EdgePolicy, mask_to_cell_labels
 from monoobs.video import IMAGE_SUFFIXES, VideoError, list_images, read_image
 
 
@@ -53,7 +53,7 @@ class LabelledImage:
             raise DatasetError(f"{self.mask_path}: a mask must be a single-channel uint8 PNG")
         return m
 
-    def cell_labels(self, *, cell_size: int = 80, edge: EdgePolicy = "drop",
+    def cell_labels(self, *, cell_size: int = DEFAULT_CELL_SIZE, edge: EdgePolicy = "drop",
                     object_min_fraction: float = 0.0) -> np.ndarray:
         """Cell labels ``(rows, cols)`` from the mask by the paper's rule (``grid.mask_to_cell_labels``)."""
         try:

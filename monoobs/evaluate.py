@@ -31,6 +31,7 @@ import numpy as np
 from monoobs.labels import OBJECT, UNKNOWN, UNLABELLED, WALL, collapse_wall_object
 
 __all__ = [
+    "DEFAULT_EVERY",
     "PAPER_BASELINE_PCT",
     "Evaluation",
     "evaluate",
@@ -40,6 +41,8 @@ __all__ = [
 ]
 
 PAPER_BASELINE_PCT = 50.0
+#: the paper's scoring step: every 50th frame of a video is scored (section IV)
+DEFAULT_EVERY = 50
 TRUE_NAMES_4 = ("wall", "floor", "ceiling", "object")
 PRED_NAMES_4 = ("wall", "floor", "ceiling", "object", "unknown")
 
@@ -67,7 +70,7 @@ class Evaluation:
     confusion_4: np.ndarray
     per_frame: list[dict] = field(default_factory=list)
     majority_label: int | None = None
-    every: int = 50
+    every: int = DEFAULT_EVERY
 
     @property
     def confusion_2(self) -> np.ndarray:
@@ -160,7 +163,7 @@ class Evaluation:
                    every=evaluations[0].every)
 
 
-def scored_frames(frames: np.ndarray, groups: np.ndarray | None = None, *, every: int = 50) -> np.ndarray:
+def scored_frames(frames: np.ndarray, groups: np.ndarray | None = None, *, every: int = DEFAULT_EVERY) -> np.ndarray:
     """Mask of rows whose frame is scored: ``(frame - first frame of its group) % every == 0``."""
     frames = np.asarray(frames, dtype=np.int64)
     if every < 1:
@@ -175,7 +178,7 @@ def scored_frames(frames: np.ndarray, groups: np.ndarray | None = None, *, every
     return (frames - first[inv]) % every == 0
 
 
-def evaluate(y_true, y_pred, *, frames=None, groups=None, every: int = 50,
+def evaluate(y_true, y_pred, *, frames=None, groups=None, every: int = DEFAULT_EVERY,
              majority_label: int | None = None) -> Evaluation:
     """Score per-cell predictions against cell labels by the paper's metric.
 

@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from monoobs.dataset import read_labelled_set
-from monoobs.evaluate import Evaluation, results_table, table_markdown
+from monoobs.evaluate import DEFAULT_EVERY, Evaluation, results_table, table_markdown
 from monoobs.extract import FeatureExtractor
 from monoobs.features import FAMILIES
 from monoobs.training import (
@@ -59,7 +59,7 @@ RECOMMENDED: dict[str, dict[str, Any]] = {
 
 
 def synth_sets(root: str | os.PathLike[str], *, n_videos: int = 9, n_train: int = 2,
-               frames: int = 300, every: int = 50, train_every: int = 10, seed: int = 1,
+               frames: int = 300, every: int = DEFAULT_EVERY, train_every: int = 10, seed: int = 1,
                size: tuple[int, int] = (640, 480),
                progress: Callable[[str, int, int], None] | None = None,
                extra_train: int = 0, extra_train_every: int | None = None,
@@ -118,7 +118,7 @@ def _spec(value: str | tuple[str, ...] | Mapping[str, Any]) -> dict[str, Any]:
     return {"features": value}
 
 
-def run_experiment(train_dirs: Sequence[Path], test_dirs: Sequence[Path], *, every: int = 50,
+def run_experiment(train_dirs: Sequence[Path], test_dirs: Sequence[Path], *, every: int = DEFAULT_EVERY,
                    experiments: Mapping[str, str | tuple[str, ...] | Mapping[str, Any]] = EXPERIMENTS,
                    param_grid: Mapping[str, Sequence[Any]] | None = None,
                    smooth: bool = True,
@@ -171,10 +171,10 @@ def run_experiment(train_dirs: Sequence[Path], test_dirs: Sequence[Path], *, eve
                             tune_smoothing=bool(spec.get("tune_smoothing")) and smooth)
         fit_s[name] = time.perf_counter() - t1
         clf = model.named_steps["classifier"]
-        chosen[name] = {"search": getattr(clf, "search_results_", None),
+        chosen[name] = {"search": getattr(clf, "search_results", None),
                         "params": {k: v for k, v in clf.get_params().items()
                                    if isinstance(v, str | int | float | bool) or v is None},
-                        "smoothing": {k: v for k, v in (getattr(clf, "smoothing_", None) or {}).items()
+                        "smoothing": {k: v for k, v in (getattr(clf, "smoothing", None) or {}).items()
                                       if k != "trials"} or None}
         for g, ev in evaluate_table(model, test_table, every=every,
                                     majority_label=majority).items():

@@ -131,17 +131,9 @@ def cell_coords(grid: GridShape) -> np.ndarray:
     return np.stack([r, c], axis=1)
 
 
-def mask_to_cell_labels(mask: np.ndarray, *, cell_size: int = DEFAULT_CELL_SIZE,
-                        edge: EdgePolicy = "drop", object_min_fraction: float = 0.0,
-                        min_labelled_fraction: float = 0.5) -> np.ndarray:
-    """Cell labels from a pixel mask, by the paper's rule.
-
-    "Any portion of an object took preference over walls during labelling" (section IV): a cell
-    whose object pixels exceed ``object_min_fraction`` of its labelled pixels is OBJECT (the
-    default 0.0 means *any* object pixel); otherwise it takes the majority of wall / floor /
-    ceiling among its labelled pixels (ties go to the lower code: wall, floor, ceiling).  A cell
-    whose labelled pixels are fewer than ``min_labelled_fraction`` of its area is UNLABELLED
-    and is not scored.
+def mask_cell_counts(mask: np.ndarray, *, cell_size: int = DEFAULT_CELL_SIZE,
+                     edge: EdgePolicy = "drop") -> np.ndarray:
+    """Pixel counts per cell of wall, floor, ceiling, object and unlabelled.
 
     Parameters
     ----------
@@ -149,12 +141,11 @@ def mask_to_cell_labels(mask: np.ndarray, *, cell_size: int = DEFAULT_CELL_SIZE,
         0 wall, 1 floor, 2 ceiling, 3 object, 255 unlabelled; other values are errors.
     cell_size, edge
         As for :func:`cell_view`; padded pixels count as unlabelled.
-    object_min_fraction : float in [0, 1)
-    min_labelled_fraction : float in [0, 1]
 
     Returns
     -------
-    ndarray of uint8, shape (rows, cols)
+    ndarray of int64, shape (rows, cols, 5)
+        ``[..., k]`` is the number of pixels of code ``k`` (0..3), ``[..., 4]`` of unlabelled.
     """
     mask = np.asarray(mask)
     if mask.ndim != 2:
@@ -171,14 +162,72 @@ def mask_to_cell_labels(mask: np.ndarray, *, cell_size: int = DEFAULT_CELL_SIZE,
     cells = cell_view(mask.astype(np.uint8, copy=False), cell_size=cell_size, edge="drop")
     rows, cols = cells.shape[:2]
     flat = cells.reshape(rows * cols, -1)
-    # per-cell counts of codes 0..3 via one bincount over (cell, code)
+    # per-cell counts of codes 0..3 and unlabelled via one bincount over (cell, code)
     code = np.where(flat == UNLABELLED, 4, flat).astype(np.int64)
     idx = np.arange(rows * cols)[:, None] * 5 + code
-    counts = np.bincount(idx.ravel(), minlength=rows * cols * 5).reshape(rows * cols, 5)
-    labelled = counts[:, :4].sum(axis=1)
-    out = np.argmax(counts[:, :3], axis=1).astype(np.uint8)
-    obj = counts[:, OBJECT] > object_min_fraction * np.maximum(labelled, 1)
-    out[obj] = OBJECT
+    counts = np.bincount(idx.ravel(), minlength=rows * cols * 5)
+    return counts.reshape(rows, cols, 5)
+
+
+def object_rule(object_fraction: np.ndarray, background: np.ndarray, *,
+                object_min_fraction: float = 0.0) -> np.ndarray:
+    """The paper's labelling rule on per-cell shares: OBJECT where the object pixels exceed
+    ``object_min_fraction`` of the labelled ones, else the background (wall / floor / ceiling
+    majority).  :func:`mask_to_cell_labels` and :meth:`monoobs.training.CellTable.relabel`
+    both label by it.
+
+    Parameters
+    ----------
+    object_fraction : ndarray of float
+        Object pixels / labelled pixels of each cell (0 where nothing is labelled).
+    background : ndarray of int, same shape
+        The majority of wall / floor / ceiling among the labelled pixels.
+    object_min_fraction : float in [0, 1)
+
+    Returns
+    -------
+    ndarray of int64, same shape
+    """
+    return np.where(np.asarray(object_fraction) > object_min_fraction, OBJECT,
+                    np.asarray(background)).astype(np.int64)
+
+
+def cell_shares(counts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(labelled pixels, object fraction, background label)`` of each cell from
+    :func:`mask_cell_counts` (background ties go to the lower code: wall, floor, ceiling)."""
+    labelled = counts[..., :4].sum(axis=-1)
+    frac = counts[..., OBJECT] / np.maximum(labelled, 1)
+    return labelled, frac, np.argmax(counts[..., :3], axis=-1)
+
+
+def mask_to_cell_labels(mask: np.ndarray, *, cell_size: int = DEFAULT_CELL_SIZE,
+                        edge: EdgePolicy = "drop", object_min_fraction: float = 0.0,
+                        min_labelled_fraction: float = 0.5) -> np.ndarray:
+    """Cell labels from a pixel mask, by the paper's rule.
+
+    "Any portion of an object took preference over walls during labelling" (section IV): a cell
+    whose object pixels exceed ``object_min_fraction`` of its labelled pixels is OBJECT (the
+    default 0.0 means *any* object pixel); otherwise it takes the majority of wall / floor /
+    ceiling among its labelled pixels (ties go to the lower code: wall, floor, ceiling)
+    (:func:`object_rule`).  A cell whose labelled pixels are fewer than
+    ``min_labelled_fraction`` of its area is UNLABELLED and is not scored.
+
+    Parameters
+    ----------
+    mask : ndarray of uint8, shape (H, W)
+        0 wall, 1 floor, 2 ceiling, 3 object, 255 unlabelled; other values are errors.
+    cell_size, edge
+        As for :func:`cell_view`; padded pixels count as unlabelled.
+    object_min_fraction : float in [0, 1)
+    min_labelled_fraction : float in [0, 1]
+
+    Returns
+    -------
+    ndarray of uint8, shape (rows, cols)
+    """
+    counts = mask_cell_counts(mask, cell_size=cell_size, edge=edge)
+    labelled, frac, background = cell_shares(counts)
+    out = object_rule(frac, background, object_min_fraction=object_min_fraction).astype(np.uint8)
     out[labelled < min_labelled_fraction * cell_size * cell_size] = UNLABELLED
     out[labelled == 0] = UNLABELLED
-    return out.reshape(rows, cols)
+    return out

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from monoobs.dataset import LabelledSet, is_labelled_set, read_labelled_set
-from monoobs.grid import EdgePolicy, cell_coords, grid_shape
+from monoobs.grid import DEFAULT_CELL_SIZE, EdgePolicy, cell_coords, grid_shape
 from monoobs.labels import UNLABELLED
 from monoobs.video import VideoReader
 
@@ -33,7 +33,7 @@ class FrameItem:
     labels: np.ndarray | None = None  # (rows, cols) uint8 cell labels, when known
 
 
-def iter_input(path: str | os.PathLike[str], *, every: int = 1, cell_size: int = 80,
+def iter_input(path: str | os.PathLike[str], *, every: int = 1, cell_size: int = DEFAULT_CELL_SIZE,
                edge: EdgePolicy = "drop") -> Iterator[FrameItem]:
     """Frames of a labelled set (all its images, with labels) or of a video / image folder
     (every ``every``-th frame, with the frame before it for flow)."""
@@ -62,7 +62,7 @@ def _stem_index(stem: str, fallback: int) -> int:
     return int(stem) if stem.isdigit() else fallback
 
 
-def read_set_items(ls: LabelledSet, *, cell_size: int = 80,
+def read_set_items(ls: LabelledSet, *, cell_size: int = DEFAULT_CELL_SIZE,
                    edge: EdgePolicy = "drop") -> Iterator[FrameItem]:
     """The frames of an already-read labelled set, with labels."""
     for i, item in enumerate(ls):

@@ -5,6 +5,11 @@ CellClassifier)])``: ``model.predict(frames)`` gives per-cell labels.  Training 
 frame's features once (the PCA bases are fitted on the training sets only) and fits the
 classifier on the rows of labelled cells.  Model files are :mod:`monoobs.classify.modelfile`
 (``save_cell_model`` / ``load_cell_model`` are importable from here too).
+
+Why one module of ~500 lines: everything here works on one data structure, the
+:class:`CellTable` (build it, fit on it, predict / evaluate / tune on it, draw it), and sits in
+one layer between the classifiers and the protocols; model files are
+:mod:`monoobs.classify.modelfile`, the MRF weight search :mod:`monoobs.tuning`.
 """
 
 from __future__ import annotations
@@ -20,10 +25,10 @@ from monoobs.classify import CellClassifier, VoteClassifier, grouped_search
 from monoobs.classify.modelfile import load_cell_model, save_cell_model
 from monoobs.context import ContextFeatureExtractor, context_features
 from monoobs.dataset import LabelledSet
-from monoobs.evaluate import Evaluation, evaluate, scored_frames
-from monoobs.extract import FeatureExtractor
-from monoobs.grid import EdgePolicy, cell_view, grid_shape
-from monoobs.labels import OBJECT, UNLABELLED, WALL, collapse_wall_object
+from monoobs.evaluate import DEFAULT_EVERY, Evaluation, evaluate, scored_frames
+from monoobs.extract import FeatureExtractor, resolve_families
+from monoobs.grid import DEFAULT_CELL_SIZE, cell_shares, mask_cell_counts, object_rule
+from monoobs.labels import UNLABELLED, WALL, collapse_wall_object
 from monoobs.smooth import smooth_scores
 
 __all__ = [
@@ -76,35 +81,22 @@ class CellTable:
                          None if self.background is None else self.background[mask])
 
     def relabel(self, object_min_fraction: float) -> CellTable:
-        """The same cells labelled with another object threshold (the rule of
-        :func:`monoobs.grid.mask_to_cell_labels`: object when the object share of the labelled
-        pixels exceeds ``object_min_fraction``, else the background majority); features are
-        shared, not copied."""
+        """The same cells labelled with another object threshold (:func:`monoobs.grid.object_rule`,
+        the rule of :func:`monoobs.grid.mask_to_cell_labels`: object when the object share of
+        the labelled pixels exceeds ``object_min_fraction``, else the background majority);
+        features are shared, not copied."""
         if self.object_fraction is None or self.background is None:
             raise ValueError("this cell table has no object fractions (made from masks by cell_table)")
         if not 0.0 <= object_min_fraction < 1.0:
             raise ValueError(f"object_min_fraction must be in [0, 1), got {object_min_fraction!r}")
-        y = np.where(self.object_fraction > object_min_fraction, OBJECT, self.background)
+        y = object_rule(self.object_fraction, self.background,
+                        object_min_fraction=object_min_fraction)
         y = np.where(self.y == UNLABELLED, UNLABELLED, y).astype(np.int64)
         return CellTable(self.raw, y, self.frames, self.rows, self.cols, self.groups,
                          self.is_video, self.object_fraction, self.background)
 
     def __len__(self) -> int:
         return len(self.y)
-
-
-def _cell_code_counts(mask: np.ndarray, cell_size: int, edge: EdgePolicy) -> np.ndarray:
-    """``(n_cells, 5)`` pixel counts of wall, floor, ceiling, object, unlabelled per cell."""
-    if edge == "pad":
-        g = grid_shape(*mask.shape, cell_size=cell_size, edge="pad")
-        full = np.full((g.height, g.width), UNLABELLED, dtype=np.uint8)
-        full[: mask.shape[0], : mask.shape[1]] = mask
-        mask = full
-    cells = cell_view(np.asarray(mask, dtype=np.uint8), cell_size=cell_size, edge="drop")
-    flat = cells.reshape(cells.shape[0] * cells.shape[1], -1)
-    code = np.where(flat > OBJECT, 4, flat).astype(np.int64)
-    idx = np.arange(len(flat))[:, None] * 5 + code
-    return np.bincount(idx.ravel(), minlength=len(flat) * 5).reshape(len(flat), 5)
 
 
 def cell_table(sets: Sequence[LabelledSet], extractor: FeatureExtractor, *,
@@ -130,11 +122,11 @@ def cell_table(sets: Sequence[LabelledSet], extractor: FeatureExtractor, *,
             for i, item in enumerate(ls):
                 labels = item.cell_labels(cell_size=size, edge=edge,
                                           object_min_fraction=object_min_fraction)
-                counts = _cell_code_counts(item.mask(), size, edge)
-                labelled = counts[:, :4].sum(axis=1)
-                frac = counts[:, OBJECT] / np.maximum(labelled, 1)
+                _, frac, background = cell_shares(
+                    mask_cell_counts(item.mask(), cell_size=size, edge=edge))
+                frac, background = frac.reshape(-1), background.reshape(-1)
                 flat = labels.reshape(-1)
-                bg = np.where(flat == UNLABELLED, UNLABELLED, np.argmax(counts[:, :3], axis=1))
+                bg = np.where(flat == UNLABELLED, UNLABELLED, background)
                 r, c = np.divmod(np.arange(flat.size), labels.shape[1])
                 n = flat.size
                 index = int(item.stem) if item.stem.isdigit() else i
@@ -216,11 +208,11 @@ def train_model(table: CellTable, *, features: str | Sequence[str] = "all",
     hyper-parameters are chosen by grouped cross-validation (folds never split a set / video;
     needs >= 2 sets).  With ``tune_smoothing`` the MRF weights are chosen on held-out scores
     of the training sets (each set scored by a model fitted on the others:
-    :func:`tune_smoothing_weights`) and stored on the classifier as ``smoothing_``, which
+    :func:`tune_smoothing_weights`) and kept as the classifier's ``smoothing`` parameter, which
     :func:`predict_table` uses when ``smooth=True``.  With ``context_candidates`` (e.g.
     ``[None, "position", "all"]``) the context parts are chosen first, by the grouped CV score
     of ``classifier`` as given (:func:`select_context`); the choice and the scores are kept in
-    ``classifier.search_results_["context"]``.
+    the classifier's ``search_results["context"]`` (a parameter, so ``clone`` keeps it).
     """
     base, ctx_from_name = split_feature_spec(features)
     context_scores = None
@@ -236,7 +228,7 @@ def train_model(table: CellTable, *, features: str | Sequence[str] = "all",
         ext = ContextFeatureExtractor(base, context=context)
     else:
         ext = FeatureExtractor(base)
-    fams = ext._validate_params()
+    fams = resolve_families(ext.features)
     missing = [f for f in fams if f not in table.raw]
     if missing:
         raise ValueError(f"the cell table lacks the families {missing}")
@@ -251,17 +243,17 @@ def train_model(table: CellTable, *, features: str | Sequence[str] = "all",
         search = grouped_search(X[keep], table.y[keep], table.groups[keep], grid,
                                 estimator=clf, n_splits=5)
         clf = search.best_estimator_
-        clf.search_results_ = {"best_params": _jsonable_params(search.best_params_),
-                               "best_score": float(search.best_score_)}
+        clf.set_params(search_results={"best_params": _jsonable_params(search.best_params_),
+                                       "best_score": float(search.best_score_)})
     else:
         clf.fit(X[keep], table.y[keep])
     if context_scores is not None:
-        res = dict(getattr(clf, "search_results_", None) or {})
+        res = dict(clf.search_results or {})
         res["context"] = {"chosen": context, "cv_scores": context_scores}
-        clf.search_results_ = res
+        clf.set_params(search_results=res)
     model = Pipeline([("features", ext), ("classifier", clf)])
     if tune_smoothing:
-        clf.smoothing_ = tune_smoothing_weights(model, table, X=X, grid=smoothing_grid)
+        clf.set_params(smoothing=tune_smoothing_weights(model, table, X=X, grid=smoothing_grid))
     return model
 
 
@@ -367,9 +359,10 @@ def tune_smoothing_weights(model: Pipeline, table: CellTable, *, X: np.ndarray |
 
 
 def smoothing_weights(clf: Any) -> tuple[float, float]:
-    """The MRF weights ``(spatial, temporal)`` tuned at training (``clf.smoothing_``, see
-    :func:`train_model`), else the defaults of :func:`monoobs.smooth.smooth_scores` (1, 0.5)."""
-    tuned = getattr(clf, "smoothing_", None) or {}
+    """The MRF weights ``(spatial, temporal)`` tuned at training (the classifier's ``smoothing``
+    parameter, see :func:`train_model`), else the defaults of
+    :func:`monoobs.smooth.smooth_scores` (1, 0.5)."""
+    tuned = getattr(clf, "smoothing", None) or {}
     return float(tuned.get("spatial", 1.0)), float(tuned.get("temporal", 0.5))
 
 
@@ -381,7 +374,7 @@ def predict_table(model: Pipeline, table: CellTable, *, smooth: bool = False,
     Smoothing runs per set: over the 4-neighbour grid of each frame, and across consecutive
     sampled frames only where the set is one video (``is_video``); still images of a set are
     smoothed one by one.  The weights default to those tuned at training
-    (``classifier.smoothing_``, see :func:`train_model`), else ``spatial=1.0, temporal=0.5``.
+    (the classifier's ``smoothing``, see :func:`train_model`), else ``spatial=1.0, temporal=0.5``.
 
     ``scores="decision"`` (default): the paper's max vote on the decision values, unknown by
     the classifier's rule.  ``scores="proba"``: the vote on calibrated class probabilities
@@ -426,7 +419,7 @@ def predict_table(model: Pipeline, table: CellTable, *, smooth: bool = False,
     return pred
 
 
-def evaluate_table(model: Pipeline, table: CellTable, *, every: int = 50, smooth: bool = False,
+def evaluate_table(model: Pipeline, table: CellTable, *, every: int = DEFAULT_EVERY, smooth: bool = False,
                    majority_label: int | None = None, spatial: float | None = None,
                    temporal: float | None = None,
                    pred: np.ndarray | None = None,
@@ -448,7 +441,8 @@ def evaluate_table(model: Pipeline, table: CellTable, *, every: int = 50, smooth
 
 
 def scored_overlays(sets: Sequence[LabelledSet], table: CellTable, pred: np.ndarray, *,
-                    every: int = 50, max_frames: int = 12, cell_size: int = 80,
+                    every: int = DEFAULT_EVERY, max_frames: int = 12,
+                    cell_size: int = DEFAULT_CELL_SIZE,
                     ) -> tuple[list[np.ndarray], list[str]]:
     """The contact-sheet pictures of an evaluation: scored frames with the predictions blended
     over them (:func:`monoobs.overlay.overlay_frame`: white = wall, red = object, hatched =

@@ -80,6 +80,16 @@ class VoteClassifier(ClassifierMixin, BaseEstimator):
     mode: str
     unknown_threshold: float | None
     class_weight: None | str | Mapping
+    search_results: Mapping[str, Any] | None
+    smoothing: Mapping[str, Any] | None
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        # model files written before the training record became parameters carried it as
+        # ``search_results_`` / ``smoothing_`` attributes, set from outside ``fit``
+        state = dict(state)
+        state.setdefault("search_results", state.pop("search_results_", None))
+        state.setdefault("smoothing", state.pop("smoothing_", None))
+        super().__setstate__(state)
 
     # -- validation ---------------------------------------------------------------------------
     def _check_vote_params(self) -> None:

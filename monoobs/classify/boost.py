@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from numbers import Integral, Real
+from typing import Any
 
 import numpy as np
 from scipy.special import expit
@@ -53,6 +54,14 @@ class BoostedCellClassifier(VoteClassifier):
     unknown_threshold : float or None, default=0.0
         A model claims a cell when its log-odds exceed this (0: probability above 1/2).
     random_state : int, default=0
+    search_results : dict or None, default=None
+        How the hyper-parameters were chosen (``best_params``, ``best_score``, ``context``),
+        as :func:`monoobs.training.train_model` records it; not used by ``fit`` or ``predict``.
+    smoothing : dict or None, default=None
+        MRF weights ``{"spatial", "temporal", ...}`` tuned for this model
+        (:func:`monoobs.training.tune_smoothing_weights`), read by
+        :func:`monoobs.training.smoothing_weights` when predictions are smoothed; ``None``: the
+        defaults of :func:`monoobs.smooth.smooth_scores`.
 
     Attributes
     ----------
@@ -69,7 +78,8 @@ class BoostedCellClassifier(VoteClassifier):
                  max_leaf_nodes: int = 31, min_samples_leaf: int = 20,
                  l2_regularization: float = 0.0, class_weight: None | str | Mapping = None,
                  mode: str = "wall_object", unknown_threshold: float | None = 0.0,
-                 random_state: int = 0):
+                 random_state: int = 0, search_results: Mapping[str, Any] | None = None,
+                 smoothing: Mapping[str, Any] | None = None):
         self.learning_rate = learning_rate
         self.max_iter = max_iter
         self.max_leaf_nodes = max_leaf_nodes
@@ -79,6 +89,8 @@ class BoostedCellClassifier(VoteClassifier):
         self.mode = mode
         self.unknown_threshold = unknown_threshold
         self.random_state = random_state
+        self.search_results = search_results
+        self.smoothing = smoothing
 
     def _check_params(self) -> None:
         self._check_vote_params()

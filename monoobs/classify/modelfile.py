@@ -288,9 +288,9 @@ def save_cell_model(model: Pipeline, path: str | os.PathLike[str], *, table: Lab
         "training_sets": list(sets),
         "training_cells": int(len(y)),
         "training_label_counts": {str(int(k)): int(v) for k, v in zip(*np.unique(y, return_counts=True), strict=True)},
-        "search": getattr(clf, "search_results_", None),
+        "search": getattr(clf, "search_results", None),
         "context": list(getattr(ext, "context_parts_", ()) or []) or None,
-        "smoothing": {k: v for k, v in (getattr(clf, "smoothing_", None) or {}).items()
+        "smoothing": {k: v for k, v in (getattr(clf, "smoothing", None) or {}).items()
                       if k != "trials"} or None,
         **dict(extra or {}),
     }

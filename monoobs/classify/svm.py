@@ -123,6 +123,14 @@ class CellClassifier(VoteClassifier):
         ``StratifiedKFold``).
     tol, max_iter, cache_size
         Passed to each ``SVC``.
+    search_results : dict or None, default=None
+        How the hyper-parameters were chosen (``best_params``, ``best_score``, ``context``),
+        as :func:`monoobs.training.train_model` records it; not used by ``fit`` or ``predict``.
+    smoothing : dict or None, default=None
+        MRF weights ``{"spatial", "temporal", ...}`` tuned for this model
+        (:func:`monoobs.training.tune_smoothing_weights`), read by
+        :func:`monoobs.training.smoothing_weights` when predictions are smoothed; ``None``: the
+        defaults of :func:`monoobs.smooth.smooth_scores`.
 
     Attributes
     ----------
@@ -150,7 +158,9 @@ class CellClassifier(VoteClassifier):
                  coef0: float = 0.0, class_weight: None | str | Mapping = None,
                  mode: str = "wall_object", unknown_threshold: float | None = 0.0,
                  probability: bool = False, calibration_cv: int = 3, tol: float = 1e-3,
-                 max_iter: int = -1, cache_size: float = 200.0):
+                 max_iter: int = -1, cache_size: float = 200.0,
+                 search_results: Mapping[str, Any] | None = None,
+                 smoothing: Mapping[str, Any] | None = None):
         self.kernel = kernel
         self.C = C
         self.gamma = gamma
@@ -163,6 +173,8 @@ class CellClassifier(VoteClassifier):
         self.tol = tol
         self.max_iter = max_iter
         self.cache_size = cache_size
+        self.search_results = search_results
+        self.smoothing = smoothing
 
     # -- validation ---------------------------------------------------------------------------
     def _check_params(self) -> None:

@@ -2,8 +2,10 @@
 
 Each module in :data:`COMMAND_MODULES` defines ``register(subparsers)``, which adds its
 sub-command(s) with ``set_defaults(func=...)``.  A command returns an exit code (or ``None``
-for 0).  Bad input raises :class:`CLIError` (or ``VideoError``/``ValueError``/``OSError``
-from the library), which ``main`` prints as one line on stderr with exit code 2.
+for 0).  Failures are printed by ``main`` as one line on stderr, with the exit code of their
+kind (:data:`EXIT_CODES`): a usage error (argparse, :class:`CLIError`, a ``ValueError`` from a
+library check of an argument) exits 2; a runtime failure (``VideoError``, ``ModelError``,
+``DatasetError``, ``OSError``: a file that cannot be read, decoded or written) exits 1.
 """
 
 from __future__ import annotations
@@ -29,7 +31,16 @@ COMMAND_MODULES = (
 
 
 class CLIError(Exception):
-    """A user error: printed as ``monoobs: error: <message>`` with exit code 2."""
+    """A usage error (a bad argument): printed as ``monoobs: error: <message>``, exit code 2."""
+
+
+#: the exit codes of ``monoobs``, shown at the end of the top-level ``--help``
+EXIT_CODES = """exit codes:
+  0    success
+  1    runtime failure: a video, image, labelled set or model file that cannot be read or
+       used, or an output that cannot be written
+  2    usage error: a bad command, option or argument value
+  130  interrupted (Ctrl-C); 143 terminated (SIGTERM); partial output is removed"""
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -52,9 +63,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the process exit code."""
+    from monoobs.classify.modelfile import ModelError
+    from monoobs.dataset import DatasetError
     from monoobs.video import VideoError
 
     parser = build_parser()
+    parser.epilog = EXIT_CODES
+    parser.formatter_class = argparse.RawDescriptionHelpFormatter
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()
@@ -65,10 +80,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except Terminated:
         print("monoobs: terminated", file=sys.stderr)
         return 143
-    except (CLIError, VideoError, ValueError, FileNotFoundError, NotADirectoryError,
-            IsADirectoryError, PermissionError) as exc:
-        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        print(f"monoobs: error: {msg}", file=sys.stderr)
+    except (VideoError, ModelError, DatasetError, OSError) as exc:  # runtime: before ValueError
+        _print_error(exc)
+        return 1
+    except (CLIError, ValueError) as exc:
+        _print_error(exc)
         return 2
     except KeyboardInterrupt:
         print("monoobs: interrupted", file=sys.stderr)
@@ -77,6 +93,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
     return int(rc or 0)
+
+
+def _print_error(exc: BaseException) -> None:
+    msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+    print(f"monoobs: error: {msg}", file=sys.stderr)
 
 
 class Terminated(KeyboardInterrupt):

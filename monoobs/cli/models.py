@@ -16,6 +16,7 @@ import numpy as np
 from tqdm import tqdm
 
 from monoobs.cli import CLIError
+from monoobs.evaluate import DEFAULT_EVERY, PAPER_BASELINE_PCT
 
 
 def _positive(v: str) -> int:
@@ -70,7 +71,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                                    "(white = wall, red = object).")
     p.add_argument("model", help="model file from `monoobs train`")
     p.add_argument("video", help="video file or image folder")
-    p.add_argument("--every", type=_positive, default=50)
+    p.add_argument("--every", type=_positive, default=DEFAULT_EVERY)
     p.add_argument("--out", required=True, metavar="CSV")
     p.add_argument("--overlay", metavar="OUT.mp4", help="write the overlaid sampled frames as a video")
     p.add_argument("--smooth", action="store_true", help="MRF smoothing over cells and frames")
@@ -87,7 +88,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                                    "misclassification, majority baseline, object recall, unknown rate.")
     e.add_argument("model")
     e.add_argument("sets", nargs="+", metavar="SET")
-    e.add_argument("--every", type=_positive, default=50,
+    e.add_argument("--every", type=_positive, default=DEFAULT_EVERY,
                    help="score every Nth frame of video sets (still-image sets: every image)")
     e.add_argument("--smooth", action="store_true")
     e.add_argument("--json", action="store_true", help="print one JSON object")
@@ -103,7 +104,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     x.add_argument("--videos", type=_positive, default=9)
     x.add_argument("--train", type=_positive, default=2)
     x.add_argument("--frames", type=_positive, default=300)
-    x.add_argument("--every", type=_positive, default=50)
+    x.add_argument("--every", type=_positive, default=DEFAULT_EVERY)
     x.add_argument("--train-every", type=_positive, default=10)
     x.add_argument("--seed", type=int, default=1)
     x.add_argument("--building", default="1", metavar="B|none",
@@ -334,7 +335,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
                # the baseline answers the training set's majority class (from the model file),
                # or, for a model file without training counts, the scored cells' own majority
                "majority_baseline_of": "training" if majority is not None else "test",
-               "paper_baseline_pct": 50.0,
+               "paper_baseline_pct": PAPER_BASELINE_PCT,
                "object_recall": pooled["object_recall"],
                "object_precision": pooled.get("object_precision"),
                "unknown_pct": pooled["unknown_pct"],

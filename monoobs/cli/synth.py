@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from monoobs.cli import CLIError
+from monoobs.evaluate import DEFAULT_EVERY
 
 _SIZE = re.compile(r"^\s*(\d+)\s*[xX]\s*(\d+)\s*$")
 
@@ -42,8 +43,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--frames", default="250", metavar="N", help="number of video frames (default 250)")
     p.add_argument("--seed", default="0", metavar="S", help="seed: scene, walk and noise (default 0)")
     p.add_argument("--size", default="640x480", metavar="WxH", help="frame size (default 640x480)")
-    p.add_argument("--every", default="50", metavar="K",
-                   help="write images/masks for frames 0, K, 2K, ... (default 50)")
+    p.add_argument("--every", default=str(DEFAULT_EVERY), metavar="K",
+                   help=f"write images/masks for frames 0, K, 2K, ... (default {DEFAULT_EVERY})")
     p.add_argument("--scene", default="corridor", metavar="corridor|room",
                    help="scene kind (default corridor)")
     p.add_argument("--building", default=None, metavar="B",

@@ -35,6 +35,11 @@ References
        CVPR 2005, :DOI:`10.1109/CVPR.2005.177`.
 .. [3] Avidan, S. and Shamir, A., "Seam Carving for Content-Aware Image Resizing",
        ACM SIGGRAPH 2007, :DOI:`10.1145/1275808.1276390` (the e1 and eHOG energies).
+
+Why one module of ~600 lines: the three families are one pipeline over one gradient field
+(magnitude and orientation, then orientation histograms per cell, then their energies); each
+stage is a few vectorised functions under its own comment block, and splitting the stages would
+split the shared gradient computation the paper's section III.B describes as one.
 """
 
 from __future__ import annotations

@@ -15,6 +15,10 @@ otherwise widths differ by one level).  A frame read from an 8-bit file therefor
 
 The ``*_from_histograms`` functions take the ``(n_cells, bins)`` counts so that a caller that
 needs several of these families for one frame computes the histograms once.
+
+Why one module of ~570 lines: one feature family in the layout of ``monoobs/features/`` (one
+module per family); the three members share the per-cell intensity histograms and the STFT of
+the cell rows, and each has its own comment block below.
 """
 
 from __future__ import annotations

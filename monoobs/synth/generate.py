@@ -14,6 +14,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from monoobs.evaluate import DEFAULT_EVERY
 from monoobs.labels import LABEL_NAMES
 from monoobs.synth.camera import HFOV_DEG, camera_path
 from monoobs.synth.render import Renderer
@@ -144,7 +145,7 @@ def check_target(out: Path) -> None:
 
 
 def generate(out_dir: str | os.PathLike[str], *, frames: int = 250, seed: int = 0,
-             size: tuple[int, int] = (640, 480), every: int = 50, scene: str = "corridor",
+             size: tuple[int, int] = (640, 480), every: int = DEFAULT_EVERY, scene: str = "corridor",
              fps: float = 25.0, all_masks: bool = False, building: int | None = None,
              progress: Callable[[int, int], None] | None = None) -> Manifest:
     """Render a synthetic indoor video with exact labels into ``out_dir``.

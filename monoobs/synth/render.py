@@ -17,6 +17,11 @@ Stages, each over all pixels at once (numpy) or over an obstacle's screen rectan
    matches the pixel's footprint, sampled bilinearly with ``cv2.remap``.
 6. *Camera*: specular spots of the luminaires on glossy floors, vignetting, a slight blur and
    sensor noise (stronger in dim scenes).
+
+Why one module of ~750 lines: the compiled scene (:class:`SceneModel`) and the
+:class:`Renderer` that casts rays against it share private array layouts (surfaces as stacked
+planes, texture atlases, per-band slices) that would otherwise have to become a public
+interface between two modules; the module is the renderer and nothing else.
 """
 
 from __future__ import annotations

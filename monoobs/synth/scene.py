@@ -9,6 +9,10 @@ every wall WALL, and so are things mounted flush on a wall (doors, pictures, not
 skirting) and the faces of a recess (an opening in a side wall: its back and side walls are
 WALL, its floor FLOOR, its top CEILING).  Everything standing in the space is OBJECT, including
 flat boards leaning against a wall.
+
+Why one module of ~540 lines: the scene data classes and the builders of each scene kind
+(corridor, room, building) are one vocabulary; the builders are a list of small functions over
+the same data classes and would only import them back from a second module.
 """
 
 from __future__ import annotations

@@ -271,7 +271,7 @@ def test_train_boosting_then_predict_and_evaluate(sets, tmp_path, capsys):
 
     clf = load_cell_model(out).named_steps["classifier"]
     assert isinstance(clf, BoostedCellClassifier)
-    assert set(clf.search_results_["best_params"]) == {"learning_rate", "max_leaf_nodes"}
+    assert set(clf.search_results["best_params"]) == {"learning_rate", "max_leaf_nodes"}
     assert read_model_header(out)["estimator"].endswith("Pipeline")
     csv = tmp_path / "p.csv"
     assert main(["predict", str(out), str(sets / "b" / "video.mp4"), "--every", "20",

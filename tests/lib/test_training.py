@@ -5,11 +5,13 @@ import json
 
 import numpy as np
 import pytest
+from sklearn.base import clone
 
 from monoobs.classify import CellClassifier
 from monoobs.context import ContextFeatureExtractor
 from monoobs.dataset import read_labelled_set
 from monoobs.extract import FeatureExtractor
+from monoobs.labels import OBJECT, WALL
 from monoobs.training import (
     cell_table,
     evaluate_table,
@@ -98,9 +100,9 @@ def test_grid_in_feature_units_and_tuned_smoothing(table):
                         tune_smoothing=True,
                         smoothing_grid={"spatial": [0.0, 0.5], "temporal": [0.0, 0.25]})
     clf = model.named_steps["classifier"]
-    assert clf.search_results_["best_params"]["C"] in (1.0, 3.0)
+    assert clf.search_results["best_params"]["C"] in (1.0, 3.0)
     assert clf.gamma == pytest.approx(1 / 3)
-    sm = clf.smoothing_
+    sm = clf.smoothing
     assert sm["spatial"] in (0.0, 0.5) and sm["temporal"] in (0.0, 0.25) and len(sm["trials"]) == 4
     # smooth=True uses the tuned weights; explicit weights override them
     tuned = predict_table(model, table, smooth=True)
@@ -108,6 +110,10 @@ def test_grid_in_feature_units_and_tuned_smoothing(table):
     np.testing.assert_array_equal(tuned, explicit)
     none = predict_table(model, table, smooth=True, spatial=0.0, temporal=0.0)
     np.testing.assert_array_equal(none, predict_table(model, table))
+    # the training record is made of parameters, so a clone (GridSearchCV, cross_val_*) keeps it
+    again = clone(clf)
+    assert again.smoothing == sm and again.search_results == clf.search_results
+    assert not hasattr(again, "estimators_")
     evs = evaluate_table(model, table, every=1, pred=none)
     assert set(evs) == {"a", "b"}
 
@@ -128,7 +134,7 @@ def test_context_chosen_by_grouped_cv(table):
     clf = CellClassifier(kernel="rbf")
     model = train_model(table, features="brightness", classifier=clf,
                         context_candidates=[None, "position"])
-    res = model.named_steps["classifier"].search_results_["context"]
+    res = model.named_steps["classifier"].search_results["context"]
     assert set(res["cv_scores"]) == {"None", "position"}
     want = "position" if res["cv_scores"]["position"] > res["cv_scores"]["None"] else None
     assert res["chosen"] == want
@@ -170,3 +176,21 @@ def test_vote_on_calibrated_probabilities(table):
     assert all(ev.unknown_pct == 0 for ev in evs.values())
     with pytest.raises(ValueError, match="scores must be"):
         predict_table(model, table, scores="votes")
+
+
+def test_old_pickles_with_the_record_as_attributes_still_load():
+    import pickle
+
+    X = np.random.default_rng(0).normal(size=(60, 3))
+    y = np.where(X[:, 0] > 0, OBJECT, WALL)
+    clf = CellClassifier(kernel="linear").fit(X, y)
+    state = clf.__dict__.copy()  # as written before: smoothing_ / search_results_ set outside fit
+    del state["smoothing"], state["search_results"]
+    state["smoothing_"] = {"spatial": 0.25, "temporal": 0.1}
+    old = CellClassifier.__new__(CellClassifier)
+    old.__dict__.update(state)
+    back = pickle.loads(pickle.dumps(old))
+    assert back.smoothing == {"spatial": 0.25, "temporal": 0.1} and back.search_results is None
+    assert not hasattr(back, "smoothing_")
+    assert "smoothing" in repr(back) or back.get_params()["smoothing"] is not None
+    np.testing.assert_array_equal(back.predict(X), clf.predict(X))

@@ -121,5 +121,5 @@ def test_tuned_smoothing_weights_are_what_predict_uses():
 
     clf = BoostedCellClassifier(max_iter=5)
     assert smoothing_weights(clf) == (1.0, 0.5)  # untuned: smooth_scores' defaults
-    clf.smoothing_ = {"spatial": 0.25, "temporal": 0.1}
+    clf.set_params(smoothing={"spatial": 0.25, "temporal": 0.1})
     assert smoothing_weights(clf) == (0.25, 0.1)
