@@ -33,6 +33,15 @@ COMMAND_MODULES = (
 class CLIError(Exception):
     """A usage error (a bad argument): printed as ``monoobs: error: <message>``, exit code 2."""
 
+    exit_code = 2
+
+
+class CLIRuntimeError(CLIError):
+    """A runtime failure a command words itself (e.g. an output that fails half-way): printed
+    like :class:`CLIError`, exit code 1."""
+
+    exit_code = 1
+
 
 #: the exit codes of ``monoobs``, shown at the end of the top-level ``--help``
 EXIT_CODES = """exit codes:
@@ -80,10 +89,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     except Terminated:
         print("monoobs: terminated", file=sys.stderr)
         return 143
+    except CLIError as exc:
+        _print_error(exc)
+        return exc.exit_code
     except (VideoError, ModelError, DatasetError, OSError) as exc:  # runtime: before ValueError
         _print_error(exc)
         return 1
-    except (CLIError, ValueError) as exc:
+    except ValueError as exc:
         _print_error(exc)
         return 2
     except KeyboardInterrupt:

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from monoobs.cli import CLIError
+from monoobs.cli import CLIError, CLIRuntimeError
 from monoobs.evaluate import DEFAULT_EVERY, PAPER_BASELINE_PCT
 
 
@@ -317,7 +317,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
     pred = predict_table(model, table, smooth=args.smooth)
     evals = evaluate_table(model, table, every=args.every, majority_label=majority, pred=pred)
     if sum(ev.n for ev in evals.values()) == 0:
-        raise CLIError(f"nothing to score: no labelled cells on the scored frames of "
+        raise CLIRuntimeError(f"nothing to score: no labelled cells on the scored frames of "
                        f"{', '.join(s.name for s in sets)} (--every {args.every})")
     name = Path(args.model).stem
     res = results_table({g: {name: ev} for g, ev in evals.items()}, experiments=[name])

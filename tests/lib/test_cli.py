@@ -40,10 +40,11 @@ def test_features_on_a_video_to_csv(tmp_path, data_dir):
     assert {ln.split(",")[1] for ln in lines[1:]} == {"0", "100"}
 
 
-def test_bad_input_exits_2_with_one_line(tmp_path, capsys):
+def test_bad_input_exits_with_one_line(tmp_path, capsys):
     bad = tmp_path / "bad.mp4"
     bad.write_text("not a video")
-    assert main(["features", str(bad), "--out", str(tmp_path / "x.npz")]) == 2
+    # an unreadable video is a runtime failure (1); bad arguments are usage errors (2)
+    assert main(["features", str(bad), "--out", str(tmp_path / "x.npz")]) == 1
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "bad.mp4" in err
     assert main(["features", str(tmp_path / "nope"), "--out", str(tmp_path / "x.npz")]) == 2
@@ -73,3 +74,20 @@ def test_sigterm_cleans_up_like_ctrl_c(tmp_path):
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 143 and "terminated" in err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_exit_codes_are_documented_and_kept(tmp_path, capsys):
+    import pytest
+
+    from monoobs.cli import CLIError, CLIRuntimeError
+
+    with pytest.raises(SystemExit) as e:
+        main(["--help"])
+    assert e.value.code == 0
+    out = capsys.readouterr().out
+    assert "exit codes:" in out and "1    runtime failure" in out and "2    usage error" in out
+    with pytest.raises(SystemExit) as e:  # argparse: usage
+        main(["features", "--no-such-option"])
+    assert e.value.code == 2
+    assert CLIError("x").exit_code == 2 and CLIRuntimeError("x").exit_code == 1
+    assert issubclass(CLIRuntimeError, CLIError)

@@ -113,18 +113,18 @@ def test_scored_overlays_paint_the_predictions(sets):
     assert (over[cell] - frame[cell]).mean() > 5  # whiter
 
 
-def test_bad_model_and_bad_set_exit_2(model, sets, tmp_path, capsys):
+def test_bad_model_and_bad_set_exit_1_bad_arguments_2(model, sets, tmp_path, capsys):
     junk = tmp_path / "junk.model"
     junk.write_bytes(b"not a model at all")
     capsys.readouterr()
     assert main(["predict", str(junk), str(sets / "b" / "video.mp4"), "--out",
-                 str(tmp_path / "x.csv")]) == 2
+                 str(tmp_path / "x.csv")]) == 1
     err = capsys.readouterr().err.strip()
     assert "junk.model" in err and "\n" not in err
     assert not (tmp_path / "x.csv").exists()
-    assert main(["evaluate", str(model), str(tmp_path)]) == 2
+    assert main(["evaluate", str(model), str(tmp_path)]) == 1
     assert "not a labelled set" in capsys.readouterr().err
-    assert main(["train", str(tmp_path / "nope"), "--out", str(tmp_path / "m")]) == 2
+    assert main(["train", str(tmp_path / "nope"), "--out", str(tmp_path / "m")]) == 1
     assert main(["train", str(sets / "a"), "--features", "sift", "--out", str(tmp_path / "m")]) == 2
     assert not (tmp_path / "m").exists()
 
@@ -149,7 +149,7 @@ def test_model_with_another_feature_layout_is_refused(model, tmp_path, capsys):
 
 def test_model_with_the_same_width_but_other_columns_is_refused(model, tmp_path, capsys):
     """A model whose header names the same number of columns in another order (or others)
-    computes features this monoobs would put elsewhere: refused, exit 2, one line."""
+    computes features this monoobs would put elsewhere: refused, exit 1, one line."""
     from monoobs.classify import ModelError, save_model
     from monoobs.training import load_cell_model
 
@@ -160,7 +160,7 @@ def test_model_with_the_same_width_but_other_columns_is_refused(model, tmp_path,
     with pytest.raises(ModelError, match="column 0 is"):
         load_cell_model(bad)
     capsys.readouterr()
-    assert main(["evaluate", str(bad), str(tmp_path)]) == 2
+    assert main(["evaluate", str(bad), str(tmp_path)]) == 1
     err = capsys.readouterr().err.strip()
     assert "feature layout differs" in err and "\n" not in err
 
@@ -215,7 +215,7 @@ def test_evaluate_errors_are_one_line(model, sets, tmp_path, capsys):
         cv2.imwrite(str(m), np.full(cv2.imread(str(m), cv2.IMREAD_UNCHANGED).shape, 255, np.uint8))
     for extra in ([], ["--json"]):
         capsys.readouterr()
-        assert main(["evaluate", str(model), str(empty), "--quiet", *extra]) == 2
+        assert main(["evaluate", str(model), str(empty), "--quiet", *extra]) == 1
         err = capsys.readouterr().err.strip()
         assert "no labelled cells" in err and "\n" not in err
     # --report naming an existing file
@@ -227,7 +227,7 @@ def test_evaluate_errors_are_one_line(model, sets, tmp_path, capsys):
     # two sets of one name
     other = tmp_path / "other" / "b"
     shutil.copytree(sets / "b", other)
-    assert main(["evaluate", str(model), str(sets / "b"), str(other), "--quiet"]) == 2
+    assert main(["evaluate", str(model), str(sets / "b"), str(other), "--quiet"]) == 1
     assert "two sets are named 'b'" in capsys.readouterr().err
 
 
