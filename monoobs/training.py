@@ -3,31 +3,56 @@
 A *model* is a scikit-learn ``Pipeline([("features", FeatureExtractor), ("classifier",
 CellClassifier)])``: ``model.predict(frames)`` gives per-cell labels.  Training computes every
 frame's features once (the PCA bases are fitted on the training sets only) and fits the
-classifier on the rows of labelled cells.  Model files are written with
-:func:`monoobs.classify.save_model` (a JSON header with the feature layout, parameters,
-library versions and training summary) and checked on load against the feature layout this
-code produces (:func:`load_cell_model`).
+classifier on the rows of labelled cells.  Model files are :mod:`monoobs.classify.modelfile`
+(``save_cell_model`` / ``load_cell_model`` are importable from here too).
+
+Why one module of ~500 lines: everything here works on one data structure, the
+:class:`CellTable` (build it, fit on it, predict / evaluate / tune on it, draw it), and sits in
+one layer between the classifiers and the protocols; model files are
+:mod:`monoobs.classify.modelfile`, the MRF weight search :mod:`monoobs.tuning`.
 """
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 from sklearn.pipeline import Pipeline
 
-from monoobs.classify import CellClassifier, ModelError, grouped_search, load_model, save_model
+from monoobs.classify import CellClassifier, VoteClassifier, grouped_search
+from monoobs.classify.modelfile import load_cell_model, save_cell_model
 from monoobs.context import ContextFeatureExtractor, context_features
 from monoobs.dataset import LabelledSet
-from monoobs.evaluate import Evaluation, evaluate, scored_frames
-from monoobs.extract import FeatureExtractor
-from monoobs.grid import EdgePolicy, cell_view, grid_shape
-from monoobs.labels import OBJECT, UNLABELLED, WALL, collapse_wall_object
+from monoobs.evaluate import DEFAULT_EVERY, Evaluation, evaluate, scored_frames
+from monoobs.extract import FeatureExtractor, resolve_families
+from monoobs.grid import DEFAULT_CELL_SIZE, cell_shares, mask_cell_counts, object_rule
+from monoobs.labels import UNLABELLED, WALL, collapse_wall_object
 from monoobs.smooth import smooth_scores
+
+__all__ = [
+    "BOOSTING_GRID",
+    "CLASSIFIER_KINDS",
+    "CONTEXT_SUFFIX",
+    "CellTable",
+    "cell_table",
+    "evaluate_table",
+    "load_cell_model",
+    "make_classifier",
+    "model_size",
+    "predict_table",
+    "resolve_grid",
+    "save_cell_model",
+    "scored_overlays",
+    "select_context",
+    "smoothing_weights",
+    "split_feature_spec",
+    "table_features",
+    "train_model",
+    "training_majority",
+    "tune_smoothing_weights",
+]
 
 Progress = Callable[[int], None]
 
@@ -56,35 +81,22 @@ class CellTable:
                          None if self.background is None else self.background[mask])
 
     def relabel(self, object_min_fraction: float) -> CellTable:
-        """The same cells labelled with another object threshold (the rule of
-        :func:`monoobs.grid.mask_to_cell_labels`: object when the object share of the labelled
-        pixels exceeds ``object_min_fraction``, else the background majority); features are
-        shared, not copied."""
+        """The same cells labelled with another object threshold (:func:`monoobs.grid.object_rule`,
+        the rule of :func:`monoobs.grid.mask_to_cell_labels`: object when the object share of
+        the labelled pixels exceeds ``object_min_fraction``, else the background majority);
+        features are shared, not copied."""
         if self.object_fraction is None or self.background is None:
             raise ValueError("this cell table has no object fractions (made from masks by cell_table)")
         if not 0.0 <= object_min_fraction < 1.0:
             raise ValueError(f"object_min_fraction must be in [0, 1), got {object_min_fraction!r}")
-        y = np.where(self.object_fraction > object_min_fraction, OBJECT, self.background)
+        y = object_rule(self.object_fraction, self.background,
+                        object_min_fraction=object_min_fraction)
         y = np.where(self.y == UNLABELLED, UNLABELLED, y).astype(np.int64)
         return CellTable(self.raw, y, self.frames, self.rows, self.cols, self.groups,
                          self.is_video, self.object_fraction, self.background)
 
     def __len__(self) -> int:
         return len(self.y)
-
-
-def _cell_code_counts(mask: np.ndarray, cell_size: int, edge: EdgePolicy) -> np.ndarray:
-    """``(n_cells, 5)`` pixel counts of wall, floor, ceiling, object, unlabelled per cell."""
-    if edge == "pad":
-        g = grid_shape(*mask.shape, cell_size=cell_size, edge="pad")
-        full = np.full((g.height, g.width), UNLABELLED, dtype=np.uint8)
-        full[: mask.shape[0], : mask.shape[1]] = mask
-        mask = full
-    cells = cell_view(np.asarray(mask, dtype=np.uint8), cell_size=cell_size, edge="drop")
-    flat = cells.reshape(cells.shape[0] * cells.shape[1], -1)
-    code = np.where(flat > OBJECT, 4, flat).astype(np.int64)
-    idx = np.arange(len(flat))[:, None] * 5 + code
-    return np.bincount(idx.ravel(), minlength=len(flat) * 5).reshape(len(flat), 5)
 
 
 def cell_table(sets: Sequence[LabelledSet], extractor: FeatureExtractor, *,
@@ -110,11 +122,11 @@ def cell_table(sets: Sequence[LabelledSet], extractor: FeatureExtractor, *,
             for i, item in enumerate(ls):
                 labels = item.cell_labels(cell_size=size, edge=edge,
                                           object_min_fraction=object_min_fraction)
-                counts = _cell_code_counts(item.mask(), size, edge)
-                labelled = counts[:, :4].sum(axis=1)
-                frac = counts[:, OBJECT] / np.maximum(labelled, 1)
+                _, frac, background = cell_shares(
+                    mask_cell_counts(item.mask(), cell_size=size, edge=edge))
+                frac, background = frac.reshape(-1), background.reshape(-1)
                 flat = labels.reshape(-1)
-                bg = np.where(flat == UNLABELLED, UNLABELLED, np.argmax(counts[:, :3], axis=1))
+                bg = np.where(flat == UNLABELLED, UNLABELLED, background)
                 r, c = np.divmod(np.arange(flat.size), labels.shape[1])
                 n = flat.size
                 index = int(item.stem) if item.stem.isdigit() else i
@@ -155,14 +167,14 @@ CLASSIFIER_KINDS = ("svm", "boosting")
 BOOSTING_GRID: dict[str, list[Any]] = {"learning_rate": [0.05, 0.1], "max_leaf_nodes": [15, 31]}
 
 
-def make_classifier(params: Mapping[str, Any] | None = None) -> CellClassifier:
+def make_classifier(params: Mapping[str, Any] | None = None) -> VoteClassifier:
     """A classifier from a parameter dict: ``{"model": "svm" | "boosting", **params}``.
 
     ``"svm"`` (default) is :class:`monoobs.classify.CellClassifier` (the paper's scheme),
-    ``"boosting"`` :class:`monoobs.boost.BoostedCellClassifier`; the other keys are the
+    ``"boosting"`` :class:`monoobs.classify.BoostedCellClassifier`; the other keys are the
     estimator's parameters.
     """
-    from monoobs.boost import BoostedCellClassifier
+    from monoobs.classify import BoostedCellClassifier
 
     p = dict(params or {})
     kind = p.pop("model", "svm")
@@ -179,7 +191,7 @@ def model_size(clf: Any) -> int:
 
 
 def train_model(table: CellTable, *, features: str | Sequence[str] = "all",
-                classifier: CellClassifier | None = None,
+                classifier: VoteClassifier | None = None,
                 param_grid: Mapping[str, Sequence[Any]] | None = None,
                 extractor: FeatureExtractor | None = None,
                 context: str | Sequence[str] | None = None,
@@ -196,11 +208,11 @@ def train_model(table: CellTable, *, features: str | Sequence[str] = "all",
     hyper-parameters are chosen by grouped cross-validation (folds never split a set / video;
     needs >= 2 sets).  With ``tune_smoothing`` the MRF weights are chosen on held-out scores
     of the training sets (each set scored by a model fitted on the others:
-    :func:`tune_smoothing_weights`) and stored on the classifier as ``smoothing_``, which
+    :func:`tune_smoothing_weights`) and kept as the classifier's ``smoothing`` parameter, which
     :func:`predict_table` uses when ``smooth=True``.  With ``context_candidates`` (e.g.
     ``[None, "position", "all"]``) the context parts are chosen first, by the grouped CV score
     of ``classifier`` as given (:func:`select_context`); the choice and the scores are kept in
-    ``classifier.search_results_["context"]``.
+    the classifier's ``search_results["context"]`` (a parameter, so ``clone`` keeps it).
     """
     base, ctx_from_name = split_feature_spec(features)
     context_scores = None
@@ -216,7 +228,7 @@ def train_model(table: CellTable, *, features: str | Sequence[str] = "all",
         ext = ContextFeatureExtractor(base, context=context)
     else:
         ext = FeatureExtractor(base)
-    fams = ext._validate_params()
+    fams = resolve_families(ext.features)
     missing = [f for f in fams if f not in table.raw]
     if missing:
         raise ValueError(f"the cell table lacks the families {missing}")
@@ -231,22 +243,22 @@ def train_model(table: CellTable, *, features: str | Sequence[str] = "all",
         search = grouped_search(X[keep], table.y[keep], table.groups[keep], grid,
                                 estimator=clf, n_splits=5)
         clf = search.best_estimator_
-        clf.search_results_ = {"best_params": _jsonable_params(search.best_params_),
-                               "best_score": float(search.best_score_)}
+        clf.set_params(search_results={"best_params": _jsonable_params(search.best_params_),
+                                       "best_score": float(search.best_score_)})
     else:
         clf.fit(X[keep], table.y[keep])
     if context_scores is not None:
-        res = dict(getattr(clf, "search_results_", None) or {})
+        res = dict(clf.search_results or {})
         res["context"] = {"chosen": context, "cv_scores": context_scores}
-        clf.search_results_ = res
+        clf.set_params(search_results=res)
     model = Pipeline([("features", ext), ("classifier", clf)])
     if tune_smoothing:
-        clf.smoothing_ = tune_smoothing_weights(model, table, X=X, grid=smoothing_grid)
+        clf.set_params(smoothing=tune_smoothing_weights(model, table, X=X, grid=smoothing_grid))
     return model
 
 
 def select_context(table: CellTable, features: str | Sequence[str],
-                   candidates: Sequence[str | None], classifier: CellClassifier, *,
+                   candidates: Sequence[str | None], classifier: VoteClassifier, *,
                    n_splits: int = 5) -> tuple[str | None, dict[str, float]]:
     """Pick context parts (``None`` = none) by grouped cross-validation on ``table``.
 
@@ -300,21 +312,21 @@ def tune_smoothing_weights(model: Pipeline, table: CellTable, *, X: np.ndarray |
 
     Each set (video) of ``table`` is scored by a clone of the model's classifier fitted on the
     *other* sets (same hyper-parameters; the feature extractor's PCA bases are the model's, fitted
-    on all training sets, which is label-free); :func:`monoobs.smooth.tune_weights` then picks the
+    on all training sets, which is label-free); :func:`monoobs.tuning.tune_weights` then picks the
     ``spatial`` / ``temporal`` pair with the lowest pooled misclassification.  With one set the
     weights are 0 (no held-out scores to tune on).  Returns ``{"spatial", "temporal",
-    "misclassification_pct", "table"}``.
+    "misclassification_pct", "trials"}``.
     """
     from sklearn.base import clone
 
-    from monoobs.smooth import tune_weights
+    from monoobs.tuning import tune_weights
 
     ext: FeatureExtractor = model.named_steps["features"]
-    clf: CellClassifier = model.named_steps["classifier"]
+    clf: VoteClassifier = model.named_steps["classifier"]
     X = table_features(ext, table) if X is None else X
     names = list(dict.fromkeys(table.groups.tolist()))
     if len(names) < 2:
-        return {"spatial": 0.0, "temporal": 0.0, "misclassification_pct": None, "table": [],
+        return {"spatial": 0.0, "temporal": 0.0, "misclassification_pct": None, "trials": [],
                 "note": "one training set: nothing held out to tune on"}
     labelled = table.y != UNLABELLED
     videos = []
@@ -343,13 +355,14 @@ def tune_smoothing_weights(model: Pipeline, table: CellTable, *, X: np.ndarray |
                        temporal=tuple(g.get("temporal", (0.0, 0.1, 0.25, 0.5))),
                        unknown_threshold=thr)
     return {"spatial": res["spatial"], "temporal": res["temporal"],
-            "misclassification_pct": res["misclassification_pct"], "table": res["table"]}
+            "misclassification_pct": res["misclassification_pct"], "trials": res["trials"]}
 
 
 def smoothing_weights(clf: Any) -> tuple[float, float]:
-    """The MRF weights ``(spatial, temporal)`` tuned at training (``clf.smoothing_``, see
-    :func:`train_model`), else the defaults of :func:`monoobs.smooth.smooth_scores` (1, 0.5)."""
-    tuned = getattr(clf, "smoothing_", None) or {}
+    """The MRF weights ``(spatial, temporal)`` tuned at training (the classifier's ``smoothing``
+    parameter, see :func:`train_model`), else the defaults of
+    :func:`monoobs.smooth.smooth_scores` (1, 0.5)."""
+    tuned = getattr(clf, "smoothing", None) or {}
     return float(tuned.get("spatial", 1.0)), float(tuned.get("temporal", 0.5))
 
 
@@ -361,7 +374,7 @@ def predict_table(model: Pipeline, table: CellTable, *, smooth: bool = False,
     Smoothing runs per set: over the 4-neighbour grid of each frame, and across consecutive
     sampled frames only where the set is one video (``is_video``); still images of a set are
     smoothed one by one.  The weights default to those tuned at training
-    (``classifier.smoothing_``, see :func:`train_model`), else ``spatial=1.0, temporal=0.5``.
+    (the classifier's ``smoothing``, see :func:`train_model`), else ``spatial=1.0, temporal=0.5``.
 
     ``scores="decision"`` (default): the paper's max vote on the decision values, unknown by
     the classifier's rule.  ``scores="proba"``: the vote on calibrated class probabilities
@@ -369,7 +382,7 @@ def predict_table(model: Pipeline, table: CellTable, *, smooth: bool = False,
     class, no unknown; smoothing then uses ``-log p`` as the unary cost (``kind="proba"``).
     """
     ext: FeatureExtractor = model.named_steps["features"]
-    clf: CellClassifier = model.named_steps["classifier"]
+    clf: VoteClassifier = model.named_steps["classifier"]
     if scores not in ("decision", "proba"):
         raise ValueError(f"scores must be 'decision' or 'proba', got {scores!r}")
     X = table_features(ext, table)
@@ -406,7 +419,7 @@ def predict_table(model: Pipeline, table: CellTable, *, smooth: bool = False,
     return pred
 
 
-def evaluate_table(model: Pipeline, table: CellTable, *, every: int = 50, smooth: bool = False,
+def evaluate_table(model: Pipeline, table: CellTable, *, every: int = DEFAULT_EVERY, smooth: bool = False,
                    majority_label: int | None = None, spatial: float | None = None,
                    temporal: float | None = None,
                    pred: np.ndarray | None = None,
@@ -428,7 +441,8 @@ def evaluate_table(model: Pipeline, table: CellTable, *, every: int = 50, smooth
 
 
 def scored_overlays(sets: Sequence[LabelledSet], table: CellTable, pred: np.ndarray, *,
-                    every: int = 50, max_frames: int = 12, cell_size: int = 80,
+                    every: int = DEFAULT_EVERY, max_frames: int = 12,
+                    cell_size: int = DEFAULT_CELL_SIZE,
                     ) -> tuple[list[np.ndarray], list[str]]:
     """The contact-sheet pictures of an evaluation: scored frames with the predictions blended
     over them (:func:`monoobs.overlay.overlay_frame`: white = wall, red = object, hatched =
@@ -486,66 +500,3 @@ def training_majority(table: CellTable) -> int:
         return WALL
     vals, counts = np.unique(y, return_counts=True)
     return int(vals[np.argmax(counts)])
-
-
-def save_cell_model(model: Pipeline, path: str | os.PathLike[str], *, table: CellTable,
-                    sets: Sequence[str], extra: Mapping[str, Any] | None = None) -> Path:
-    """Write a trained pipeline with its feature layout and training summary."""
-    ext: FeatureExtractor = model.named_steps["features"]
-    clf: CellClassifier = model.named_steps["classifier"]
-    y = table.y[table.y != UNLABELLED]
-    meta = {
-        "kind": "monoobs-cell-pipeline",
-        "features": list(ext.families_),
-        "cell_size": ext.cell_size,
-        "edge": ext.edge,
-        "n_components": ext.n_components,
-        "training_sets": list(sets),
-        "training_cells": int(len(y)),
-        "training_label_counts": {str(int(k)): int(v) for k, v in zip(*np.unique(y, return_counts=True), strict=True)},
-        "search": getattr(clf, "search_results_", None),
-        "context": list(getattr(ext, "context_parts_", ()) or []) or None,
-        "smoothing": {k: v for k, v in (getattr(clf, "smoothing_", None) or {}).items()
-                      if k != "table"} or None,
-        **dict(extra or {}),
-    }
-    return save_model(model, path, metadata=meta, feature_names=list(ext.get_feature_names_out()))
-
-
-def load_cell_model(path: str | os.PathLike[str]) -> Pipeline:
-    """Load a model file and check it fits this code's feature layout.
-
-    Raises
-    ------
-    ModelError
-        Not a model file, another format version, not a cell pipeline, or a feature layout
-        (names / widths) that this version of the features does not produce.
-    """
-    model = load_model(path)
-    if not isinstance(model, Pipeline) or "features" not in model.named_steps:
-        raise ModelError(f"{path}: not a monoobs cell model (expected a features + classifier pipeline)")
-    ext: FeatureExtractor = model.named_steps["features"]
-    header = getattr(model, "model_header_", {}) or {}
-    names = header.get("feature_names")
-    probe = np.zeros((ext.cell_size, ext.cell_size), np.uint8)
-    probe[::7, ::5] = 200
-    try:
-        width = ext.transform_frame(probe).shape[1]
-    except Exception as exc:  # noqa: BLE001 - any failure here means the layout changed
-        raise ModelError(f"{path}: model's feature extractor no longer runs ({exc})") from None
-    if names is not None and width != len(names):
-        raise ModelError(
-            f"{path}: feature layout differs: model has {len(names)} features, "
-            f"this monoobs computes {width} for {list(ext.families_)}; re-train the model"
-        )
-    if names is not None:  # same width is not enough: the columns must mean the same
-        try:
-            ours = [str(n) for n in ext.get_feature_names_out()]
-        except Exception as exc:  # noqa: BLE001 - any failure here means the layout changed
-            raise ModelError(f"{path}: model's feature extractor no longer names its columns "
-                             f"({exc})") from None
-        if ours != [str(n) for n in names]:
-            k = next(i for i, (a, b) in enumerate(zip(names, ours, strict=False)) if a != b)
-            raise ModelError(f"{path}: feature layout differs: column {k} is {names[k]!r} in the "
-                             f"model but {ours[k]!r} here; re-train the model")
-    return model

@@ -15,7 +15,8 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from monoobs.cli import CLIError
+from monoobs.cli import CLIError, CLIRuntimeError
+from monoobs.evaluate import DEFAULT_EVERY, PAPER_BASELINE_PCT
 
 
 def _positive(v: str) -> int:
@@ -70,7 +71,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                                    "(white = wall, red = object).")
     p.add_argument("model", help="model file from `monoobs train`")
     p.add_argument("video", help="video file or image folder")
-    p.add_argument("--every", type=_positive, default=50)
+    p.add_argument("--every", type=_positive, default=DEFAULT_EVERY)
     p.add_argument("--out", required=True, metavar="CSV")
     p.add_argument("--overlay", metavar="OUT.mp4", help="write the overlaid sampled frames as a video")
     p.add_argument("--smooth", action="store_true", help="MRF smoothing over cells and frames")
@@ -87,7 +88,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                                    "misclassification, majority baseline, object recall, unknown rate.")
     e.add_argument("model")
     e.add_argument("sets", nargs="+", metavar="SET")
-    e.add_argument("--every", type=_positive, default=50,
+    e.add_argument("--every", type=_positive, default=DEFAULT_EVERY,
                    help="score every Nth frame of video sets (still-image sets: every image)")
     e.add_argument("--smooth", action="store_true")
     e.add_argument("--json", action="store_true", help="print one JSON object")
@@ -103,7 +104,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     x.add_argument("--videos", type=_positive, default=9)
     x.add_argument("--train", type=_positive, default=2)
     x.add_argument("--frames", type=_positive, default=300)
-    x.add_argument("--every", type=_positive, default=50)
+    x.add_argument("--every", type=_positive, default=DEFAULT_EVERY)
     x.add_argument("--train-every", type=_positive, default=10)
     x.add_argument("--seed", type=int, default=1)
     x.add_argument("--building", default="1", metavar="B|none",
@@ -298,7 +299,8 @@ def _executor(args: argparse.Namespace) -> tuple[Any, Callable[[], None]]:
 
 
 def run_evaluate(args: argparse.Namespace) -> int:
-    from monoobs.evaluate import results_table, table_markdown, write_report
+    from monoobs.evaluate import results_table, table_markdown
+    from monoobs.report import write_report
     from monoobs.training import evaluate_table, predict_table, scored_overlays
 
     if args.report and Path(args.report).exists() and not Path(args.report).is_dir():
@@ -315,7 +317,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
     pred = predict_table(model, table, smooth=args.smooth)
     evals = evaluate_table(model, table, every=args.every, majority_label=majority, pred=pred)
     if sum(ev.n for ev in evals.values()) == 0:
-        raise CLIError(f"nothing to score: no labelled cells on the scored frames of "
+        raise CLIRuntimeError(f"nothing to score: no labelled cells on the scored frames of "
                        f"{', '.join(s.name for s in sets)} (--every {args.every})")
     name = Path(args.model).stem
     res = results_table({g: {name: ev} for g, ev in evals.items()}, experiments=[name])
@@ -333,7 +335,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
                # the baseline answers the training set's majority class (from the model file),
                # or, for a model file without training counts, the scored cells' own majority
                "majority_baseline_of": "training" if majority is not None else "test",
-               "paper_baseline_pct": 50.0,
+               "paper_baseline_pct": PAPER_BASELINE_PCT,
                "object_recall": pooled["object_recall"],
                "object_precision": pooled.get("object_precision"),
                "unknown_pct": pooled["unknown_pct"],
