@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import os
 import sys
@@ -198,9 +197,7 @@ def run_train(args: argparse.Namespace) -> int:
 def run_predict(args: argparse.Namespace) -> int:
     from monoobs.labels import PREDICTION_NAMES
     from monoobs.overlay import overlay_frame
-    from monoobs.pipeline import iter_video
-    from monoobs.smooth import smooth_scores
-    from monoobs.training import smoothing_weights
+    from monoobs.predict import predict_video
     from monoobs.video import VideoError, VideoReader, write_video
 
     out = _output_file(args.out, "--out")
@@ -213,64 +210,85 @@ def run_predict(args: argparse.Namespace) -> int:
     ext, clf = model.named_steps["features"], model.named_steps["classifier"]
     reader = VideoReader(args.video)  # validates the input before any output exists
     total = len(reader.sample_indices(args.every))
-    results = []
-    executor, cleanup = _executor(args)
-    try:
-        with tqdm(total=total, desc="predict", unit="frame", disable=args.quiet) as bar:
-            for r in iter_video(args.video, ext, clf, every=args.every, executor=executor,
-                                progress=lambda d, t: bar.update(d - bar.n)):
-                results.append(r)
-    finally:
-        cleanup()
-    labels = [np.asarray(r.labels) for r in results]
-    if args.smooth and results and results[0].scores is not None:
-        thr = clf.unknown_threshold  # None: no unknown label; 0: the paper's rule
-        grid = np.stack([np.asarray(r.scores) for r in results])
-        spatial, temporal = smoothing_weights(clf)  # the model's tuned weights, if any
-        labels = list(smooth_scores(grid, classes=list(clf.classes_), unknown_threshold=thr,
-                                    spatial=spatial, temporal=temporal))
-    # both outputs are written to temporary files beside their targets and renamed only when
-    # both are complete: a failure leaves neither a partial video nor a CSV without its video
+    classes = [PREDICTION_NAMES[int(c)] for c in clf.classes_]
+    counts = np.zeros(len(PREDICTION_NAMES), dtype=np.int64)
+    n_frames = 0
+    # both outputs are written to temporary files beside their targets as the frames come and
+    # renamed only when both are complete: a failure leaves neither a partial video nor a CSV
+    # without its video
     tmp_csv = _temp_beside(out)
     tmp_video = _temp_beside(overlay) if overlay is not None else None
+    executor, cleanup = _executor(args, model)
+    preds = None
     try:
-        with open(tmp_csv, "w", newline="") as fh:
-            w = csv.writer(fh)
-            classes = [PREDICTION_NAMES[int(c)] for c in clf.classes_]
-            w.writerow(["frame", "row", "col", "label", "name", *[f"score_{c}" for c in classes]])
-            for r, lab in zip(results, labels, strict=True):
-                rows, cols = r.shape
-                for i in range(rows):
-                    for j in range(cols):
-                        code = int(lab[i, j])
-                        sc = [] if r.scores is None else [f"{v:.6g}" for v in r.scores[i, j]]
-                        w.writerow([r.index, i, j, code, PREDICTION_NAMES[code], *sc])
+        with open(tmp_csv, "w", newline="") as fh, \
+                tqdm(total=total, desc="predict", unit="frame", disable=args.quiet) as bar:
+            fh.write(",".join(["frame", "row", "col", "label", "name",
+                               *[f"score_{c}" for c in classes]]) + "\n")
+            preds = predict_video(args.video, model, every=args.every, smooth=args.smooth,
+                                  executor=executor,
+                                  progress=lambda d, t: bar.update(d - bar.n))
+
+            def written() -> Any:
+                nonlocal n_frames
+                for p in preds:
+                    fh.write(_csv_rows(p.index, p.labels, p.scores, PREDICTION_NAMES))
+                    counts[:] += np.bincount(p.labels.ravel(), minlength=len(counts))
+                    n_frames += 1
+                    yield p
+
+            if tmp_video is not None and overlay is not None:
+                color = VideoReader(args.video, color=True).frames(every=args.every)
+
+                def overlaid() -> Any:
+                    for p in written():
+                        fr = next(color)
+                        if fr.index != p.index:  # pragma: no cover - two decoders disagree
+                            raise CLIError(f"{args.video}: frame {fr.index} decoded where "
+                                           f"{p.index} was expected")
+                        yield overlay_frame(fr.image, p.labels, cell_size=ext.cell_size)
+
+                fps = max(1.0, reader.info.fps / args.every)
+                try:
+                    n = write_video(tmp_video, overlaid(), fps=fps)
+                except VideoError:
+                    raise CLIError(f"--overlay {overlay}: cannot write a video there") from None
+            else:
+                for _ in written():
+                    pass
         if tmp_video is not None and overlay is not None:
-            by_index = {r.index: lab for r, lab in zip(results, labels, strict=True)}
-            frames = (overlay_frame(fr.image, by_index[fr.index], cell_size=ext.cell_size)
-                      for fr in VideoReader(args.video, color=True).frames(every=args.every))
-            fps = max(1.0, reader.info.fps / args.every)
-            try:
-                n = write_video(tmp_video, frames, fps=fps)
-            except VideoError:
-                raise CLIError(f"--overlay {overlay}: cannot write a video there") from None
             os.replace(tmp_video, overlay)
             print(f"{overlay}: {n} overlaid frames at {fps:.1f} fps")
         os.replace(tmp_csv, out)
     finally:
+        if preds is not None:
+            preds.close()  # stops the decoder thread and cancels chunks still out
+        cleanup()
         for t in (tmp_csv, tmp_video):
             if t is not None:
                 t.unlink(missing_ok=True)
-    counts = (np.bincount(np.concatenate([lab.ravel() for lab in labels]), minlength=5)
-              if labels else np.zeros(5, dtype=np.int64))
     summary = ", ".join(f"{PREDICTION_NAMES[k]} {int(v)}" for k, v in enumerate(counts) if v)
-    print(f"{out}: {len(results)} frames, {summary}")
+    print(f"{out}: {n_frames} frames, {summary}")
     return 0
 
 
-def _executor(args: argparse.Namespace) -> tuple[Any, Callable[[], None]]:
-    """The executor for frame-parallel prediction and a function that releases it."""
-    from concurrent.futures import ProcessPoolExecutor
+def _csv_rows(index: int, labels: np.ndarray, scores: np.ndarray | None,
+              names: Any) -> str:
+    """One frame's CSV lines: frame, row, col, label code, label name, scores (%.6g)."""
+    rows, cols = labels.shape
+    lines = []
+    for i in range(rows):
+        for j in range(cols):
+            code = int(labels[i, j])
+            sc = "" if scores is None else "," + ",".join(f"{v:.6g}" for v in scores[i, j])
+            lines.append(f"{index},{i},{j},{code},{names[code]}{sc}\n")
+    return "".join(lines)
+
+
+def _executor(args: argparse.Namespace, model: Any = None) -> tuple[Any, Callable[[], None]]:
+    """The executor for frame-parallel prediction and a function that releases it (a local
+    pool loads ``model`` once per worker, in its initializer)."""
+    from monoobs.predict import process_pool
 
     if args.dask:
         try:
@@ -290,9 +308,9 @@ def _executor(args: argparse.Namespace) -> tuple[Any, Callable[[], None]]:
             if cluster is not None:
                 cluster.close()
 
-        return client.get_executor(), close
+        return client, close
     if args.workers > 1:
-        pool = ProcessPoolExecutor(args.workers)
+        pool = process_pool(args.workers, model)
         return pool, pool.shutdown
     return None, lambda: None
 

@@ -1,0 +1,637 @@
+"""One prediction path: a video in, per-frame cell predictions with their scores out.
+
+:func:`predict_video` is the only place that turns a fitted model and a video into per-cell
+predictions: ``monoobs predict`` and the app's prediction jobs both call it.  It
+
+1. decodes the video once, sequentially, in a background thread (decoding overlaps with the
+   compute), giving every sampled frame the frame just before it for optical flow (paper
+   III.B.7: "two consecutive frames");
+2. cuts the sampled frames into chunks of consecutive frames and runs each chunk in this
+   process or on an ``Executor`` (features, then the per-class decision values, then the
+   max-vote labels of section III.C, from one kernel product);
+3. MRF-smooths the scores (:mod:`monoobs.smooth`: spatial over each frame's 4-neighbour grid,
+   temporal across consecutive sampled frames) over a sliding window of frames, and
+4. yields one :class:`FramePrediction` per sampled frame, in frame order.
+
+Memory is bounded whatever the video's length: the decoder runs at most ``decode_ahead``
+chunks ahead, at most ``max_in_flight`` chunks are out on the executor, and the smoother holds
+``window + 2 * overlap`` frames of scores.
+
+The model goes to each worker once
+-----------------------------------
+Chunks never carry the fitted model.  They carry its digest (SHA-256 of its pickle), and each
+worker process keeps the models it has seen in a small cache keyed by that digest:
+
+* a pool from :func:`process_pool` loads the model in its initializer;
+* a ``dask.distributed`` ``Client`` (or its ``get_executor()``) gets the model scattered to
+  every worker once (``broadcast=True``); each chunk refers to that one copy;
+* any other ``concurrent.futures.Executor`` (a plain ``ProcessPoolExecutor``, a thread pool)
+  gets the pickle written once to a temporary file; a worker reads it the first time it meets
+  the digest.  This fallback needs the workers to see this machine's temporary folder (true
+  for local pools; give remote dask workers a ``Client`` so the scatter path is taken).
+
+The module knows nothing of the web or a database: callers pass ``progress(done, total)`` and
+``cancel`` (a callable or ``threading.Event``), both checked between frames.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import pickle
+import queue
+import tempfile
+import threading
+import time
+from collections import OrderedDict, deque
+from collections.abc import Callable, Generator, Iterable, Iterator, Sequence
+from concurrent.futures import Executor, ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["Cancelled", "FramePrediction", "Smoothing", "model_digest", "predict_video",
+           "process_pool"]
+
+Progress = Callable[[int, int], None]
+CancelCheck = Callable[[], bool] | threading.Event
+
+
+class Cancelled(Exception):
+    """Raised by :func:`predict_video` when ``cancel`` asked it to stop; ``done`` frames of
+    ``total`` had been yielded."""
+
+    def __init__(self, done: int, total: int) -> None:
+        super().__init__(f"cancelled after {done} of {total} frames")
+        self.done, self.total = done, total
+
+
+@dataclass(frozen=True)
+class FramePrediction:
+    """The prediction for one sampled frame.
+
+    Attributes
+    ----------
+    index : int
+        The frame's 0-based index in the video.
+    labels : ndarray of int, shape (rows, cols)
+        Label code of each cell (``monoobs.labels``: WALL, OBJECT, ..., UNKNOWN), smoothed
+        when smoothing was asked for.
+    scores : ndarray of float, shape (rows, cols, n_classes), or None
+        The classifier's decision values per cell (column ``k`` for ``classifier.classes_[k]``);
+        ``None`` for a classifier without ``decision_function``.
+    seconds : float
+        Compute time of this frame on its worker (features + classification).
+    """
+
+    index: int
+    labels: np.ndarray
+    scores: np.ndarray | None
+    seconds: float
+
+
+@dataclass(frozen=True)
+class Smoothing:
+    """How :func:`predict_video` smooths (:func:`monoobs.smooth.smooth_scores`).
+
+    Parameters
+    ----------
+    spatial, temporal : float >= 0
+        Potts prices of a disagreeing 4-neighbour pair and of a cell that changes between
+        consecutive sampled frames.
+    window : int >= 1
+        Frames whose labels one MRF solve settles.
+    overlap : int >= 0
+        Frames of context on each side of a window (already emitted on the left, not yet on the
+        right), so a window's edge frames still see their neighbours in time.  A video of at
+        most ``window + overlap`` sampled frames is smoothed as one MRF, exactly as
+        :func:`monoobs.smooth.smooth_scores` on all its frames.
+    method : {"icm", "mean_field"}
+    """
+
+    spatial: float = 1.0
+    temporal: float = 0.5
+    window: int = 64
+    overlap: int = 8
+    method: str = "icm"
+
+    def __post_init__(self) -> None:
+        if self.spatial < 0 or self.temporal < 0:
+            raise ValueError(f"spatial and temporal must be >= 0, got {self.spatial}, {self.temporal}")
+        if self.window < 1 or self.overlap < 0:
+            raise ValueError(f"window must be >= 1 and overlap >= 0, got {self.window}, {self.overlap}")
+        if self.method not in ("icm", "mean_field"):
+            raise ValueError(f"method must be 'icm' or 'mean_field', got {self.method!r}")
+
+
+# ----------------------------------------------------------------------------------------------
+# the model: split, digest, and the per-worker cache
+# ----------------------------------------------------------------------------------------------
+def _split_model(model: Any) -> tuple[Any, Any]:
+    """``(extractor, classifier)`` of a fitted model: a ``Pipeline`` with ``features`` and
+    ``classifier`` steps, a ``(extractor, classifier)`` pair, or a model file path."""
+    if isinstance(model, str | os.PathLike):
+        from monoobs.training import load_cell_model
+
+        model = load_cell_model(model)
+    if isinstance(model, tuple) and len(model) == 2:
+        return model[0], model[1]
+    steps = getattr(model, "named_steps", None)
+    if steps is None or "features" not in steps or "classifier" not in steps:
+        raise ValueError("model must be a fitted Pipeline with 'features' and 'classifier' "
+                         "steps, an (extractor, classifier) pair or a model file")
+    return steps["features"], steps["classifier"]
+
+
+def model_digest(blob: bytes) -> str:
+    """SHA-256 hex digest of a pickled model: the key of the per-worker model cache."""
+    return hashlib.sha256(blob).hexdigest()
+
+
+#: per-process cache: digest -> (extractor, classifier); a few models (a long-lived pool may
+#: serve several jobs' models), least recently used dropped first
+_MODELS: OrderedDict[str, tuple[Any, Any]] = OrderedDict()
+_MODELS_MAX = 4
+_MODELS_LOCK = threading.Lock()
+#: how many times this process unpickled a model (tests check "once per worker")
+_LOADS = 0
+_WORKER_READY = False
+
+
+def _cache_put(digest: str, model: tuple[Any, Any]) -> None:
+    with _MODELS_LOCK:
+        _MODELS[digest] = model
+        _MODELS.move_to_end(digest)
+        while len(_MODELS) > _MODELS_MAX:
+            _MODELS.popitem(last=False)
+
+
+def _cache_get(digest: str, source: Any) -> tuple[Any, Any]:
+    """The cached model, loading it from ``source`` (a scattered object, a pickle file path or
+    pickle bytes) on a miss."""
+    global _LOADS
+    with _MODELS_LOCK:
+        hit = _MODELS.get(digest)
+        if hit is not None:
+            _MODELS.move_to_end(digest)
+            return hit
+    if isinstance(source, tuple):
+        model = source
+    elif isinstance(source, bytes | str):
+        blob = source if isinstance(source, bytes) else Path(source).read_bytes()
+        if model_digest(blob) != digest:
+            raise RuntimeError("the model file a worker read is not the model it was sent")
+        model = pickle.loads(blob)
+        _LOADS += 1
+    else:
+        raise RuntimeError(f"worker has no model for digest {digest[:12]} and no way to load it")
+    _cache_put(digest, model)
+    return model
+
+
+def _worker_init(digest: str | None = None, blob: bytes | None = None, *,
+                 opencv_threads: bool = True) -> None:
+    """Worker set-up: one thread for BLAS / OpenMP (and OpenCV, with ``opencv_threads``) per
+    worker, as frames are the parallel unit; and the model loaded once, if given.
+
+    ``cv2.setNumThreads`` can hang in a child *forked* from a process whose OpenCV thread pool
+    was running, so it is only called in the clean workers of :func:`process_pool`
+    (forkserver / spawn), not in workers of a pool someone else forked.
+    """
+    global _WORKER_READY
+    from threadpoolctl import threadpool_limits
+
+    if opencv_threads:
+        import cv2
+
+        cv2.setNumThreads(1)
+    threadpool_limits(1)
+    _WORKER_READY = True
+    if digest is not None and blob is not None:
+        _cache_get(digest, blob)
+
+
+def _pool_init(digest: str | None, blob: bytes | None) -> None:
+    _worker_init(digest, blob, opencv_threads=True)
+
+
+def _worker_stats() -> tuple[int, int, list[str]]:
+    """``(pid, models unpickled, cached digests)`` of the process running it (for tests)."""
+    return os.getpid(), _LOADS, list(_MODELS)
+
+
+def process_pool(workers: int, model: Any = None, *,
+                 start_method: str = "forkserver") -> ProcessPoolExecutor:
+    """A process pool of single-threaded workers, with ``model`` (optional) loaded once in
+    each worker's initializer; :func:`predict_video` then sends chunks only its digest.
+
+    Parameters
+    ----------
+    workers : int >= 1
+    model : Pipeline or (extractor, classifier), optional
+    start_method : {"forkserver", "spawn", "fork"}
+        How workers start.  The default gives clean workers (safe from a process with threads,
+        such as a web server, or with OpenCV's thread pool running); ``"fork"`` starts faster.
+    """
+    import multiprocessing
+
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    ctx = multiprocessing.get_context(start_method)
+    if model is None:
+        return ProcessPoolExecutor(workers, mp_context=ctx, initializer=_pool_init,
+                                   initargs=(None, None))
+    blob = pickle.dumps(_split_model(model), protocol=pickle.HIGHEST_PROTOCOL)
+    digest = model_digest(blob)
+    pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_pool_init,
+                               initargs=(digest, blob))
+    pool._monoobs_models = {digest}  # type: ignore[attr-defined]
+    return pool
+
+
+def _dask_client(executor: Any) -> Any:
+    """The ``distributed.Client`` behind ``executor`` (a Client or its ``get_executor()``),
+    else ``None``; never imports dask."""
+    mod = type(executor).__module__
+    if not mod.startswith("distributed"):
+        return None
+    if hasattr(executor, "scatter") and hasattr(executor, "submit"):
+        return executor
+    return getattr(executor, "_client", None)
+
+
+class _Shipment:
+    """How chunks refer to the model on one executor: ``ref`` is passed with every chunk
+    (``None``: the workers already hold it), and ``close()`` releases what was made."""
+
+    def __init__(self, executor: Any, model: tuple[Any, Any]) -> None:
+        self._blob = pickle.dumps(model, protocol=pickle.HIGHEST_PROTOCOL)
+        self.digest = model_digest(self._blob)
+        self.ref: Any = None
+        self._path: str | None = None
+        self._future: Any = None
+        self.client = _dask_client(executor)
+        if self.digest in getattr(executor, "_monoobs_models", ()):
+            return  # a process_pool() that loaded this model in its initializer
+        if self.client is not None:
+            # one copy on every worker; chunks name it, dask hands each task the local object
+            self._future = self.client.scatter(model, broadcast=True, hash=False)
+            self.ref = self._future
+            return
+        fd, path = tempfile.mkstemp(prefix="monoobs-model-", suffix=".pickle")
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(self._blob)
+        self._path = self.ref = path
+
+    def close(self) -> None:
+        if self._path is not None:
+            Path(self._path).unlink(missing_ok=True)
+        if self._future is not None:
+            try:
+                self._future.release()
+            except Exception:  # the client may already be closing
+                pass
+
+
+# ----------------------------------------------------------------------------------------------
+# one chunk of frames on a worker
+# ----------------------------------------------------------------------------------------------
+#: a chunk: the distinct images (each sent once: with every=1 a frame is the next one's
+#: previous) and, per sampled frame, (index, position of the frame, position of prev or -1)
+Chunk = tuple[list[np.ndarray], list[tuple[int, int, int]]]
+#: a chunk's result per frame: (index, labels (rows, cols), scores (rows, cols, k) or None, s)
+RawResult = tuple[int, np.ndarray, np.ndarray | None, float]
+
+
+def _classify_frames(ext: Any, clf: Any, chunk: Chunk) -> list[RawResult]:
+    from monoobs.grid import grid_shape
+
+    images, items = chunk
+    cell_size, edge = int(getattr(ext, "cell_size", 80)), str(getattr(ext, "edge", "drop"))
+    has_decision = hasattr(clf, "decision_function")
+    out: list[RawResult] = []
+    for index, i_frame, i_prev in items:
+        t0 = time.perf_counter()
+        frame = images[i_frame]
+        X = ext.transform_frame(frame, images[i_prev] if i_prev >= 0 else None)
+        g = grid_shape(frame.shape[0], frame.shape[1], cell_size=cell_size, edge=edge)  # type: ignore[arg-type]
+        scores = None
+        if has_decision:
+            d = np.asarray(clf.decision_function(X))
+            scores = d.reshape(g.rows, g.cols, -1)
+            # the labels from the same decision values: one kernel product per frame, not two
+            pred = (clf.labels_from_decision(d) if hasattr(clf, "labels_from_decision")
+                    else clf.predict(X))
+        else:
+            pred = clf.predict(X)
+        labels = np.asarray(pred, dtype=np.int64).reshape(g.rows, g.cols)
+        out.append((index, labels, scores, time.perf_counter() - t0))
+    return out
+
+
+def _run_chunk(digest: str, source: Any, chunk: Chunk) -> list[RawResult]:
+    """Worker entry point: the cached model on one chunk, single-threaded."""
+    if not _WORKER_READY:
+        _worker_init(opencv_threads=False)
+    ext, clf = _cache_get(digest, source)
+    return _classify_frames(ext, clf, chunk)
+
+
+# ----------------------------------------------------------------------------------------------
+# decoding ahead, in a thread
+# ----------------------------------------------------------------------------------------------
+_END = object()
+
+
+def _chunks_of(pairs: Iterable[tuple[Any, np.ndarray | None]], size: int) -> Iterator[Chunk]:
+    images: list[np.ndarray] = []
+    pos: dict[int, int] = {}
+    items: list[tuple[int, int, int]] = []
+
+    def place(img: np.ndarray) -> int:
+        k = id(img)
+        if k not in pos:
+            pos[k] = len(images)
+            images.append(img)
+        return pos[k]
+
+    for fr, prev in pairs:
+        i_prev = place(prev) if prev is not None else -1
+        items.append((int(fr.index), place(fr.image), i_prev))
+        if len(items) == size:
+            yield images, items
+            images, pos, items = [], {}, []
+    if items:
+        yield images, items
+
+
+class _Prefetch:
+    """Iterate ``source`` in a background thread, at most ``ahead`` items in advance; errors
+    are re-raised in the consumer; ``close()`` stops the thread."""
+
+    def __init__(self, source: Iterator[Any], ahead: int) -> None:
+        self._q: queue.Queue[Any] = queue.Queue(maxsize=max(1, ahead))
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._fill, args=(source,), daemon=True,
+                                        name="monoobs-decode")
+        self._thread.start()
+
+    def _put(self, item: Any) -> bool:
+        while not self._stop.is_set():
+            try:
+                self._q.put(item, timeout=0.1)
+                return True
+            except queue.Full:
+                continue
+        return False
+
+    def _fill(self, source: Iterator[Any]) -> None:
+        try:
+            for item in source:
+                if not self._put(("item", item)):
+                    return
+            self._put(("end", _END))
+        except BaseException as exc:  # handed to the consumer
+            self._put(("error", exc))
+        finally:
+            close = getattr(source, "close", None)
+            if close is not None:
+                close()
+
+    def __iter__(self) -> Iterator[Any]:
+        while True:
+            kind, item = self._q.get()
+            if kind == "end":
+                return
+            if kind == "error":
+                raise item
+            yield item
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=10)
+
+
+# ----------------------------------------------------------------------------------------------
+# smoothing over a sliding window
+# ----------------------------------------------------------------------------------------------
+class _WindowSmoother:
+    """MRF smoothing of a stream of frames, ``window`` frames settled per solve with
+    ``overlap`` frames of context on each side (:class:`Smoothing`)."""
+
+    def __init__(self, s: Smoothing, classes: Sequence[int], unknown_threshold: float | None):
+        self.s, self.classes, self.thr = s, list(classes), unknown_threshold
+        self.left: list[RawResult] = []     # emitted frames kept as context
+        self.pending: list[RawResult] = []  # frames not emitted yet
+
+    def _solve(self, frames: list[RawResult]) -> np.ndarray:
+        from monoobs.smooth import smooth_scores
+
+        grid = np.stack([np.asarray(r[2]) for r in frames])
+        return np.asarray(smooth_scores(
+            grid, spatial=self.s.spatial, temporal=self.s.temporal if len(frames) > 1 else 0.0,
+            method=self.s.method, classes=self.classes, unknown_threshold=self.thr))
+
+    def _emit(self, n: int) -> list[FramePrediction]:
+        frames = self.left + self.pending
+        lab = self._solve(frames)
+        k = len(self.left)
+        out = [FramePrediction(r[0], lab[k + i], r[2], r[3])
+               for i, r in enumerate(self.pending[:n])]
+        done, self.pending = self.pending[:n], self.pending[n:]
+        self.left = (self.left + done)[-self.s.overlap:] if self.s.overlap else []
+        return out
+
+    def push(self, r: RawResult) -> list[FramePrediction]:
+        self.pending.append(r)
+        if len(self.pending) >= self.s.window + self.s.overlap:
+            return self._emit(self.s.window)
+        return []
+
+    def flush(self) -> list[FramePrediction]:
+        return self._emit(len(self.pending)) if self.pending else []
+
+
+def _smoothing_for(smooth: bool | Smoothing | None, clf: Any) -> Smoothing | None:
+    if smooth is None or smooth is False:
+        return None
+    if not hasattr(clf, "decision_function"):
+        raise ValueError("smoothing needs a classifier with decision values (decision_function)")
+    if isinstance(smooth, Smoothing):
+        return smooth
+    # the weights tuned at training (classifier.smoothing_, monoobs.training.train_model),
+    # else smooth_scores' defaults
+    tuned = getattr(clf, "smoothing_", None) or {}
+    return Smoothing(spatial=float(tuned.get("spatial", 1.0)),
+                     temporal=float(tuned.get("temporal", 0.5)))
+
+
+def _cancelled(cancel: CancelCheck | None) -> bool:
+    if cancel is None:
+        return False
+    if isinstance(cancel, threading.Event):
+        return cancel.is_set()
+    return bool(cancel())
+
+
+# ----------------------------------------------------------------------------------------------
+# the prediction path
+# ----------------------------------------------------------------------------------------------
+def predict_video(video: str | os.PathLike[str], model: Any, *, every: int = 50,
+                  smooth: bool | Smoothing | None = False, executor: Executor | None = None,
+                  progress: Progress | None = None, cancel: CancelCheck | None = None,
+                  chunk_size: int = 8, max_in_flight: int | None = None,
+                  decode_ahead: int = 2) -> Generator[FramePrediction, None, None]:
+    """Predict the cells of every ``every``-th frame of a video, in frame order.
+
+    Parameters
+    ----------
+    video : str or Path
+        A video file or a folder of numbered images (:class:`monoobs.video.VideoReader`).
+    model : Pipeline, (extractor, classifier) or path
+        A fitted model (``monoobs.training.train_model``) or a model file
+        (``monoobs.training.load_cell_model`` checks it).
+    every : int >= 1
+        Sampling step (the paper checks every 50th frame).
+    smooth : bool or Smoothing
+        ``True``: MRF smoothing with the weights tuned at training (``classifier.smoothing_``),
+        else ``spatial=1, temporal=0.5``; a :class:`Smoothing` sets them; ``False``: the
+        classifier's own labels (the max vote with its unknown rule).
+    executor : Executor, optional
+        Where chunks run: ``None`` (this process), a pool from :func:`process_pool`, any
+        ``concurrent.futures.Executor``, or a ``dask.distributed`` ``Client`` /
+        ``Client.get_executor()`` (the model is shipped once per worker either way; module
+        docstring).
+    progress : callable(done, total), optional
+        Called after each yielded frame; ``total`` is the number of sampled frames the
+        container header promises.
+    cancel : callable returning bool, or threading.Event, optional
+        Checked between frames; when set, the work stops and :class:`Cancelled` is raised.
+    chunk_size : int
+        Consecutive sampled frames per task.
+    max_in_flight : int, optional
+        Tasks out on the executor at once (default: twice the CPU count).
+    decode_ahead : int
+        Chunks decoded ahead in a background thread (0: decode inline).
+
+    Yields
+    ------
+    FramePrediction
+
+    Raises
+    ------
+    monoobs.video.VideoError
+        For a video that cannot be read (before anything is yielded).
+    ValueError
+        For bad parameters, or smoothing with a classifier without decision values.
+    Cancelled
+        When ``cancel`` was set.
+    Exception
+        A worker's exception, re-raised with a note naming the frames it was working on.
+    """
+    from monoobs.video import VideoReader
+
+    if not isinstance(every, int | np.integer) or every < 1:
+        raise ValueError(f"every must be a whole number >= 1, got {every!r}")
+    if chunk_size < 1:
+        raise ValueError(f"chunk_size must be >= 1, got {chunk_size}")
+    ext, clf = _split_model(model)
+    smoothing = _smoothing_for(smooth, clf)
+    reader = VideoReader(video)  # validates before any work
+    total = len(reader.sample_indices(int(every)))
+    return _predict(reader, ext, clf, int(every), smoothing, executor, progress, cancel,
+                    chunk_size, max_in_flight, decode_ahead, total)
+
+
+def _predict(reader: Any, ext: Any, clf: Any, every: int, smoothing: Smoothing | None,
+             executor: Executor | None, progress: Progress | None, cancel: CancelCheck | None,
+             chunk_size: int, max_in_flight: int | None, decode_ahead: int,
+             total: int) -> Generator[FramePrediction, None, None]:
+    chunks: Iterator[Chunk] = _chunks_of(reader.pairs(every=every), chunk_size)
+    if executor is not None and _dask_client(executor) is None:
+        # a fork-based process pool forks all its workers at its first task: that must happen
+        # before the decoder thread exists (a child forked while another thread holds a lock,
+        # e.g. inside the video decoder, can deadlock)
+        executor.submit(_worker_stats).result()
+    prefetch = _Prefetch(chunks, decode_ahead) if decode_ahead > 0 else None
+    source = iter(prefetch) if prefetch is not None else chunks
+    smoother = (_WindowSmoother(smoothing, [int(c) for c in clf.classes_],
+                                getattr(clf, "unknown_threshold", None))
+                if smoothing is not None else None)
+    done = 0
+    try:
+        for raw in _raw_results(source, ext, clf, executor, cancel, max_in_flight, reader.path):
+            ready = (smoother.push(raw) if smoother is not None
+                     else [FramePrediction(raw[0], raw[1], raw[2], raw[3])])
+            for p in ready:
+                done += 1
+                yield p
+                if progress is not None:
+                    progress(done, max(total, done))
+            if _cancelled(cancel):
+                raise Cancelled(done, total)
+        if _cancelled(cancel):
+            raise Cancelled(done, total)
+        for p in smoother.flush() if smoother is not None else []:
+            done += 1
+            yield p
+            if progress is not None:
+                progress(done, max(total, done))
+    finally:
+        if prefetch is not None:
+            prefetch.close()
+
+
+def _note(exc: BaseException, chunk: Chunk, path: Any) -> BaseException:
+    items = chunk[1]
+    exc.add_note(f"while predicting frames {items[0][0]}..{items[-1][0]} of {path}")
+    return exc
+
+
+def _raw_results(source: Iterator[Chunk], ext: Any, clf: Any, executor: Executor | None,
+                 cancel: CancelCheck | None, max_in_flight: int | None,
+                 path: Any) -> Iterator[RawResult]:
+    if executor is None:
+        from threadpoolctl import threadpool_limits
+
+        # one thread: the caller's process is one worker, frames are the parallel unit
+        with threadpool_limits(1):
+            for chunk in source:
+                try:
+                    results = _classify_frames(ext, clf, chunk)
+                except Exception as exc:
+                    raise _note(exc, chunk, path) from None
+                yield from results
+                if _cancelled(cancel):
+                    return
+        return
+    ship = _Shipment(executor, (ext, clf))
+    submit = ship.client.submit if ship.client is not None else executor.submit
+    extra: dict[str, Any] = {"pure": False} if ship.client is not None else {}
+    limit = max_in_flight or 2 * (os.cpu_count() or 2)
+    pending: deque[tuple[Any, Chunk]] = deque()
+
+    def take() -> list[RawResult]:
+        fut, chunk = pending.popleft()
+        try:
+            return fut.result()
+        except Exception as exc:
+            raise _note(exc, chunk, path) from None
+
+    try:
+        for chunk in source:
+            if _cancelled(cancel):
+                return
+            pending.append((submit(_run_chunk, ship.digest, ship.ref, chunk, **extra), chunk))
+            while len(pending) >= limit:
+                yield from take()
+        while pending:
+            yield from take()
+            if _cancelled(cancel):
+                return
+    finally:
+        for fut, _ in pending:
+            fut.cancel()
+        ship.close()
