@@ -8,11 +8,13 @@ atomically: to a temporary file beside the target, renamed on success.
 from __future__ import annotations
 
 import csv
+import io
 import os
 import tempfile
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -123,3 +125,149 @@ def read_feature_table(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:
     """Read a ``.npz`` feature table written by :func:`write_feature_table`."""
     with np.load(path, allow_pickle=False) as z:
         return {k: z[k] for k in z.files}
+
+
+class FeatureTableWriter:
+    """Write a feature table row block by row block, all or nothing.
+
+    The same tables as :func:`write_feature_table` (``read_feature_table`` reads them), with
+    memory bounded by one block whatever the number of rows:
+
+    * ``.csv``: rows are appended to a temporary file beside the target as they come;
+    * ``.npz``: each column goes to its own temporary spool file beside the target; :meth:`commit`
+      then copies the spools into the archive in 4 MB pieces.  The archive is stored, not
+      deflated: feature values are float64 that deflate poorly (16% smaller at level 1, for
+      ~20 ms of one core per 640x480 frame, as much as the features themselves).
+
+    :meth:`commit` renames the finished file onto ``out``; :meth:`abort` (or an exception inside
+    a ``with`` block) removes every temporary file, leaving nothing behind.
+
+    Parameters
+    ----------
+    out : str or Path
+        Target ``.npz`` or ``.csv``.
+    names : list of str
+        Feature column names.
+    """
+
+    _COLUMNS = ("frame", "row", "col", "label")
+
+    def __init__(self, out: str | os.PathLike[str], names: list[str]) -> None:
+        self.out = Path(out)
+        self.suffix = self.out.suffix.lower()
+        if self.suffix not in (".npz", ".csv"):
+            raise ValueError(f"{self.out}: output must end in .npz or .csv")
+        self.names = list(names)
+        self.n_rows = 0
+        self._tmp: list[Path] = []
+        self._sources: list[tuple[str, int]] = []  # run-length: (source, rows)
+        fd, tmp = _atomic_target(self.out)
+        self._target = Path(tmp)
+        self._tmp.append(self._target)
+        self._fh: Any = None
+        self._spools: dict[str, Any] = {}
+        if self.suffix == ".csv":
+            self._fh = os.fdopen(fd, "w", newline="")
+            csv.writer(self._fh).writerow(["source", "frame", "row", "col", "label", *self.names])
+        else:
+            os.close(fd)
+            for key in ("features", *self._COLUMNS):
+                sfd, spool = tempfile.mkstemp(prefix=f".{self.out.name}.{key}.", suffix=".spool",
+                                              dir=self.out.parent)
+                self._tmp.append(Path(spool))
+                self._spools[key] = os.fdopen(sfd, "wb")
+
+    def append(self, features: np.ndarray, source: str, meta: dict[str, np.ndarray]) -> None:
+        """Add the rows of one block (e.g. one frame): ``features`` (n, len(names)), the source
+        name of them all, and ``meta`` columns frame/row/col/label (n,)."""
+        X = np.ascontiguousarray(features, dtype=np.float64)
+        if X.ndim != 2 or X.shape[1] != len(self.names):
+            raise ValueError(f"a block must be (n, {len(self.names)}), got {X.shape}")
+        n = X.shape[0]
+        if self._sources and self._sources[-1][0] == source:
+            self._sources[-1] = (source, self._sources[-1][1] + n)
+        else:
+            self._sources.append((source, n))
+        self.n_rows += n
+        if self._fh is not None:
+            # the lines csv.writer would write (quoting, \r\n), values as %.9g, built a block
+            # at a time
+            buf = io.StringIO()
+            csv.writer(buf).writerow([source])
+            src = buf.getvalue()[:-2]
+            cols = [np.asarray(meta[k]).tolist() for k in self._COLUMNS]
+            fmt = ",".join(["%.9g"] * X.shape[1])
+            rows = X.tolist()
+            self._fh.write("".join(
+                f"{src},{cols[0][i]},{cols[1][i]},{cols[2][i]},{cols[3][i]},"
+                + fmt % tuple(rows[i]) + "\r\n" for i in range(n)))
+            return
+        self._spools["features"].write(X.tobytes())
+        for k in self._COLUMNS:
+            self._spools[k].write(np.ascontiguousarray(meta[k], dtype=np.int64).tobytes())
+
+    def _write_member(self, zf: Any, name: str, dtype: np.dtype, shape: tuple[int, ...],
+                      spool: Path | None = None, data: np.ndarray | None = None) -> None:
+        from numpy.lib import format as npformat
+
+        with zf.open(f"{name}.npy", "w", force_zip64=True) as fh:
+            header = {"descr": npformat.dtype_to_descr(dtype), "fortran_order": False,
+                      "shape": shape}
+            npformat.write_array_header_2_0(fh, header)
+            if data is not None:
+                fh.write(np.ascontiguousarray(data).tobytes())
+                return
+            assert spool is not None
+            with open(spool, "rb") as src:
+                while piece := src.read(4 << 20):
+                    fh.write(piece)
+
+    def commit(self) -> Path:
+        """Finish the table and rename it onto ``out``; returns ``out``."""
+        import zipfile
+
+        if self._fh is not None:
+            self._fh.close()
+            self._fh = None
+        else:
+            for f in self._spools.values():
+                f.close()
+            spool_paths = dict(zip(("features", *self._COLUMNS), self._tmp[1:], strict=True))
+            width = max([len(s) for s, _ in self._sources] + [1])
+            source = np.concatenate([np.full(n, s, dtype=f"<U{width}") for s, n in self._sources]) \
+                if self._sources else np.zeros(0, dtype="<U1")
+            with zipfile.ZipFile(self._target, "w", compression=zipfile.ZIP_STORED,
+                                 allowZip64=True) as zf:
+                self._write_member(zf, "features", np.dtype(np.float64),
+                                   (self.n_rows, len(self.names)), spool=spool_paths["features"])
+                self._write_member(zf, "names", np.asarray(self.names, dtype=str).dtype,
+                                   (len(self.names),), data=np.asarray(self.names, dtype=str))
+                self._write_member(zf, "source", source.dtype, (self.n_rows,), data=source)
+                for k in self._COLUMNS:
+                    self._write_member(zf, k, np.dtype(np.int64), (self.n_rows,),
+                                       spool=spool_paths[k])
+        os.replace(self._target, self.out)
+        self._tmp.remove(self._target)
+        self._cleanup()
+        return self.out
+
+    def _cleanup(self) -> None:
+        for f in self._spools.values():
+            f.close()
+        if self._fh is not None:
+            self._fh.close()
+            self._fh = None
+        for p in self._tmp:
+            p.unlink(missing_ok=True)
+        self._tmp = []
+
+    def abort(self) -> None:
+        """Remove every temporary file; ``out`` is left as it was."""
+        self._cleanup()
+
+    def __enter__(self) -> FeatureTableWriter:
+        return self
+
+    def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> None:
+        if exc_type is not None or self._tmp:
+            self.abort()

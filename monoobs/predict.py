@@ -52,8 +52,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Cancelled", "FramePrediction", "Smoothing", "model_digest", "predict_video",
-           "process_pool"]
+__all__ = ["Cancelled", "FramePrediction", "Smoothing", "iter_features", "model_digest",
+           "predict_video", "process_pool"]
 
 Progress = Callable[[int, int], None]
 CancelCheck = Callable[[], bool] | threading.Event
@@ -301,7 +301,8 @@ class _Shipment:
 #: a chunk: the distinct images (each sent once: with every=1 a frame is the next one's
 #: previous) and, per sampled frame, (index, position of the frame, position of prev or -1)
 Chunk = tuple[list[np.ndarray], list[tuple[int, int, int]]]
-#: a chunk's result per frame: (index, labels (rows, cols), scores (rows, cols, k) or None, s)
+#: a chunk's result per frame: (index, labels (rows, cols) -- or the feature rows (n_cells, k)
+#: without a classifier --, scores (rows, cols, k) or None, seconds)
 RawResult = tuple[int, np.ndarray, np.ndarray | None, float]
 
 
@@ -316,6 +317,9 @@ def _classify_frames(ext: Any, clf: Any, chunk: Chunk) -> list[RawResult]:
         t0 = time.perf_counter()
         frame = images[i_frame]
         X = ext.transform_frame(frame, images[i_prev] if i_prev >= 0 else None)
+        if clf is None:  # features only (iter_features)
+            out.append((index, X, None, time.perf_counter() - t0))
+            continue
         g = grid_shape(frame.shape[0], frame.shape[1], cell_size=cell_size, edge=edge)  # type: ignore[arg-type]
         scores = None
         if has_decision:
@@ -345,7 +349,8 @@ def _run_chunk(digest: str, source: Any, chunk: Chunk) -> list[RawResult]:
 _END = object()
 
 
-def _chunks_of(pairs: Iterable[tuple[Any, np.ndarray | None]], size: int) -> Iterator[Chunk]:
+def _chunks_of(frames: Iterable[tuple[int, np.ndarray, np.ndarray | None]],
+               size: int) -> Iterator[Chunk]:
     images: list[np.ndarray] = []
     pos: dict[int, int] = {}
     items: list[tuple[int, int, int]] = []
@@ -357,9 +362,9 @@ def _chunks_of(pairs: Iterable[tuple[Any, np.ndarray | None]], size: int) -> Ite
             images.append(img)
         return pos[k]
 
-    for fr, prev in pairs:
+    for index, image, prev in frames:
         i_prev = place(prev) if prev is not None else -1
-        items.append((int(fr.index), place(fr.image), i_prev))
+        items.append((int(index), place(image), i_prev))
         if len(items) == size:
             yield images, items
             images, pos, items = [], {}, []
@@ -549,14 +554,9 @@ def _predict(reader: Any, ext: Any, clf: Any, every: int, smoothing: Smoothing |
              executor: Executor | None, progress: Progress | None, cancel: CancelCheck | None,
              chunk_size: int, max_in_flight: int | None, decode_ahead: int,
              total: int) -> Generator[FramePrediction, None, None]:
-    chunks: Iterator[Chunk] = _chunks_of(reader.pairs(every=every), chunk_size)
-    if executor is not None and _dask_client(executor) is None:
-        # a fork-based process pool forks all its workers at its first task: that must happen
-        # before the decoder thread exists (a child forked while another thread holds a lock,
-        # e.g. inside the video decoder, can deadlock)
-        executor.submit(_worker_stats).result()
-    prefetch = _Prefetch(chunks, decode_ahead) if decode_ahead > 0 else None
-    source = iter(prefetch) if prefetch is not None else chunks
+    chunks = _chunks_of(((fr.index, fr.image, prev) for fr, prev in reader.pairs(every=every)),
+                        chunk_size)
+    prefetch, source = _start(chunks, executor, decode_ahead)
     smoother = (_WindowSmoother(smoothing, [int(c) for c in clf.classes_],
                                 getattr(clf, "unknown_threshold", None))
                 if smoothing is not None else None)
@@ -579,6 +579,56 @@ def _predict(reader: Any, ext: Any, clf: Any, every: int, smoothing: Smoothing |
             yield p
             if progress is not None:
                 progress(done, max(total, done))
+    finally:
+        if prefetch is not None:
+            prefetch.close()
+
+
+def _start(chunks: Iterator[Chunk], executor: Executor | None,
+           decode_ahead: int) -> tuple[_Prefetch | None, Iterator[Chunk]]:
+    if executor is not None and _dask_client(executor) is None:
+        # a fork-based process pool forks all its workers at its first task: that must happen
+        # before the decoder thread exists (a child forked while another thread holds a lock,
+        # e.g. inside the video decoder, can deadlock)
+        executor.submit(_worker_stats).result()
+    prefetch = _Prefetch(chunks, decode_ahead) if decode_ahead > 0 else None
+    return prefetch, (iter(prefetch) if prefetch is not None else chunks)
+
+
+def iter_features(frames: Iterable[tuple[int, np.ndarray, np.ndarray | None]], extractor: Any,
+                  *, executor: Executor | None = None, chunk_size: int = 8,
+                  max_in_flight: int | None = None, decode_ahead: int = 2,
+                  cancel: CancelCheck | None = None,
+                  what: str = "frames") -> Generator[tuple[int, np.ndarray], None, None]:
+    """Feature rows of a stream of frames, in order, on the same engine as
+    :func:`predict_video` (the fitted extractor shipped once per worker, frames read ahead in
+    a thread, bounded in flight).
+
+    Parameters
+    ----------
+    frames : iterable of (index, frame, previous frame or None)
+    extractor : FeatureExtractor
+        Fitted (``transform_frame``).
+    executor, chunk_size, max_in_flight, decode_ahead, cancel
+        As for :func:`predict_video`.
+    what : str
+        Names the input in error notes.
+
+    Yields
+    ------
+    (index, ndarray (n_cells, n_features))
+    """
+    prefetch, source = _start(_chunks_of(frames, chunk_size), executor, decode_ahead)
+    done = 0
+    try:
+        for index, X, _, _ in _raw_results(source, extractor, None, executor, cancel,
+                                           max_in_flight, what):
+            done += 1
+            yield index, X
+            if _cancelled(cancel):
+                raise Cancelled(done, done)
+        if _cancelled(cancel):
+            raise Cancelled(done, done)
     finally:
         if prefetch is not None:
             prefetch.close()

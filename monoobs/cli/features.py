@@ -18,7 +18,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         description=(
             "Extract the paper's per-cell features. INPUT is a labelled set (images/, masks/), "
             "a video file or a folder of numbered images. The PCA families are fitted on INPUT "
-            "itself. Writes one row per cell with its source, frame, row, col and label."
+            "itself (its first --fit-frames sampled frames). Writes one row per cell with its "
+            "source, frame, row, col and label, as the frames come; the file appears only when "
+            "complete."
         ),
     )
     p.add_argument("input", help="labelled set folder, video file, or image folder")
@@ -28,41 +30,84 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--cell-size", type=int, default=80)
     p.add_argument("--edge", choices=("drop", "pad"), default="drop")
     p.add_argument("--out", required=True, help="output table (.npz or .csv)")
+    p.add_argument("--fit-frames", type=int, default=100, metavar="N",
+                   help="fit the PCA bases on the first N sampled frames (default 100; all "
+                        "of them when INPUT has fewer): memory is bounded by N frames of raw "
+                        "blocks (~1.1 MB each at 640x480), rows are written as they come")
+    p.add_argument("--workers", type=int, default=1,
+                   help="frame-parallel processes after the fit (default 1: this process)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from monoobs.extract import FeatureExtractor, resolve_families
-    from monoobs.io import count_input, item_meta, iter_input, write_feature_table
+    from collections import deque
+
+    from monoobs.extract import FeatureExtractor, raw_cell_features, resolve_families
+    from monoobs.io import FeatureTableWriter, count_input, item_meta, iter_input
+    from monoobs.predict import iter_features, process_pool
 
     if args.every < 1:
         raise CLIError(f"--every must be >= 1, got {args.every}")
+    if args.fit_frames < 1:
+        raise CLIError(f"--fit-frames must be >= 1, got {args.fit_frames}")
+    if args.workers < 1:
+        raise CLIError(f"--workers must be >= 1, got {args.workers}")
     if Path(args.out).suffix.lower() not in (".npz", ".csv"):
         raise CLIError(f"--out {args.out}: must end in .npz or .csv")
     if not Path(args.input).exists():
         raise CLIError(f"{args.input}: no such file or folder")
-    resolve_families(args.feature_set)
+    families = resolve_families(args.feature_set)
     ext = FeatureExtractor(args.feature_set, cell_size=args.cell_size, edge=args.edge)
     total = count_input(args.input, every=args.every)
-    metas: list[dict[str, np.ndarray]] = []
-    sources: list[np.ndarray] = []
-    frames = []
+    items = iter_input(args.input, every=args.every, cell_size=args.cell_size, edge=args.edge)
+    n_frames = 0
     with tqdm(total=total, desc="features", unit="frame", disable=args.quiet) as bar:
-        def inputs():
-            for item in iter_input(args.input, every=args.every, cell_size=args.cell_size,
-                                   edge=args.edge):
-                m = item_meta(item, cell_size=args.cell_size, edge=args.edge)
-                metas.append(m)
-                sources.append(np.full(m["frame"].shape[0], item.source, dtype=object))
-                frames.append(item.index)
-                yield (item.frame, item.prev)
+        # 1. the first --fit-frames frames: raw blocks kept, the PCA bases fitted on them
+        parts: dict[str, list[np.ndarray]] = {f: [] for f in families}
+        head: list[tuple[str, dict[str, np.ndarray]]] = []
+        for item in items:
+            raw = raw_cell_features(item.frame, item.prev, families=families,
+                                    cell_size=args.cell_size, edge=args.edge)
+            for f in families:
+                parts[f].append(raw[f])
+            head.append((item.source, item_meta(item, cell_size=args.cell_size, edge=args.edge)))
+            bar.update(1)
+            if len(head) == args.fit_frames:
+                break
+        if not head:
+            raise CLIError(f"{args.input}: no frames to featurise")
+        blocks = {f: np.concatenate(v, axis=0) for f, v in parts.items()}
+        del parts
+        X0 = ext.fit_raw(blocks).transform_raw(blocks)
+        del blocks
+        with FeatureTableWriter(args.out, list(ext.get_feature_names_out())) as writer:
+            start = 0
+            for source, meta in head:
+                n = len(meta["frame"])
+                writer.append(X0[start:start + n], source, meta)
+                start += n
+            n_frames = len(head)
+            del X0, head
+            # 2. the rest, streamed: each frame's rows are written as they come
+            pending: deque[tuple[str, dict[str, np.ndarray]]] = deque()
 
-        raw = ext.raw_blocks(inputs(), progress=bar.update)
-    X = ext.fit_raw(raw).transform_raw(raw)
-    meta = {k: np.concatenate([m[k] for m in metas]) for k in metas[0]}
-    source = np.concatenate(sources)
-    out = write_feature_table(args.out, features=X, names=list(ext.get_feature_names_out()),
-                              source=source, meta=meta)
-    print(f"{out}: {X.shape[0]} cells x {X.shape[1]} features from {len(frames)} frames")
+            def frames():
+                for item in items:
+                    pending.append((item.source, item_meta(item, cell_size=args.cell_size,
+                                                           edge=args.edge)))
+                    yield item.index, item.frame, item.prev
+
+            pool = process_pool(args.workers) if args.workers > 1 else None
+            try:
+                for _, X in iter_features(frames(), ext, executor=pool, what=str(args.input)):
+                    source, meta = pending.popleft()
+                    writer.append(X, source, meta)
+                    n_frames += 1
+                    bar.update(1)
+            finally:
+                if pool is not None:
+                    pool.shutdown(cancel_futures=True)
+            out = writer.commit()
+    print(f"{out}: {writer.n_rows} cells x {ext.n_features_out_} features from {n_frames} frames")
     return 0
