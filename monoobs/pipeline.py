@@ -1,18 +1,17 @@
-"""Video -> per-cell features -> predictions, frame-parallel on any ``concurrent.futures.Executor``.
+"""Video -> per-cell features (and predictions), frame-parallel on any ``Executor``.
 
-The library knows nothing of the web: callers pass an executor (a local ``ProcessPoolExecutor``,
-or a ``dask.distributed`` client's ``get_executor()`` for the scale-out path) and a
-``progress(done, total)`` callback (a CLI progress bar, a job row's progress column).
-Memory stays flat in video length: frames are read lazily, and at most ``max_in_flight``
-chunks are submitted at once.
+:func:`iter_video` is the older entry point, kept for callers that want the feature rows of a
+video: it is an adapter over the engine of :mod:`monoobs.predict` (frames decoded ahead in a
+thread, chunks of consecutive frames, the fitted extractor and classifier shipped to each
+worker once, bounded in flight).  For predictions use :func:`monoobs.predict.predict_video`,
+which also smooths.
 """
 
 from __future__ import annotations
 
 import os
-from collections import deque
 from collections.abc import Callable, Iterator
-from concurrent.futures import Executor, Future
+from concurrent.futures import Executor
 from dataclasses import dataclass
 from typing import Any
 
@@ -34,40 +33,6 @@ class FrameResult:
     shape: tuple[int, int]       # (rows, cols)
 
 
-def _work(transformer: Any, classifier: Any, chunk: list[tuple[int, np.ndarray, np.ndarray | None]],
-          keep_features: bool, cell_size: int, edge: str) -> list[FrameResult]:
-    from threadpoolctl import threadpool_limits
-
-    # one thread per task: frames are the parallel unit (OpenMP / BLAS threads inside every
-    # worker would oversubscribe the cores; a 48-row prediction gains nothing from them)
-    with threadpool_limits(1):
-        return _work_chunk(transformer, classifier, chunk, keep_features, cell_size, edge)
-
-
-def _work_chunk(transformer: Any, classifier: Any, chunk: list, keep_features: bool,
-                cell_size: int, edge: str) -> list[FrameResult]:
-    from monoobs.grid import grid_shape
-
-    out = []
-    for index, frame, prev in chunk:
-        X = transformer.transform_frame(frame, prev)
-        g = grid_shape(frame.shape[0], frame.shape[1], cell_size=cell_size, edge=edge)  # type: ignore[arg-type]
-        labels = scores = None
-        if classifier is not None:
-            if hasattr(classifier, "decision_function"):
-                s = np.asarray(classifier.decision_function(X))
-                scores = s.reshape(g.rows, g.cols, -1)
-                # labels from the same decision values: one kernel product per frame, not two
-                pred = (classifier.labels_from_decision(s)
-                        if hasattr(classifier, "labels_from_decision") else classifier.predict(X))
-            else:
-                pred = classifier.predict(X)
-            labels = np.asarray(pred).reshape(g.rows, g.cols)
-        out.append(FrameResult(index, X if keep_features else None, labels, scores,
-                               (g.rows, g.cols)))
-    return out
-
-
 def iter_video(path: str | os.PathLike[str], transformer: Any, classifier: Any = None, *,
                every: int = 50, executor: Executor | None = None, chunk_size: int = 4,
                max_in_flight: int | None = None, keep_features: bool = False,
@@ -86,50 +51,36 @@ def iter_video(path: str | os.PathLike[str], transformer: Any, classifier: Any =
         Sampling step (the paper checks every 50th frame).
     executor : Executor, optional
         Where chunks of frames run; ``None`` runs in this process.
+    keep_features : bool
+        Return each frame's feature rows too.
     progress : callable(done, total), optional
 
     Yields
     ------
     FrameResult
     """
+    from monoobs.grid import grid_shape
+    from monoobs.predict import classify_cells, iter_features, predict_video
+
     reader = VideoReader(path)
     total = len(reader.sample_indices(every))
-    cell_size = int(getattr(transformer, "cell_size", 80))
-    edge = str(getattr(transformer, "edge", "drop"))
-    done = 0
-
-    def chunks() -> Iterator[list[tuple[int, np.ndarray, np.ndarray | None]]]:
-        buf: list[tuple[int, np.ndarray, np.ndarray | None]] = []
-        for fr, prev in reader.pairs(every=every):
-            buf.append((fr.index, fr.image, prev))
-            if len(buf) == chunk_size:
-                yield buf
-                buf = []
-        if buf:
-            yield buf
-
-    if executor is None:
-        for chunk in chunks():
-            for r in _work(transformer, classifier, chunk, keep_features, cell_size, edge):
-                done += 1
-                if progress:
-                    progress(done, total)
-                yield r
+    if classifier is not None and not keep_features:
+        for p in predict_video(path, (transformer, classifier), every=every, executor=executor,
+                               chunk_size=chunk_size, max_in_flight=max_in_flight,
+                               progress=progress):
+            yield FrameResult(p.index, None, p.labels, p.scores, p.labels.shape)
         return
-    limit = max_in_flight or 2 * (os.cpu_count() or 2)
-    pending: deque[Future[list[FrameResult]]] = deque()
-    for chunk in chunks():
-        pending.append(executor.submit(_work, transformer, classifier, chunk, keep_features,
-                                       cell_size, edge))
-        while len(pending) >= limit:
-            for r in pending.popleft().result():
-                done += 1
-                if progress:
-                    progress(done, total)
-                yield r
-    while pending:
-        for r in pending.popleft().result():
-            done += 1
-            if progress:
-                progress(done, total)
-            yield r
+    g = grid_shape(reader.info.height, reader.info.width,
+                   cell_size=int(getattr(transformer, "cell_size", 80)),
+                   edge=str(getattr(transformer, "edge", "drop")))  # type: ignore[arg-type]
+    frames = ((fr.index, fr.image, prev) for fr, prev in reader.pairs(every=every))
+    done = 0
+    for index, X in iter_features(frames, transformer, executor=executor, chunk_size=chunk_size,
+                                  max_in_flight=max_in_flight, what=str(path)):
+        labels = scores = None
+        if classifier is not None:
+            labels, scores = classify_cells(classifier, X, (g.rows, g.cols))
+        done += 1
+        if progress is not None:
+            progress(done, max(total, done))
+        yield FrameResult(index, X if keep_features else None, labels, scores, (g.rows, g.cols))

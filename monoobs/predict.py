@@ -52,7 +52,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Cancelled", "FramePrediction", "Smoothing", "iter_features", "model_digest",
+__all__ = ["Cancelled", "FramePrediction", "Smoothing", "classify_cells", "iter_features",
+           "model_digest",
            "predict_video", "process_pool"]
 
 Progress = Callable[[int, int], None]
@@ -321,18 +322,28 @@ def _classify_frames(ext: Any, clf: Any, chunk: Chunk) -> list[RawResult]:
             out.append((index, X, None, time.perf_counter() - t0))
             continue
         g = grid_shape(frame.shape[0], frame.shape[1], cell_size=cell_size, edge=edge)  # type: ignore[arg-type]
-        scores = None
-        if has_decision:
-            d = np.asarray(clf.decision_function(X))
-            scores = d.reshape(g.rows, g.cols, -1)
-            # the labels from the same decision values: one kernel product per frame, not two
-            pred = (clf.labels_from_decision(d) if hasattr(clf, "labels_from_decision")
-                    else clf.predict(X))
-        else:
-            pred = clf.predict(X)
-        labels = np.asarray(pred, dtype=np.int64).reshape(g.rows, g.cols)
+        labels, scores = classify_cells(clf, X, (g.rows, g.cols), has_decision)
         out.append((index, labels, scores, time.perf_counter() - t0))
     return out
+
+
+def classify_cells(clf: Any, X: np.ndarray, shape: tuple[int, int],
+                   has_decision: bool | None = None) -> tuple[np.ndarray, np.ndarray | None]:
+    """One frame's cell rows -> ``(labels (rows, cols), scores (rows, cols, k) or None)``: the
+    decision values once, and the labels from them (the max vote with the unknown rule)."""
+    rows, cols = shape
+    if has_decision is None:
+        has_decision = hasattr(clf, "decision_function")
+    scores = None
+    if has_decision:
+        d = np.asarray(clf.decision_function(X))
+        scores = d.reshape(rows, cols, -1)
+        # the labels from the same decision values: one kernel product per frame, not two
+        pred = (clf.labels_from_decision(d) if hasattr(clf, "labels_from_decision")
+                else clf.predict(X))
+    else:
+        pred = clf.predict(X)
+    return np.asarray(pred, dtype=np.int64).reshape(rows, cols), scores
 
 
 def _run_chunk(digest: str, source: Any, chunk: Chunk) -> list[RawResult]:

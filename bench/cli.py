@@ -1,0 +1,204 @@
+"""Benchmark: ``monoobs features`` and ``monoobs predict`` end to end, at every frame, 640x480.
+
+Prints, in one run:
+* the naive per-cell reference (``bench/features.py``'s loop over the reference libraries) in
+  frames/s on the same frames, and the library's feature extraction on one core;
+* a per-stage profile of the prediction path on one core (decode + grey, features, decision
+  function + vote, windowed MRF smoothing, CSV lines);
+* ``monoobs features VIDEO --every 1 --set all --out F.npz`` and ``monoobs predict MODEL VIDEO
+  --every 1 --smooth --out P.csv`` at ``--workers 1`` and ``2``, as separate processes: frames/s
+  of the whole command (start-up, model load, decoding, output included) and the ratio of each
+  to the reference;
+* the peak RSS of each command (``wait4``'s ``ru_maxrss``) after 100, 1,000 and 3,000 frames of
+  one video (the real 200-frame bedroom clip resized to 640x480 and looped);
+* the load average before and after (figures from a busy machine are low: compare the ratios).
+
+It asserts nothing.  ``python bench/cli.py`` (full: about 15 minutes on an idle 2-core machine)
+or ``python bench/cli.py --quick`` (300 frames; memory after 100 and 300).
+"""
+
+from __future__ import annotations
+
+import os
+
+for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ[_v] = "1"
+
+import argparse  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import cv2  # noqa: E402
+import numpy as np  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "bench"))
+DATA = ROOT.parent / "shared" / "data"
+
+
+def looped_video(path: Path, n: int) -> Path:
+    """The bedroom clip's 200 real frames resized to 640x480, looped to ``n`` frames."""
+    from monoobs.video import VideoReader, write_video
+
+    src = [cv2.resize(f.image, (640, 480), interpolation=cv2.INTER_AREA)
+           for f in VideoReader(DATA / "sam2-bedroom-video" / "bedroom.mp4", color=True).frames()]
+    write_video(path, (src[i % len(src)] for i in range(n)), fps=25.0)
+    return path
+
+
+def train(tmp: Path) -> Path:
+    """A model as ``monoobs train`` makes it (all features, the paper's sigmoid SVMs) on a
+    synthetic 640x480 video."""
+    from monoobs import synth
+    from monoobs.cli import main
+
+    synth.generate(tmp / "train", frames=121, seed=11, every=8)
+    out = tmp / "bench.model"
+    if main(["train", str(tmp / "train"), "--features", "all", "--out", str(out), "--quiet"]) != 0:
+        raise SystemExit("training the benchmark model failed")
+    return out
+
+
+def run_cli(argv: list[str]) -> tuple[float, float]:
+    """Wall seconds and peak RSS (MB) of ``monoobs ARGV`` in its own process."""
+    t0 = time.perf_counter()
+    p = subprocess.Popen([sys.executable, "-m", "monoobs", *argv], stdout=subprocess.DEVNULL,
+                         stderr=subprocess.PIPE)
+    _, status, usage = os.wait4(p.pid, 0)
+    dt = time.perf_counter() - t0
+    err = p.stderr.read().decode() if p.stderr else ""
+    p.returncode = os.waitstatus_to_exitcode(status)
+    if p.returncode != 0:
+        raise SystemExit(f"monoobs {' '.join(argv)} failed ({p.returncode}): {err.strip()}")
+    return dt, usage.ru_maxrss / 1024
+
+
+def profile(model_path: Path, video: Path, n: int) -> tuple[float, float]:
+    """Per-stage ms/frame of the prediction path on one core; returns (features-only fps,
+    whole-path fps)."""
+    from threadpoolctl import threadpool_limits
+
+    from monoobs.cli.models import _csv_rows
+    from monoobs.labels import PREDICTION_NAMES
+    from monoobs.predict import Smoothing, _WindowSmoother
+    from monoobs.training import load_cell_model
+    from monoobs.video import VideoReader
+
+    model = load_cell_model(model_path)
+    ext, clf = model.named_steps["features"], model.named_steps["classifier"]
+    cv2.setNumThreads(1)
+    t = dict.fromkeys(("decode", "features", "decision", "smooth", "csv"), 0.0)
+    smoother = _WindowSmoother(Smoothing(), [int(c) for c in clf.classes_], clf.unknown_threshold)
+    count = 0
+    with threadpool_limits(1):
+        t0 = time.perf_counter()
+        for fr, prev in VideoReader(video).pairs(every=1, stop=n):
+            t1 = time.perf_counter()
+            X = ext.transform_frame(fr.image, prev)
+            t2 = time.perf_counter()
+            d = clf.decision_function(X)
+            lab = clf.labels_from_decision(d).reshape(6, 8)
+            t3 = time.perf_counter()
+            ready = smoother.push((fr.index, lab, d.reshape(6, 8, -1), 0.0))
+            t4 = time.perf_counter()
+            for p in ready:
+                _csv_rows(p.index, p.labels, p.scores, PREDICTION_NAMES)
+            t5 = time.perf_counter()
+            for k, a, b in (("decode", t0, t1), ("features", t1, t2), ("decision", t2, t3),
+                            ("smooth", t3, t4), ("csv", t4, t5)):
+                t[k] += b - a
+            count += 1
+            t0 = time.perf_counter()
+    ms = {k: 1000 * v / count for k, v in t.items()}
+    total = sum(ms.values())
+    print(f"  one-core profile of the prediction path ({count} frames, "
+          f"{getattr(clf, 'support_vectors_', np.zeros((0,))).shape[0]} support vectors): "
+          + " + ".join(f"{k} {v:.2f}" for k, v in ms.items())
+          + f" = {total:.1f} ms/frame ({1000 / total:.1f} frames/s)")
+    return 1000 / ms["features"], 1000 / total
+
+
+def reference_fps(video: Path, n: int) -> float:
+    from features import reference_frame  # bench/features.py
+
+    from monoobs.video import VideoReader
+
+    pairs = [(f.image, p) for f, p in VideoReader(video).pairs(every=1, start=1, stop=n + 1)]
+    t0 = time.perf_counter()
+    for f, p in pairs:
+        reference_frame(f, p)
+    return len(pairs) / (time.perf_counter() - t0)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="300 frames; memory after 100 and 300")
+    ap.add_argument("--frames", type=int, default=None, help="frames of the throughput runs")
+    ap.add_argument("--ref-frames", type=int, default=None, help="frames through the naive loop")
+    ap.add_argument("--workers", default="1,2", help="worker counts (default 1,2)")
+    args = ap.parse_args()
+    frames = args.frames or (300 if args.quick else 3000)
+    marks = sorted({m for m in ((100, 300) if args.quick else (100, 1000, 3000)) if m <= frames}
+                   | {frames})
+    ref_n = args.ref_frames or (2 if args.quick else 4)
+    workers = [int(w) for w in args.workers.split(",")]
+    load0 = os.getloadavg()
+    print(f"monoobs CLI benchmark: 640x480 (bedroom clip looped), every frame, {os.cpu_count()} "
+          f"cores, OpenCV {cv2.__version__}; load average {load0[0]:.2f} / {load0[1]:.2f} / "
+          f"{load0[2]:.2f} (1 / 5 / 15 min)")
+    with tempfile.TemporaryDirectory() as tmp_s:
+        tmp = Path(tmp_s)
+        videos = {m: looped_video(tmp / f"v{m}.mp4", m) for m in marks}
+        video = videos[frames]
+        model = train(tmp)
+        ref = reference_fps(video, ref_n)
+        print(f"  naive per-cell reference: {ref:.2f} frames/s on one core ({ref_n} frames)")
+        feat_fps, path_fps = profile(model, video, min(frames, 200))
+        print(f"  library features alone, one core: {feat_fps:.1f} frames/s (x{feat_fps / ref:.0f}); "
+              f"prediction path in-process, one core: {path_fps:.1f} frames/s (x{path_fps / ref:.0f})")
+        rows = []
+        for cmd in ("features", "predict"):
+            for w in workers:
+                out = tmp / ("f.npz" if cmd == "features" else "p.csv")
+                argv = (["features", str(video), "--every", "1", "--set", "all", "--out", str(out)]
+                        if cmd == "features" else
+                        ["predict", str(model), str(video), "--every", "1", "--smooth", "--out",
+                         str(out)])
+                dt, rss = run_cli([*argv, "--workers", str(w), "--quiet"])
+                fps = frames / dt
+                rows.append((cmd, w, fps, rss))
+                print(f"  monoobs {cmd} --workers {w}: {frames} frames in {dt:.1f} s = "
+                      f"{fps:.1f} frames/s (x{fps / ref:.0f} the reference), peak RSS {rss:.0f} MB",
+                      flush=True)
+                out.unlink(missing_ok=True)
+        print("  peak RSS by video length (--workers 1; the main process, workers not counted):")
+        for cmd in ("features", "predict"):
+            peaks = []
+            for m in marks:
+                v = videos[m]
+                out = tmp / ("m.npz" if cmd == "features" else "m.csv")
+                argv = (["features", str(v), "--every", "1", "--set", "all", "--out", str(out)]
+                        if cmd == "features" else
+                        ["predict", str(model), str(v), "--every", "1", "--smooth", "--out",
+                         str(out)])
+                if m == frames:
+                    peaks.append(next(r[3] for r in rows if r[0] == cmd and r[1] == 1)
+                                 if 1 in workers else run_cli([*argv, "--quiet"])[1])
+                else:
+                    peaks.append(run_cli([*argv, "--quiet"])[1])
+                out.unlink(missing_ok=True)
+            growth = 100 * (peaks[-1] / peaks[0] - 1)
+            print(f"    monoobs {cmd}: " + ", ".join(f"{m} frames {p:.0f} MB"
+                                                    for m, p in zip(marks, peaks, strict=True))
+                  + f" ({growth:+.1f}% from {marks[0]} to {marks[-1]})", flush=True)
+    load1 = os.getloadavg()
+    print(f"load average at the end {load1[0]:.2f} / {load1[1]:.2f} / {load1[2]:.2f}"
+          + ("  (busy machine: compare the ratios, not the frames/s)" if load0[0] > 1.5 else ""))
+
+
+if __name__ == "__main__":
+    main()
