@@ -477,11 +477,12 @@ def _smoothing_for(smooth: bool | Smoothing | None, clf: Any) -> Smoothing | Non
         raise ValueError("smoothing needs a classifier with decision values (decision_function)")
     if isinstance(smooth, Smoothing):
         return smooth
-    # the weights tuned at training (classifier.smoothing_, monoobs.training.train_model),
-    # else smooth_scores' defaults
-    tuned = getattr(clf, "smoothing_", None) or {}
-    return Smoothing(spatial=float(tuned.get("spatial", 1.0)),
-                     temporal=float(tuned.get("temporal", 0.5)))
+    # the weights tuned at training (the classifier's ``smoothing`` parameter), else
+    # smooth_scores' defaults
+    from monoobs.training import smoothing_weights
+
+    spatial, temporal = smoothing_weights(clf)
+    return Smoothing(spatial=spatial, temporal=temporal)
 
 
 def _cancelled(cancel: CancelCheck | None) -> bool:
@@ -512,7 +513,7 @@ def predict_video(video: str | os.PathLike[str], model: Any, *, every: int = 50,
     every : int >= 1
         Sampling step (the paper checks every 50th frame).
     smooth : bool or Smoothing
-        ``True``: MRF smoothing with the weights tuned at training (``classifier.smoothing_``),
+        ``True``: MRF smoothing with the weights tuned at training (``classifier.smoothing``),
         else ``spatial=1, temporal=0.5``; a :class:`Smoothing` sets them; ``False``: the
         classifier's own labels (the max vote with its unknown rule).
     executor : Executor, optional
