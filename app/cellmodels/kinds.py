@@ -249,29 +249,25 @@ def _frame_margin(scores: np.ndarray | None) -> float:
 def predict_frames(ctx: JobContext, video_path: Path, model_path: Path, every: int,
                    smooth: bool) -> tuple[list[tuple[int, np.ndarray, np.ndarray | None]],
                                           list[int]]:
-    """``(frame index, labels, scores)`` of every ``every``-th frame (the library's one
-    prediction path), with progress and cancellation; and the model's class codes (the
-    order of the scores)."""
-    from monoobs.pipeline import iter_video
-    from monoobs.smooth import smooth_scores
-    from monoobs.training import load_cell_model, smoothing_weights
+    """``(frame index, labels, scores)`` of every ``every``-th frame through the library's one
+    prediction path (:func:`monoobs.predict.predict_video`: streamed decoding, the previous
+    frame for flow, features, classifier, MRF smoothing; the model shipped to each worker
+    once), with progress and cancellation; and the model's class codes (the order of the
+    scores)."""
+    from monoobs.predict import Cancelled, predict_video
+    from monoobs.training import load_cell_model
 
     model = load_cell_model(model_path)
-    ext, clf = model.named_steps["features"], model.named_steps["classifier"]
+    clf = model.named_steps["classifier"]
     out: list[tuple[int, np.ndarray, np.ndarray | None]] = []
-    for r in iter_video(video_path, ext, clf, every=every, executor=ctx.executor,
-                        progress=lambda d, t: ctx.progress(d, t)):
-        if ctx.cancelled():
-            raise JobCancelled()
-        out.append((r.index, np.asarray(r.labels),
-                    None if r.scores is None else np.asarray(r.scores)))
-    if smooth and out and out[0][2] is not None:
-        spatial, temporal = smoothing_weights(clf)
-        grid = np.stack([s for _, _, s in out])  # type: ignore[misc]
-        labels = smooth_scores(grid, classes=list(clf.classes_),
-                               unknown_threshold=clf.unknown_threshold,
-                               spatial=spatial, temporal=temporal)
-        out = [(i, np.asarray(lab), s) for (i, _, s), lab in zip(out, labels, strict=True)]
+    try:
+        for r in predict_video(video_path, model, every=every, smooth=smooth,
+                               executor=ctx.executor, progress=ctx.progress,
+                               cancel=ctx.cancelled):
+            out.append((r.index, np.asarray(r.labels),
+                        None if r.scores is None else np.asarray(r.scores)))
+    except Cancelled:
+        raise JobCancelled() from None
     return out, [int(c) for c in clf.classes_]
 
 
