@@ -19,7 +19,6 @@ from app.deps import CurrentUserDep, Id, PageUserDep, SessionDep
 from app.errors import Invalid, NotFound
 from app.jobs.routes import _reviewable_project
 from app.models import Frame, Project, User, Video
-from app.projects.service import LABEL_COLORS
 from app.schemas import PROBLEMS
 from app.templating import render
 from monoobs.agreement import landis_koch

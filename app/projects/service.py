@@ -14,11 +14,11 @@ from app.policy import can_see_project, is_admin
 from app.users.service import check_name
 from monoobs.grid import DEFAULT_CELL_SIZE
 from monoobs.labels import ANNOTATION_LABELS, LABEL_NAMES, NAME_TO_LABEL
+from monoobs.palette import LABEL_COLORS
 
 DEFAULT_LABEL_SET = [LABEL_NAMES[c] for c in ANNOTATION_LABELS]
-#: annotation-page key and colour of each label
+#: annotation-page key of each label (the colours are the library's one palette)
 LABEL_KEYS = {"wall": "1", "floor": "2", "ceiling": "3", "object": "4"}
-LABEL_COLORS = {"wall": "#4f7bd9", "floor": "#3fae5a", "ceiling": "#e0b43a", "object": "#d9463e"}
 
 
 def label_set_info(project: Project) -> list[dict]:
