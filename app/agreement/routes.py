@@ -22,6 +22,7 @@ from app.models import Frame, Project, User, Video
 from app.schemas import PROBLEMS
 from app.templating import render
 from monoobs.agreement import landis_koch
+from monoobs.palette import LABEL_COLORS
 
 router = APIRouter(tags=["agreement"], responses=PROBLEMS)
 pages = APIRouter(tags=["pages"], include_in_schema=False)
