@@ -17,8 +17,8 @@ from app.agreement import service as agree_svc
 from app.agreement.schemas import GoldOut, GoldPut, QueueOut
 from app.deps import CurrentUserDep, Id, PageUserDep, SessionDep
 from app.errors import Invalid, NotFound
-from app.jobs.routes import _reviewable_project
 from app.models import Frame, Project, User, Video
+from app.projects import service as project_svc
 from app.schemas import PROBLEMS
 from app.templating import render
 from monoobs.agreement import landis_koch
@@ -45,7 +45,7 @@ def _visible_frame(session: Session, user: User, frame_id: int) -> tuple[Frame, 
         raise NotFound(f"no frame {frame_id}")
     video = session.get(Video, frame.video_id)
     try:
-        project = _reviewable_project(session, user, video.project_id if video else -1)
+        project = project_svc.get_reviewable(session, user, video.project_id if video else -1)
     except NotFound:
         raise NotFound(f"no frame {frame_id}") from None
     return frame, project
@@ -77,7 +77,7 @@ def get_agreement(project_id: Id, session: SessionDep, user: CurrentUserDep,
     ``cohen_kappa``, ``per_class``, ``per_annotator``, ``consensus``, ``per_frame``, ...) on
     the project's labels, filtered by video, frame range and annotators; gold labels override
     the consensus.  ``table=`` gives one table (JSON rows, or CSV with ``format=csv``)."""
-    project = _reviewable_project(session, user, project_id)
+    project = project_svc.get_reviewable(session, user, project_id)
     if format == "csv" and table is None:
         raise Invalid("format=csv needs table= (one of " + ", ".join(agree_svc.TABLES) + ")")
     d = _report_dict(session, project, video=video, frames=frames, annotators=annotators,
@@ -99,7 +99,7 @@ def get_queue(project_id: Id, session: SessionDep, user: CurrentUserDep,
               limit: Annotated[int, Query(ge=1, le=10_000)] = 200) -> dict:
     """Frames with cells labelled by two or more annotators, ordered by the number of cells
     where they disagree (then by lower mean agreement)."""
-    project = _reviewable_project(session, user, project_id)
+    project = project_svc.get_reviewable(session, user, project_id)
     d = _report_dict(session, project, video=video, frames=frames, annotators=annotators,
                      classes=classes, min_votes=None, bootstrap=0)
     q = agree_svc.queue(d, limit=limit)
@@ -170,7 +170,7 @@ def _page_context(session: Session, project: Project, request: Request, video: V
 @pages.get("/projects/{project_id}/agreement")
 def agreement_page(project_id: Id, request: Request, session: SessionDep,
                    user: PageUserDep) -> Response:
-    project = _reviewable_project(session, user, project_id)
+    project = project_svc.get_reviewable(session, user, project_id)
     video_id = request.query_params.get("video")
     video = None
     if video_id:
@@ -190,7 +190,7 @@ def video_agreement_page(video_id: Id, request: Request, session: SessionDep,
     if video is None:
         raise NotFound(f"no video {video_id}")
     try:
-        project = _reviewable_project(session, user, video.project_id)
+        project = project_svc.get_reviewable(session, user, video.project_id)
     except NotFound:
         raise NotFound(f"no video {video_id}") from None
     return render(request, "agreement.html", _page_context(session, project, request, video))
@@ -199,7 +199,7 @@ def video_agreement_page(video_id: Id, request: Request, session: SessionDep,
 @pages.get("/projects/{project_id}/adjudication")
 def queue_page(project_id: Id, request: Request, session: SessionDep,
                user: PageUserDep) -> Response:
-    project = _reviewable_project(session, user, project_id)
+    project = project_svc.get_reviewable(session, user, project_id)
     d = _report_dict(session, project, video=None, frames=None, annotators=None, classes="4",
                      min_votes=None, bootstrap=0)
     return render(request, "adjudicate_queue.html",

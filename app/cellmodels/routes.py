@@ -20,8 +20,9 @@ from app.cellmodels.training import check_model_file
 from app.db import write_transaction
 from app.deps import AdminDep, CurrentUserDep, Id, PageUserDep, SessionDep, SettingsDep
 from app.errors import Conflict, Invalid, NotFound, PayloadTooLarge
-from app.jobs.routes import _reviewable_project, _visible_job
+from app.jobs.routes import visible_job
 from app.models import CellModel, Job, PredictionFrame
+from app.projects import service as project_svc
 from app.schemas import PROBLEMS
 from app.templating import render
 from monoobs.labels import PREDICTION_NAMES
@@ -38,7 +39,7 @@ def _visible_model(session, user, model_id: int) -> CellModel:
     if model is None:
         raise NotFound(f"no model {model_id}")
     try:
-        _reviewable_project(session, user, model.project_id)
+        project_svc.get_reviewable(session, user, model.project_id)
     except NotFound:
         raise NotFound(f"no model {model_id}") from None
     return model
@@ -46,7 +47,7 @@ def _visible_model(session, user, model_id: int) -> CellModel:
 
 @router.get("/api/projects/{project_id}/models", summary="The project's model registry")
 def list_models(project_id: Id, session: SessionDep, user: CurrentUserDep) -> list[dict]:
-    project = _reviewable_project(session, user, project_id)
+    project = project_svc.get_reviewable(session, user, project_id)
     return [model_svc.model_view(m) for m in model_svc.list_models(session, project)]
 
 
@@ -71,7 +72,7 @@ def upload_model(project_id: Id, file: UploadFile, session: SessionDep, settings
                  user: AdminDep, name: Annotated[str, Query(max_length=128)] = "") -> dict:
     """Admins only: a model file is a pickle, and loading one runs code, so only upload files
     you trust (docs/jobs.md)."""
-    project = _reviewable_project(session, user, project_id)
+    project = project_svc.get_reviewable(session, user, project_id)
     final, tmp = model_svc.new_model_path(settings)
     try:
         size = 0
@@ -109,7 +110,7 @@ def upload_model(project_id: Id, file: UploadFile, session: SessionDep, settings
 
 # -- predictions -------------------------------------------------------------------------------
 def _prediction_job(session, user, job_id: int) -> Job:
-    job = _visible_job(session, user, job_id)
+    job = visible_job(session, user, job_id)
     if job.kind != "predict":
         raise NotFound(f"job {job_id} is not a prediction job")
     if job.status != "done":
@@ -180,7 +181,7 @@ def job_score(job_id: Id, session: SessionDep, user: CurrentUserDep,
 @pages.get("/projects/{project_id}/models")
 def models_page(project_id: Id, request: Request, session: SessionDep,
                 user: PageUserDep) -> Response:
-    project = _reviewable_project(session, user, project_id)
+    project = project_svc.get_reviewable(session, user, project_id)
     models = [model_svc.model_view(m) for m in model_svc.list_models(session, project)]
     return render(request, "models.html", {"project": project, "models": models,
                                            "models_json": json.dumps(models)})

@@ -18,7 +18,6 @@ from app.errors import Invalid, NotFound
 from app.jobs import service as job_svc
 from app.jobs.runner import VALIDATORS, JobRunner
 from app.models import JOB_KINDS, Job, Project, User
-from app.policy import can_review
 from app.projects import service as project_svc
 from app.schemas import PROBLEMS
 from app.templating import render
@@ -42,20 +41,12 @@ def _runner(request: Request) -> JobRunner | None:
     return getattr(request.app.state, "job_runner", None)
 
 
-def _reviewable_project(session, user: User, project_id: int) -> Project:
-    """The project if ``user`` is an admin or a reviewer who may see it; 404 otherwise."""
-    project = project_svc.get_visible(session, user, project_id)
-    if not can_review(user):
-        raise NotFound(f"project {project_id} not found")
-    return project
-
-
-def _visible_job(session, user: User, job_id: int) -> Job:
+def visible_job(session, user: User, job_id: int) -> Job:
     job = session.get(Job, job_id)
     if job is None:
         raise NotFound(f"no job {job_id}")
     try:
-        _reviewable_project(session, user, job.project_id)
+        project_svc.get_reviewable(session, user, job.project_id)
     except NotFound:
         raise NotFound(f"no job {job_id}") from None
     return job
@@ -67,7 +58,7 @@ def submit_job(project_id: Id, body: JobSubmit, request: Request, response: Resp
                session: SessionDep, settings: SettingsDep, user: CurrentUserDep) -> dict:
     """Validate and queue a job; answers 202 with the job and its URL in ``Location``.
     Bad parameters are a 4xx here, never a failed job later."""
-    project = _reviewable_project(session, user, project_id)
+    project = project_svc.get_reviewable(session, user, project_id)
     if body.kind not in JOB_KINDS or body.kind not in VALIDATORS:
         raise Invalid(f"unknown job kind {body.kind!r} (one of "
                       f"{', '.join(k for k in JOB_KINDS if k in VALIDATORS)})")
@@ -81,19 +72,19 @@ def submit_job(project_id: Id, body: JobSubmit, request: Request, response: Resp
 @router.get("/api/projects/{project_id}/jobs", summary="The project's jobs, newest first")
 def list_jobs(project_id: Id, session: SessionDep, user: CurrentUserDep,
               kind: Annotated[str | None, Query()] = None) -> list[dict]:
-    project = _reviewable_project(session, user, project_id)
+    project = project_svc.get_reviewable(session, user, project_id)
     return [job_svc.job_view(j) for j in job_svc.list_jobs(session, project.id, kind=kind)]
 
 
 @router.get("/api/jobs/{job_id}", summary="A job: status, progress, log, result")
 def get_job(job_id: Id, session: SessionDep, user: CurrentUserDep) -> dict:
-    return job_svc.job_view(_visible_job(session, user, job_id))
+    return job_svc.job_view(visible_job(session, user, job_id))
 
 
 @router.post("/api/jobs/{job_id}/cancel", status_code=202, summary="Ask a job to stop")
 def cancel_job(job_id: Id, request: Request, session: SessionDep,
                user: CurrentUserDep) -> dict:
-    job = _visible_job(session, user, job_id)
+    job = visible_job(session, user, job_id)
     job = job_svc.cancel_job(session, _runner(request), job)
     return job_svc.job_view(job)
 
@@ -107,7 +98,7 @@ def _read_view(factory, job_id: int) -> dict | None:
 def _events_job(job_id: Id, session: SessionDep, user: CurrentUserDep) -> int:
     """The job's id once the caller may see it (checked before the stream starts, so a
     refusal is a plain 404, not an error inside a 200 stream)."""
-    return _visible_job(session, user, job_id).id
+    return visible_job(session, user, job_id).id
 
 
 @router.get("/api/jobs/{job_id}/events", response_class=EventSourceResponse,
@@ -142,7 +133,7 @@ async def job_events(job_id: Annotated[int, Depends(_events_job)],
 # -- pages ------------------------------------------------------------------------------------
 @pages.get("/jobs/{job_id}")
 def job_page(job_id: Id, request: Request, session: SessionDep, user: PageUserDep) -> Response:
-    job = _visible_job(session, user, job_id)
+    job = visible_job(session, user, job_id)
     project = session.get(Project, job.project_id)
     return render(request, "job.html", {"job": job_svc.job_view(job), "project": project})
 
@@ -150,6 +141,6 @@ def job_page(job_id: Id, request: Request, session: SessionDep, user: PageUserDe
 @pages.get("/projects/{project_id}/jobs")
 def jobs_page(project_id: Id, request: Request, session: SessionDep,
               user: PageUserDep) -> Response:
-    project = _reviewable_project(session, user, project_id)
+    project = project_svc.get_reviewable(session, user, project_id)
     jobs = [job_svc.job_view(j) for j in job_svc.list_jobs(session, project.id)]
     return render(request, "jobs.html", {"project": project, "jobs": jobs})

@@ -10,7 +10,7 @@ from app.constants import DEFAULT_EVERY, DEFAULT_OVERLAP
 from app.db import write_transaction
 from app.errors import Conflict, Invalid, NotFound
 from app.models import Frame, FrameAssignment, Project, ProjectMember, User, Video
-from app.policy import can_see_project, is_admin
+from app.policy import can_review, can_see_project, is_admin
 from app.users.service import check_name
 from monoobs.grid import DEFAULT_CELL_SIZE
 from monoobs.labels import ANNOTATION_LABELS, LABEL_NAMES, NAME_TO_LABEL
@@ -93,6 +93,15 @@ def get_visible(session: Session, user: User, project_id: int) -> Project:
     """The project if ``user`` may see it; 404 otherwise (its existence is not revealed)."""
     project = session.get(Project, project_id)
     if project is None or not can_see_project(session, user, project):
+        raise NotFound(f"project {project_id} not found")
+    return project
+
+
+def get_reviewable(session: Session, user: User, project_id: int) -> Project:
+    """The project if ``user`` is an admin, or a reviewer who may see it; 404 otherwise (jobs,
+    models, predictions, agreement and reviews are not shown to annotators at all)."""
+    project = get_visible(session, user, project_id)
+    if not can_review(user):
         raise NotFound(f"project {project_id} not found")
     return project
 
