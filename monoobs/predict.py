@@ -32,6 +32,11 @@ worker process keeps the models it has seen in a small cache keyed by that diges
 
 The module knows nothing of the web or a database: callers pass ``progress(done, total)`` and
 ``cancel`` (a callable or ``threading.Event``), both checked between frames.
+
+Why one module of ~700 lines: the worker side (the model cache keyed by digest, the chunk
+runner) and the driver (decoder thread, in-flight bound, smoothing window) share one private
+protocol (what a chunk and a raw result are, how a digest finds its model); split, each half
+would have to expose that protocol as public API for the other.
 """
 
 from __future__ import annotations

@@ -6,6 +6,10 @@ and the library computes everything.  One consensus rule serves the whole app
 (:func:`consensus_grids`): the library's majority vote with the paper's tie rule (object wins),
 a minimum number of votes, and gold labels (a reviewer's adjudication) overriding it; the masks
 exports and training sets read it.  Plain functions, no FastAPI imports.
+
+Why ~500 lines in one module: ratings, report tables, the adjudication queue, gold labels and
+the consensus grids all read the same packed label query and the same gold map; they are one
+service over one pair of tables (labels, gold_labels).
 """
 
 from __future__ import annotations
