@@ -23,6 +23,7 @@ from app.db import TIMINGS, Checkpointer, make_engine, make_session_factory
 from app.error_handlers import install_error_handlers
 from app.jobs import routes as job_routes
 from app.jobs.runner import JobRunner
+from app.reviews import routes as review_routes
 from app.routes import admin, api_labels, api_projects, api_users, api_videos, auth, pages
 from app.security import RateLimiter
 from app.templating import templates
@@ -115,6 +116,7 @@ def create_app(settings: Settings | None = None, *, migrate: bool = True) -> Fas
     for module in (auth, pages, admin, api_users, api_projects, api_videos, api_labels):
         app.include_router(module.router)
     model_kinds.register()
-    for router in (job_routes.router, job_routes.pages, model_routes.router, model_routes.pages):
+    for router in (job_routes.router, job_routes.pages, model_routes.router, model_routes.pages,
+                   review_routes.router, review_routes.pages):
         app.include_router(router)
     return app

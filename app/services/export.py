@@ -30,21 +30,24 @@ from monoobs.grid import mask_to_cell_labels
 from monoobs.labels import LABEL_NAMES, UNLABELLED
 from monoobs.video import IMAGE_SUFFIXES, VideoError, list_images, read_image
 
-CSV_COLUMNS = ["project", "video", "frame_index", "row", "col", "annotator", "label", "time"]
+#: ``source`` (last): how the label came about, ``annotator``, ``review`` or ``prelabel``
+CSV_COLUMNS = ["project", "video", "frame_index", "row", "col", "annotator", "label", "time",
+               "source"]
 
 
 def label_rows(session: Session, project: Project, annotator: User | None = None) -> list[dict]:
     """Every stored label of the project (optionally one annotator's), in a stable order."""
     q = (select(Video.id, Frame.index, Label.row, Label.col, User.name, Label.label,
-                Label.updated_at)
+                Label.updated_at, Label.source)
          .join(Frame, Frame.id == Label.frame_id).join(Video, Video.id == Frame.video_id)
          .join(User, User.id == Label.annotator_id).where(Video.project_id == project.id)
          .order_by(Video.id, Frame.index, User.name, Label.row, Label.col))
     if annotator is not None:
         q = q.where(Label.annotator_id == annotator.id)
     return [{"project": project.name, "video": v, "frame_index": i, "row": r, "col": c,
-             "annotator": a, "label": LABEL_NAMES[lab], "time": t.isoformat() if t else None}
-            for v, i, r, c, a, lab, t in session.execute(q)]
+             "annotator": a, "label": LABEL_NAMES[lab], "time": t.isoformat() if t else None,
+             "source": src}
+            for v, i, r, c, a, lab, t, src in session.execute(q)]
 
 
 def to_csv(rows: list[dict]) -> str:

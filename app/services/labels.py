@@ -68,13 +68,17 @@ def _upsert(dialect: str):
         ins = (postgresql.insert if dialect == "postgresql" else sqlite.insert)(Label)
         _UPSERTS[dialect] = ins.on_conflict_do_update(
             index_elements=[Label.frame_id, Label.annotator_id, Label.row, Label.col],
-            set_={"label": ins.excluded.label, "updated_at": ins.excluded.updated_at})
+            set_={"label": ins.excluded.label, "source": ins.excluded.source,
+                  "updated_at": ins.excluded.updated_at})
     return _UPSERTS[dialect]
 
 
 def _apply(session: Session, frame: Frame, annotator: User, changed_by: User,
-           edits: dict[tuple[int, int], int | None], after: dict | None = None) -> int:
+           edits: dict[tuple[int, int], int | None], after: dict | None = None,
+           source: str = "annotator") -> int:
     """Write ``edits`` inside the caller's transaction; returns the number of cells changed.
+
+    ``source`` is stored on every written label (``annotator``, ``review``, ``prelabel``).
 
     ``after``, if given, is filled with the annotator's cells of the frame after the write
     (``{(row, col): code}``), read in the same transaction.
@@ -101,7 +105,7 @@ def _apply(session: Session, frame: Frame, annotator: User, changed_by: User,
             clears.append((r, c))
         else:
             upserts.append({"frame_id": frame.id, "annotator_id": annotator.id, "row": r, "col": c,
-                            "label": new, "updated_at": now})
+                            "label": new, "source": source, "updated_at": now})
     if upserts:
         session.execute(_upsert(session.get_bind().dialect.name), upserts)
     if clears:
@@ -122,8 +126,10 @@ def _apply(session: Session, frame: Frame, annotator: User, changed_by: User,
 
 def put_cells(session: Session, project: Project, frame: Frame, annotator: User,
               cells: list[CellEdit], *, changed_by: User | None = None,
-              result: list | None = None) -> int:
+              result: list | None = None, source: str = "annotator") -> int:
     """Upsert one frame's cells for ``annotator`` (``label=None`` clears); all or nothing.
+
+    ``source`` (``annotator``, ``review``, ``prelabel``) is stored on the written labels.
 
     Returns the number of cells changed; ``result``, if given, receives the annotator's cells
     of the frame after the write (as :func:`get_cells` would return them).
@@ -131,7 +137,7 @@ def put_cells(session: Session, project: Project, frame: Frame, annotator: User,
     edits = validate_edits(project, frame, cells)
     after: dict | None = {} if result is not None else None
     with write_transaction(session):
-        n = _apply(session, frame, annotator, changed_by or annotator, edits, after)
+        n = _apply(session, frame, annotator, changed_by or annotator, edits, after, source)
     if result is not None and after is not None:
         result.extend({"row": r, "col": c, "label": LABEL_NAMES[v]}
                       for (r, c), v in sorted(after.items()))

@@ -1,0 +1,126 @@
+"""Review of prediction jobs over HTTP: the review grid (JSON), the cached frame images and
+overlays, the overlay video, one frame's detail, accept / correct, and the two pages.
+Reviewers and admins of the project only; annotators get 404 for all of it."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import APIRouter, Query, Request, Response
+from fastapi.responses import FileResponse
+from pydantic import BaseModel, ConfigDict, Field
+
+from app.deps import CurrentUserDep, PageUserDep, SessionDep, SettingsDep
+from app.errors import Conflict, NotFound
+from app.jobs.routes import _visible_job
+from app.models import Job, Project, User
+from app.reviews import service as review_svc
+from app.routes.common import Id
+from app.schemas import PROBLEMS, CellIn
+from app.services import labels as label_svc
+from app.templating import render
+
+router = APIRouter(tags=["reviews"], responses=PROBLEMS)
+pages = APIRouter(tags=["pages"], include_in_schema=False)
+
+def _done_prediction_job(session, user: User, job_id: int) -> Job:
+    job = _visible_job(session, user, job_id)
+    if job.kind != "predict":
+        raise NotFound(f"job {job_id} is not a prediction job")
+    if job.status != "done":
+        raise Conflict(f"job {job_id} is {job.status}: it can be reviewed once it is done")
+    return job
+
+
+class ReviewIn(BaseModel):
+    """Accept a frame's predictions (``accept``) and/or correct cells (``cells``)."""
+
+    model_config = ConfigDict(extra="forbid")
+    accept: bool = Field(True, description="take every predicted cell (unknown ones skipped)")
+    cells: list[CellIn] = Field(default_factory=list, max_length=10_000,
+                              description="corrections: label names; null clears")
+
+
+@router.get("/api/jobs/{job_id}/review", summary="The review grid: every Nth predicted frame")
+def review(job_id: Id, session: SessionDep, user: CurrentUserDep,
+           step: Annotated[int | None, Query(ge=1, le=100_000)] = None,
+           sort: Annotated[str, Query(max_length=20)] = "frame",
+           filter: Annotated[str, Query(max_length=20)] = "all",
+           max_margin: Annotated[float | None, Query()] = None,
+           offset: Annotated[int, Query(ge=0)] = 0,
+           limit: Annotated[int, Query(ge=1, le=500)] = 60) -> dict:
+    """``step``: a multiple of the job's ``every``; ``sort``: ``frame`` | ``uncertainty``
+    (lowest margin first) | ``disagreement`` (most wrong cells against the labels first);
+    ``filter``: ``all`` | ``labelled`` | ``disagree`` | ``unreviewed``."""
+    job = _done_prediction_job(session, user, job_id)
+    return review_svc.review_list(session, job, user, step=step, sort=sort, filter=filter,
+                                  max_margin=max_margin, offset=offset, limit=limit)
+
+
+@router.get("/api/jobs/{job_id}/frames/{index}", summary="One predicted frame in detail")
+def frame_detail(job_id: Id, index: int, session: SessionDep,
+                 user: CurrentUserDep) -> dict:
+    job = _done_prediction_job(session, user, job_id)
+    return review_svc.frame_detail(session, job, index, user)
+
+
+def _jpeg(path) -> FileResponse:
+    return FileResponse(path, media_type="image/jpeg",
+                        headers={"Cache-Control": "private, max-age=3600"})
+
+
+@router.get("/api/jobs/{job_id}/frames/{index}/{kind}.jpg", response_class=FileResponse,
+            summary="A predicted frame: image, overlay, thumb (overlay) or thumbplain (JPEG)")
+def frame_image(job_id: Id, index: int, kind: str, session: SessionDep, settings: SettingsDep,
+                user: CurrentUserDep) -> FileResponse:
+    job = _done_prediction_job(session, user, job_id)
+    if index < 0:
+        raise NotFound(f"job {job_id} did not predict frame {index}")
+    review_svc.cached_path(settings, job.id, index, kind)  # 404 for an unknown kind
+    return _jpeg(review_svc.frame_image(session, settings, job, index, kind))
+
+
+@router.get("/api/jobs/{job_id}/overlay.mp4", response_class=FileResponse,
+            summary="The job's overlay video (cached)")
+def overlay_video(job_id: Id, session: SessionDep, settings: SettingsDep,
+                  user: CurrentUserDep) -> FileResponse:
+    job = _done_prediction_job(session, user, job_id)
+    return FileResponse(review_svc.overlay_video(session, settings, job), media_type="video/mp4",
+                        filename=f"job{job.id}-overlay.mp4")
+
+
+@router.post("/api/jobs/{job_id}/frames/{index}/review",
+             summary="Accept a frame's predictions and/or correct cells, as the caller's labels")
+def accept_frame(job_id: Id, index: int, body: ReviewIn, session: SessionDep,
+                 settings: SettingsDep, user: CurrentUserDep) -> dict:
+    """The cells become the caller's labels with ``source`` ``review`` (history kept); an
+    unknown prediction is skipped unless corrected; a frame that was not extracted for
+    labelling is created with the labels (one transaction)."""
+    job = _done_prediction_job(session, user, job_id)
+    edits = [label_svc.CellEdit(c.row, c.col, c.label) for c in body.cells]
+    return review_svc.accept(session, settings, job, index, user, cells=edits,
+                             accept_all=body.accept)
+
+
+# -- pages --------------------------------------------------------------------------------------
+@pages.get("/jobs/{job_id}/review")
+def review_page(job_id: Id, request: Request, session: SessionDep,
+                user: PageUserDep) -> Response:
+    job = _done_prediction_job(session, user, job_id)
+    project = session.get(Project, job.project_id)
+    video = review_svc.job_video(session, job)
+    return render(request, "review.html", {
+        "job": job, "project": project, "video": video, "every": review_svc.job_every(job),
+        "four_class": review_svc.is_four_class(job)})
+
+
+@pages.get("/jobs/{job_id}/review/{index}")
+def review_frame_page(job_id: Id, index: int, request: Request, session: SessionDep,
+                      user: PageUserDep) -> Response:
+    job = _done_prediction_job(session, user, job_id)
+    review_svc.prediction(session, job, index)
+    project = session.get(Project, job.project_id)
+    video = review_svc.job_video(session, job)
+    return render(request, "review_frame.html", {
+        "job": job, "project": project, "video": video, "index": index,
+        "four_class": review_svc.is_four_class(job)})
