@@ -71,13 +71,14 @@ def _jpeg(path) -> FileResponse:
 
 @router.get("/api/jobs/{job_id}/frames/{index}/{kind}.jpg", response_class=FileResponse,
             summary="A predicted frame: image, overlay, thumb (overlay) or thumbplain (JPEG)")
-def frame_image(job_id: Id, index: int, kind: str, session: SessionDep, settings: SettingsDep,
-                user: CurrentUserDep) -> FileResponse:
+def frame_image(job_id: Id, index: int, kind: str, request: Request, session: SessionDep,
+                settings: SettingsDep, user: CurrentUserDep) -> FileResponse:
     job = _done_prediction_job(session, user, job_id)
     if index < 0:
         raise NotFound(f"job {job_id} did not predict frame {index}")
     review_svc.cached_path(settings, job.id, index, kind)  # 404 for an unknown kind
-    return _jpeg(review_svc.frame_image(session, settings, job, index, kind))
+    return _jpeg(review_svc.frame_image(session, settings, job, index, kind,
+                                        request.app.state.session_factory))
 
 
 @router.get("/api/jobs/{job_id}/overlay.mp4", response_class=FileResponse,
@@ -104,9 +105,11 @@ def accept_frame(job_id: Id, index: int, body: ReviewIn, session: SessionDep,
 
 # -- pages --------------------------------------------------------------------------------------
 @pages.get("/jobs/{job_id}/review")
-def review_page(job_id: Id, request: Request, session: SessionDep,
+def review_page(job_id: Id, request: Request, session: SessionDep, settings: SettingsDep,
                 user: PageUserDep) -> Response:
+    """The grid page; the job's images start rendering (once) as the page is sent."""
     job = _done_prediction_job(session, user, job_id)
+    review_svc.start_warm(request.app.state.session_factory, settings, job.id)
     project = session.get(Project, job.project_id)
     video = review_svc.job_video(session, job)
     return render(request, "review.html", {

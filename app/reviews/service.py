@@ -17,8 +17,9 @@ from __future__ import annotations
 import os
 import shutil
 import threading
+import time
 import uuid
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import cv2
@@ -176,12 +177,53 @@ def warm_cache(session: Session, settings: Settings, job: Job) -> int:
         return done
 
 
-def frame_image(session: Session, settings: Settings, job: Job, index: int, kind: str) -> Path:
-    """The cached image file (rendered, with the job's other frames, when missing)."""
+_warmers: dict[int, threading.Thread] = {}
+_warm_errors: dict[int, str] = {}
+
+
+def start_warm(factory: Callable[[], Session], settings: Settings, job_id: int) -> threading.Thread:
+    """Render the job's missing images in a background thread (one per job at a time) with
+    its own session; a failure is kept for the requests waiting on it."""
+    with _locks_guard:
+        running = _warmers.get(job_id)
+        if running is not None and running.is_alive():
+            return running
+
+        def work() -> None:
+            try:
+                with factory() as session:
+                    job = session.get(Job, job_id)
+                    if job is not None:
+                        warm_cache(session, settings, job)
+                _warm_errors.pop(job_id, None)
+            except Exception as exc:  # noqa: BLE001 - reported to the waiting requests
+                _warm_errors[job_id] = str(exc) or type(exc).__name__
+
+        thread = threading.Thread(target=work, name=f"review-cache-{job_id}", daemon=True)
+        _warmers[job_id] = thread
+        thread.start()
+        return thread
+
+
+def frame_image(session: Session, settings: Settings, job: Job, index: int, kind: str,
+                factory: Callable[[], Session] | None = None, *,
+                timeout: float = 600.0) -> Path:
+    """The cached image file.  When it is missing the job's images are rendered in one pass
+    (in a background thread when ``factory`` is given: this request returns as soon as its
+    own file is written, the frames being rendered in order)."""
     prediction(session, job, index)
     path = cached_path(settings, job.id, index, kind)
-    if not path.is_file():
+    if path.is_file():
+        return path
+    if factory is None:
         warm_cache(session, settings, job)
+    else:
+        thread = start_warm(factory, settings, job.id)
+        end = time.monotonic() + timeout
+        while not path.is_file() and thread.is_alive() and time.monotonic() < end:
+            time.sleep(0.02)
+        if not path.is_file() and job.id in _warm_errors:
+            raise NotFound(_warm_errors[job.id])
     if not path.is_file():
         raise NotFound(f"frame {index} of job {job.id} could not be decoded from its video")
     return path
