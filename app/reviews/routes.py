@@ -7,6 +7,7 @@ from __future__ import annotations
 from typing import Annotated
 
 from fastapi import APIRouter, Query, Request, Response
+from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -71,14 +72,19 @@ def _jpeg(path) -> FileResponse:
 
 @router.get("/api/jobs/{job_id}/frames/{index}/{kind}.jpg", response_class=FileResponse,
             summary="A predicted frame: image, overlay, thumb (overlay) or thumbplain (JPEG)")
-def frame_image(job_id: Id, index: int, kind: str, request: Request, session: SessionDep,
-                settings: SettingsDep, user: CurrentUserDep) -> FileResponse:
+async def frame_image(job_id: Id, index: int, kind: str, request: Request,
+                      session: SessionDep, settings: SettingsDep,
+                      user: CurrentUserDep) -> FileResponse:
+    """On the event loop when the image is cached (a few indexed reads and a stat: the grid
+    asks for dozens at once); rendering a missing one waits in a worker thread."""
     job = _done_prediction_job(session, user, job_id)
     if index < 0:
         raise NotFound(f"job {job_id} did not predict frame {index}")
-    review_svc.cached_path(settings, job.id, index, kind)  # 404 for an unknown kind
-    return _jpeg(review_svc.frame_image(session, settings, job, index, kind,
-                                        request.app.state.session_factory))
+    path = review_svc.cached_path(settings, job.id, index, kind)  # 404 for an unknown kind
+    if not path.is_file():
+        path = await run_in_threadpool(review_svc.frame_image, session, settings, job, index,
+                                       kind, request.app.state.session_factory)
+    return _jpeg(path)
 
 
 @router.get("/api/jobs/{job_id}/overlay.mp4", response_class=FileResponse,

@@ -51,6 +51,9 @@ THUMB_ALPHA = 0.7
 SORTS = ("frame", "uncertainty", "disagreement")
 FILTERS = ("all", "labelled", "disagree", "unreviewed")
 
+#: marker file of a job's complete image cache (so a page open checks one file, not 4 per frame)
+COMPLETE = ".complete"
+
 _locks: dict[int, threading.Lock] = {}
 _locks_guard = threading.Lock()
 
@@ -152,11 +155,16 @@ def warm_cache(session: Session, settings: Settings, job: Job) -> int:
     """Render every predicted frame's images that are missing, in one pass over the video;
     returns how many frames were rendered (0 when the cache was complete)."""
     folder = cache_dir(settings, job.id)
+    complete = folder / COMPLETE
+    if complete.is_file():
+        return 0
     with _job_lock(job.id):
         grids = _job_grids(session, job)
         missing = {i for i in grids
                    if not all((folder / f"{i}.{k}.jpg").is_file() for k in IMAGE_KINDS)}
         if not missing:
+            folder.mkdir(parents=True, exist_ok=True)
+            complete.touch()
             return 0
         video = job_video(session, job)
         project = session.get(Project, job.project_id)
@@ -171,6 +179,9 @@ def warm_cache(session: Session, settings: Settings, job: Job) -> int:
                     render_frame(folder, fr.index, fr.image, grids[fr.index],
                                  cell_size=project.cell_size, distinct=distinct)
                     done += 1
+                    missing.discard(fr.index)
+            if not missing:
+                complete.touch()
         except VideoError as exc:
             raise NotFound(f"video {video.id} ({video.original_name}) cannot be read: "
                            f"{video_svc.public_message(str(exc), path, video.original_name)}") from None
@@ -178,6 +189,10 @@ def warm_cache(session: Session, settings: Settings, job: Job) -> int:
 
 
 _warmers: dict[int, threading.Thread] = {}
+#: what :func:`start_warm` returns when there is nothing to do (a thread that has ended)
+_DONE = threading.Thread(target=lambda: None)
+_DONE.start()
+_DONE.join()
 _warm_errors: dict[int, str] = {}
 
 
@@ -185,6 +200,8 @@ def start_warm(factory: Callable[[], Session], settings: Settings, job_id: int) 
     """Render the job's missing images in a background thread (one per job at a time) with
     its own session; a failure is kept for the requests waiting on it."""
     with _locks_guard:
+        if (cache_dir(settings, job_id) / COMPLETE).is_file():
+            return _DONE
         running = _warmers.get(job_id)
         if running is not None and running.is_alive():
             return running
@@ -211,10 +228,10 @@ def frame_image(session: Session, settings: Settings, job: Job, index: int, kind
     """The cached image file.  When it is missing the job's images are rendered in one pass
     (in a background thread when ``factory`` is given: this request returns as soon as its
     own file is written, the frames being rendered in order)."""
-    prediction(session, job, index)
     path = cached_path(settings, job.id, index, kind)
-    if path.is_file():
+    if path.is_file():  # only predicted frames are ever cached
         return path
+    prediction(session, job, index)
     if factory is None:
         warm_cache(session, settings, job)
     else:
