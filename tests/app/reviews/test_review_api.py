@@ -90,7 +90,9 @@ def test_images_and_overlay_pixels(ctx, project, predicted):
     path.write_bytes(video.content)
     assert len(VideoReader(path, count_frames=True)) == 6
     assert (cache / "overlay.mp4").is_file()
-    assert not [p for p in cache.iterdir() if p.name.startswith(".")]  # no temp left
+    assert not [p for p in cache.iterdir() if p.name.endswith(".partial")  # no temp left
+                or (p.name.startswith(".overlay") and p.suffix == ".mp4")]
+    assert (cache / ".complete").is_file()
 
 
 def test_frame_detail_scores_and_figures(ctx, project, predicted):
