@@ -1,6 +1,8 @@
 """Review of prediction jobs over HTTP: the review grid (JSON), the cached frame images and
-overlays, the overlay video, one frame's detail, accept / correct, and the two pages.
-Reviewers and admins of the project only; annotators get 404 for all of it."""
+overlays, the overlay video, one frame's detail, accept / correct, and the two pages:
+reviewers and admins of the project only, annotators get 404 for all of it.  Also the two
+annotator-facing uses of predictions: pre-labels of a frame (404 when the project has
+pre-labelling off) and the active-learning queue ``next-frames``."""
 
 from __future__ import annotations
 
@@ -15,10 +17,14 @@ from app.deps import CurrentUserDep, PageUserDep, SessionDep, SettingsDep
 from app.errors import Conflict, NotFound
 from app.jobs.routes import _visible_job
 from app.models import Job, Project, User
+from app.reviews import active as active_svc
+from app.reviews import prelabel as prelabel_svc
 from app.reviews import service as review_svc
 from app.routes.common import Id
 from app.schemas import PROBLEMS, CellIn
 from app.services import labels as label_svc
+from app.services import projects as project_svc
+from app.services import videos as video_svc
 from app.templating import render
 
 router = APIRouter(tags=["reviews"], responses=PROBLEMS)
@@ -133,3 +139,65 @@ def review_frame_page(job_id: Id, index: int, request: Request, session: Session
     return render(request, "review_frame.html", {
         "job": job, "project": project, "video": video, "index": index,
         "four_class": review_svc.is_four_class(job)})
+
+
+# -- pre-labelling (annotators too; 404 when the project has it off) -----------------------------
+class CellRef(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    row: int = Field(ge=0, le=10_000)
+    col: int = Field(ge=0, le=10_000)
+
+
+class ConfirmIn(BaseModel):
+    """Confirm these cells' pre-labels of job ``job_id`` as the caller's labels."""
+
+    model_config = ConfigDict(extra="forbid")
+    job_id: int = Field(ge=1)
+    cells: list[CellRef] = Field(max_length=100_000)
+
+
+@router.get("/api/frames/{frame_id}/prelabels", summary="A model's predictions of the frame, "
+            "as pre-labels (nothing is stored)")
+def get_prelabels(frame_id: Id, session: SessionDep, user: CurrentUserDep,
+                  job_id: Annotated[int | None, Query(ge=1)] = None,
+                  model_id: Annotated[int | None, Query(ge=1)] = None) -> dict:
+    """From the latest finished prediction job of the frame's video that covers its index
+    (or of ``model_id``, or job ``job_id``); unknown cells are not pre-labels."""
+    frame = video_svc.get_frame(session, user, frame_id)
+    return prelabel_svc.prelabels(session, frame, job_id=job_id, model_id=model_id)
+
+
+@router.post("/api/frames/{frame_id}/prelabels/confirm",
+             summary="Confirm pre-labels: they become the caller's labels (source prelabel)")
+def confirm_prelabels(frame_id: Id, body: ConfirmIn, session: SessionDep,
+                      user: CurrentUserDep) -> dict:
+    frame = video_svc.get_frame(session, user, frame_id)
+    if not label_svc.can_write(session, user, frame.video.project):
+        raise NotFound(f"frame {frame_id} not found")
+    return prelabel_svc.confirm(session, frame, user, job_id=body.job_id,
+                                cells=[(c.row, c.col) for c in body.cells])
+
+
+# -- active learning --------------------------------------------------------------------------
+@router.get("/api/projects/{project_id}/next-frames",
+            summary="The caller's frames to label next: where the latest model is least certain")
+def next_frames(project_id: Id, session: SessionDep, user: CurrentUserDep,
+                order: Annotated[str, Query(max_length=20)] = "uncertainty",
+                limit: Annotated[int, Query(ge=1, le=500)] = 20) -> dict:
+    """``order``: ``uncertainty`` (lowest mean score margin of the latest prediction first)
+    or ``change`` (largest share of cells changing from the neighbouring predicted frames)."""
+    project = project_svc.get_visible(session, user, project_id)
+    return active_svc.next_frames(session, project, user, order=order, limit=limit)
+
+
+@pages.get("/projects/{project_id}/label-next")
+def label_next(project_id: Id, session: SessionDep, user: PageUserDep,
+               order: Annotated[str, Query(max_length=20)] = "uncertainty") -> Response:
+    """"Label next": to the caller's frame the latest model is least certain about (or back
+    to the project page when every frame of theirs is labelled)."""
+    from fastapi.responses import RedirectResponse
+
+    project = project_svc.get_visible(session, user, project_id)
+    queue = active_svc.next_frames(session, project, user, order=order, limit=1)
+    target = queue["frames"][0]["annotate_url"] if queue["frames"] else f"/projects/{project.id}"
+    return RedirectResponse(target, status_code=303)

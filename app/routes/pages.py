@@ -95,6 +95,9 @@ def annotate(frame_id: Id, request: Request, session: SessionDep, user: PageUser
         "progress": project_svc.progress(session, project, user),
         "project": {"id": project.id, "name": project.name, "blind": project.blind},
         "can_write": label_svc.can_write(session, user, project),
+        # pre-labelling (app/reviews/prelabel.py): offered only when the project allows it
+        "prelabel_url": f"/api/frames/{frame.id}/prelabels" if project.prelabel else None,
+        "label_next_url": f"/projects/{project.id}/label-next",
     }
     name = "annotate.html" if _has_template("annotate.html") else "annotate_fallback.html"
     return render(request, name, context)

@@ -21,6 +21,7 @@ import { GridPainter } from "./paint.js";
 import { SaveQueue, backoff } from "./save-queue.js";
 import { StatusBar } from "./status.js";
 import { UndoHistory } from "./undo.js";
+import { attachPrelabels } from "./prelabel.js";
 
 const SELECTED_KEY = "monoobs.annotate.label";
 const OPACITY_KEY = "monoobs.annotate.opacity";
@@ -132,6 +133,7 @@ class AnnotatePage {
     window.addEventListener("online", () => this.queue.retryNow());
     this.selectLabel(this.current);
     this.updateUndoButtons();
+    if (this.cfg.prelabel_url) this.prelabels = attachPrelabels(this);
     this.load();
   }
 
