@@ -34,6 +34,7 @@ from app.db import write_transaction
 from app.errors import Conflict, Invalid, NotFound
 from app.models import Frame, Job, PredictionFrame, Project, User, Video
 from app.services import labels as label_svc
+from app.services import projects as project_svc
 from app.services import videos as video_svc
 from monoobs.labels import OBJECT, PREDICTION_NAMES, UNKNOWN, UNLABELLED
 from monoobs.overlay import overlay_frame
@@ -404,6 +405,7 @@ def frame_detail(session: Session, job: Job, index: int, reviewer: User) -> dict
         "classes": [PREDICTION_NAMES[int(c)] for c in (job.result or {}).get("classes", [])],
         "label_names": {str(k): v for k, v in PREDICTION_NAMES.items()},
         "label_set": project.label_set, "four_class": is_four_class(job),
+        "label_keys": {n: project_svc.LABEL_KEYS[n] for n in project.label_set},
         "frame_id": frame.id if frame is not None else None,
         "consensus": None if consensus is None else
         [[None if v == UNLABELLED else PREDICTION_NAMES[int(v)] for v in row]

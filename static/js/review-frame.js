@@ -2,7 +2,7 @@
 // (white wall, red object, unknown hatched), the consensus labels as outlines, the per-cell
 // decision values on hover, and the paper's figures for the frame and the whole video.
 // The reviewer corrects cells in paint mode (label keys 1-4, drag; right drag erases a
-// correction) and accepts: POST /api/jobs/{id}/frames/{index}/review {accept: true, cells}.
+// correction; the annotation page's label keys) and accepts: POST /api/jobs/{id}/frames/{index}/review {accept: true, cells}.
 
 import { fetchJson } from "./api.js";
 import { FrameViewer } from "./frame-viewer.js";
@@ -118,17 +118,17 @@ async function main() {
   showCorrections();
   figures();
   const keys = t("label-keys");
-  d.label_set.forEach((name, k) => {
+  d.label_set.forEach((name) => {
     const b = document.createElement("button");
     b.type = "button";
     b.dataset.label = name;
     b.dataset.testid = `label-${name}`;
-    b.textContent = `${k + 1} ${name}`;
+    b.textContent = `${d.label_keys[name]} ${name}`;
     b.addEventListener("click", () => select(name));
     keys.append(b);
   });
   const km = new Keymap();
-  d.label_set.forEach((name, k) => km.add({ keys: [String(k + 1)], label: name, down: () => select(name) }));
+  d.label_set.forEach((name) => km.add({ keys: [d.label_keys[name]], label: name, down: () => select(name) }));
   km.add({ keys: ["p"], label: "Paint mode", down: () => setMode(viewer.mode !== "paint"), repeat: false });
   km.add({ keys: ["Enter"], label: "Accept", down: accept, repeat: false });
   for (const b of viewer.keyBindings()) km.add(b);

@@ -43,9 +43,10 @@ def server(tmp_path_factory):
     data = root / "data"
     url, srv = start_live_server(data)
     try:
-        for name, role in (("boss", "admin"), ("rita", "reviewer"), ("anna", "annotator")):
+        for name, role in (("boss", "admin"), ("rita", "reviewer"), ("anna", "annotator"),
+                           ("nina", "annotator")):
             add_user(data, name, role, f"{name}-password")
-        tokens = {n: create_token(data, n) for n in ("boss", "rita", "anna")}
+        tokens = {n: create_token(data, n) for n in ("boss", "rita", "anna", "nina")}
         yield {"url": url, "clip": clip, "tokens": tokens, "server": srv}
     finally:
         stop(srv)
@@ -106,7 +107,7 @@ def test_review_walk(chromium, server):
                                          "label_set": ["wall", "object"]})
     assert p.status_code == 201, p.text
     pid = p.json()["id"]
-    for who in ("rita", "anna"):
+    for who in ("rita", "anna", "nina"):
         assert boss.post(f"/api/projects/{pid}/members", json={"user": who}).status_code == 201
     with open(server["clip"], "rb") as fh:
         v = boss.post(f"/api/projects/{pid}/videos", files={"file": ("clip.mp4", fh, "video/mp4")})
@@ -177,7 +178,7 @@ def test_review_walk(chromium, server):
     expect(root).to_have_attribute("data-ready", "true")
     was = by_index[0]["labels"][0][0]
     fix = "wall" if was == 3 else "object"
-    page.keyboard.press("1" if fix == "wall" else "2")
+    page.keyboard.press("1" if fix == "wall" else "4")  # the annotation page's keys
     expect(root).to_have_attribute("data-mode", "paint")
     page.get_by_test_id("cell-0-0").click()
     expect(page.get_by_test_id("corrections")).to_have_attribute("data-count", "1")
@@ -194,6 +195,45 @@ def test_review_walk(chromium, server):
     assert {x["source"] for x in mine.values()} == {"review"}
     assert {x["source"] for x in rows if x["annotator"] == "anna"} == {"annotator"}
     ctx.close()
+
+    # the models page plots the held-out error against the labelled cells
+    ctx, page = _log_in(chromium, server["url"], "rita", {"width": 1366, "height": 768})
+    page.goto(f"/projects/{pid}/models")
+    expect(page.get_by_test_id("learning-curve-svg")).to_be_visible()
+    expect(page.get_by_test_id("curve-point-1")).to_have_count(1)
+    expect(page.get_by_test_id("x-axis-label")).to_contain_text("labelled cells")
+    ctx.close()
+
+    # pre-labelling as an annotator: only what nina paints or confirms is exported
+    nctx, npage = _log_in(chromium, server["url"], "nina", {"width": 1366, "height": 768})
+    npage.goto(f"/projects/{pid}")
+    npage.get_by_test_id("label-next").click()
+    npage.wait_for_url("**/annotate/*")
+    f10 = next(f for f in frames if f["index"] == 10)
+    npage.goto(f"/annotate/{f10['id']}")
+    ann = npage.get_by_test_id("annotate")
+    expect(ann).to_have_attribute("data-ready", "true")
+    npage.get_by_test_id("prelabel-start").click()
+    known = sum(v in (0, 3) for row in by_index[10]["labels"] for v in row)
+    expect(ann).to_have_attribute("data-prelabels", str(known))
+    assert known >= 2
+    npage.keyboard.press("4")  # object
+    npage.get_by_test_id("cell-2-3").click()
+    expect(npage.get_by_test_id("save-state")).to_have_attribute("data-state", "saved")
+    expect(ann).to_have_attribute("data-prelabels", str(known - (by_index[10]["labels"][2][3] in (0, 3))))
+    rows = list(csv.DictReader(io.StringIO(boss.get(f"/api/projects/{pid}/export.csv").text)))
+    nina = [x for x in rows if x["annotator"] == "nina"]
+    assert [(x["row"], x["col"], x["label"], x["source"]) for x in nina] == [
+        ("2", "3", "object", "annotator")]  # the unconfirmed pre-labels are not exported
+    if _evidence():
+        npage.screenshot(path=str(EVIDENCE / "prelabel-1366x768.png"))
+    npage.keyboard.press("Enter")  # confirm the rest
+    expect(ann).to_have_attribute("data-prelabels", "0")
+    rows = list(csv.DictReader(io.StringIO(boss.get(f"/api/projects/{pid}/export.csv").text)))
+    nina = [x for x in rows if x["annotator"] == "nina"]
+    assert len(nina) == 1 + known - (by_index[10]["labels"][2][3] in (0, 3))
+    assert {x["source"] for x in nina if (x["row"], x["col"]) != ("2", "3")} == {"prelabel"}
+    nctx.close()
 
     # annotators get 404 on the review pages
     actx, apage = _log_in(chromium, server["url"], "anna", {"width": 1366, "height": 768})
