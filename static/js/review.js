@@ -22,12 +22,22 @@ function syncUrl() {
   history.replaceState(null, "", `${location.pathname}?${params()}`);
 }
 
+const every = Number(root.dataset.every);
+
+/** The step field as a multiple of the job's `every` (rounded to the nearest one, at least 1x). */
+function fixStep() {
+  const v = Math.max(1, Math.round(Number(t("step").value) / every) || 1) * every;
+  t("step").value = String(v);
+}
+
 function restore() {
   const q = new URLSearchParams(location.search);
-  for (const name of ["step", "sort", "filter"]) {
+  for (const name of ["sort", "filter"]) {
     const v = q.get(name);
     if (v && [...t(name).options].some((o) => o.value === v)) t(name).value = v;
   }
+  if (q.get("step")) t("step").value = q.get("step");
+  fixStep();
 }
 
 function applyOverlay() {
@@ -103,6 +113,7 @@ async function load(reset) {
 restore();
 for (const name of ["step", "sort", "filter"]) {
   t(name).addEventListener("change", () => {
+    fixStep();
     syncUrl();
     load(true);
   });

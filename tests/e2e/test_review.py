@@ -99,6 +99,11 @@ _CELL_MEANS = """async ([url, rows, cols, size]) => {
 }"""
 
 
+#: every thumbnail of the grid decoded
+_IMAGES_LOADED = """() => [...document.querySelectorAll(".rv-card img")].every(
+  (i) => i.complete && i.naturalWidth > 0)"""
+
+
 def test_review_walk(chromium, server):
     from playwright.sync_api import expect
 
@@ -147,8 +152,13 @@ def test_review_walk(chromium, server):
     page.wait_for_url(f"**/jobs/{jid}/review")
     expect(page.get_by_test_id("review")).to_have_attribute("data-ready", "true")
     expect(page.locator(".rv-card")).to_have_count(total)
-    page.get_by_test_id("step").select_option("10")
+    page.get_by_test_id("step").fill("10")
+    page.get_by_test_id("step").dispatch_event("change")
     expect(page.locator(".rv-card")).to_have_count(6)
+    page.get_by_test_id("step").fill("12")  # not a multiple of 5: the nearest one, 10
+    page.get_by_test_id("step").dispatch_event("change")
+    expect(page.get_by_test_id("step")).to_have_value("10")
+    expect(page).to_have_url(f"{server['url']}/jobs/{jid}/review?step=10&sort=frame&filter=all")
     pred = boss.get(f"/api/jobs/{jid}/predictions?limit=100").json()
     by_index = {f["frame_index"]: f for f in pred["frames"]}
     checked = {0: 0, 3: 0}
@@ -167,9 +177,10 @@ def test_review_walk(chromium, server):
             checked[code] = checked.get(code, 0) + 1
     assert checked[0] and checked[3], checked  # both colours were seen
     if _evidence():
-        page.get_by_test_id("step").select_option("5")
+        page.get_by_test_id("step").fill("5")
+        page.get_by_test_id("step").dispatch_event("change")
         expect(page.locator(".rv-card")).to_have_count(total)
-        page.wait_for_timeout(500)
+        page.wait_for_function(_IMAGES_LOADED)
         page.screenshot(path=str(EVIDENCE / "review-1366x768.png"))
 
     # the frame page: correct cell (0, 0) and accept
@@ -245,7 +256,7 @@ def test_review_walk(chromium, server):
         ctx, page = _log_in(chromium, server["url"], "rita", {"width": 1920, "height": 1080})
         page.goto(f"/jobs/{jid}/review?sort=uncertainty")
         expect(page.locator(".rv-card")).to_have_count(total)
-        page.wait_for_timeout(500)
+        page.wait_for_function(_IMAGES_LOADED)
         page.screenshot(path=str(EVIDENCE / "review-1920x1080.png"))
         page.goto(f"/jobs/{jid}/review/25")
         expect(page.get_by_test_id("review-frame")).to_have_attribute("data-ready", "true")
