@@ -6,7 +6,7 @@
 
 import { fetchJson } from "./api.js";
 
-const PAGE = 24; // about two screens of thumbnails; more load as the end comes into view
+const PAGE = 15; // about a screen and a half of thumbnails; more load as the end comes into view
 const root = document.getElementById("review");
 const t = (id) => root.querySelector(`[data-testid="${id}"]`);
 const jobId = root.dataset.jobId;
