@@ -32,6 +32,7 @@ from app.labels import routes as label_routes
 from app.limits import BodyLimits
 from app.projects import pages as project_pages
 from app.projects import routes as project_routes
+from app.reviews import routes as review_routes
 from app.security import RateLimiter
 from app.templating import templates
 from app.users import pages as user_pages
@@ -54,7 +55,7 @@ ROUTERS = (
     frame_routes.router, label_routes.router, label_routes.batch_router,
     export_routes.router,
     job_routes.router, job_routes.pages, model_routes.router, model_routes.pages,
-    agreement_routes.router, agreement_routes.pages,
+    agreement_routes.router, agreement_routes.pages, review_routes.router, review_routes.pages,
 )
 
 _SECURITY_HEADERS = [(b"x-content-type-options", b"nosniff"), (b"x-frame-options", b"DENY"),
