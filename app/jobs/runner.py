@@ -145,11 +145,21 @@ def default_workers() -> int:
 
 
 def _lower_priority() -> None:  # pragma: no cover - runs in the worker processes
-    """Pool workers yield the CPU to the web server (label saves stay fast during a job)."""
+    """Pool workers yield the CPU to the web server (label saves stay fast during a job), and
+    exit when the server is gone (a SIGKILLed server must not leave idle workers behind)."""
     try:
         os.nice(5)
     except OSError:
         pass
+    parent = os.getppid()
+
+    def watch() -> None:
+        while True:
+            time.sleep(1.0)
+            if os.getppid() != parent:
+                os._exit(0)
+
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
 
 
 def make_executor(settings: Settings) -> tuple[Executor, Callable[[], None]]:

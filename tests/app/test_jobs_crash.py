@@ -38,6 +38,19 @@ def _api(base, token, method, path, body=None, files=None):
         return e.code, json.loads(e.read() or b"null")
 
 
+def _children(pid: int) -> list[int]:
+    out = []
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                with open(f"/proc/{d}/stat") as f:
+                    if int(f.read().rsplit(")", 1)[1].split()[1]) == pid:
+                        out.append(int(d))
+            except OSError:
+                continue
+    return out
+
+
 def _wait(base, token, url, states, timeout=240):
     end = time.monotonic() + timeout
     while time.monotonic() < end:
@@ -107,8 +120,14 @@ def test_sigkill_during_a_prediction_job(tmp_path, server_env):
         while _api(base, token, "GET", pj["url"])[1]["done"] < 5:
             assert time.monotonic() < end, "the prediction job made no progress"
             time.sleep(0.1)
+        workers = _children(server.process.pid)
+        assert workers, "the prediction job runs on pool workers"
         os.kill(server.process.pid, signal.SIGKILL)
         server.process.wait(10)
+        end = time.monotonic() + 15  # the orphaned pool workers notice and exit
+        while any(os.path.exists(f"/proc/{w}") for w in workers) and time.monotonic() < end:
+            time.sleep(0.2)
+        assert not [w for w in workers if os.path.exists(f"/proc/{w}")], "orphaned workers"
     finally:
         stop(server)
 
