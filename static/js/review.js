@@ -14,6 +14,10 @@ const grid = t("review-grid");
 const more = t("load-more");
 const state = { offset: 0, total: 0, loading: false, opacity: 1, shown: true, seq: 0 };
 
+function needPlain() {
+  return !state.shown || state.opacity < 1;
+}
+
 function params() {
   return new URLSearchParams({ step: t("step").value, sort: t("sort").value, filter: t("filter").value });
 }
@@ -42,6 +46,9 @@ function restore() {
 
 function applyOverlay() {
   for (const img of grid.querySelectorAll("img.rv-over")) img.style.opacity = state.shown ? String(state.opacity) : "0";
+  if (needPlain()) {
+    for (const img of grid.querySelectorAll("img.rv-plain:not([src])")) img.src = img.dataset.src;
+  }
   root.dataset.opacity = String(state.opacity);
   root.dataset.overlayHidden = String(!state.shown);
 }
@@ -56,8 +63,12 @@ function card(f) {
   const thumb = document.createElement("div");
   thumb.className = "rv-thumb";
   const plain = new Image();
-  plain.src = f.plain_thumb_url;
+  // the plain thumbnail shows only through a faded or hidden overlay: fetched when first
+  // needed (the first screen then costs one image request per card, not two)
+  plain.dataset.src = f.plain_thumb_url;
+  if (needPlain()) plain.src = f.plain_thumb_url;
   plain.alt = "";
+  plain.className = "rv-plain";
   plain.loading = "lazy";
   const over = new Image();
   over.src = f.thumb_url;
