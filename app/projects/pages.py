@@ -3,27 +3,30 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, TypeVar
 
 from fastapi import APIRouter, Form, Request
 from fastapi.concurrency import run_in_threadpool
+from fastapi.exceptions import RequestValidationError
 from fastapi.responses import RedirectResponse, Response
+from pydantic import BaseModel, ValidationError
 
 from app.assignments import service as assignment_svc
-from app.constants import DEFAULT_EVERY, DEFAULT_OVERLAP
 from app.deps import AdminPageDep, Id, PageUserDep, SessionDep, SettingsDep, check_form_csrf
+from app.error_handlers import _validation_detail
 from app.errors import AppError, Invalid
 from app.policy import can_review, require_admin
 from app.projects import service as project_svc
+from app.projects.schemas import ProjectCreate, ProjectUpdate
 from app.templating import render
 from app.uploads import every_field, receive_upload
 from app.users import service as user_svc
 from app.videos import service as video_svc
-from monoobs.grid import DEFAULT_CELL_SIZE
 
 router = APIRouter(tags=["pages"], include_in_schema=False)
 admin_router = APIRouter(prefix="/admin", tags=["pages"], include_in_schema=False)
 Text = Annotated[str, Form(max_length=200)]
+M = TypeVar("M", bound=BaseModel)
 
 
 @router.get("/")
@@ -92,6 +95,15 @@ async def _project_error(request, session, user, project_id, exc: AppError) -> R
 
 
 # -- admin: projects ---------------------------------------------------------------------
+def _validated(schema: type[M], data: dict) -> M:
+    """``data`` (form strings) through the API's schema; :class:`Invalid` with the API's
+    message (``overlap: Input should be ...``) when it is refused, as the API answers 422."""
+    try:
+        return schema.model_validate(data)
+    except ValidationError as exc:
+        raise Invalid(_validation_detail(RequestValidationError(exc.errors()))) from None
+
+
 def _projects_page(request, session, admin, error=None, status=200) -> Response:
     return render(request, "admin_projects.html",
                   {"projects": project_svc.visible_projects(session, admin), "error": error,
@@ -108,22 +120,16 @@ async def create_project(request: Request, session: SessionDep, admin: AdminPage
     form = await request.form(max_files=0, max_fields=20)
     check_form_csrf(request, str(form.get("csrf_token", "")))
     try:
-        def as_int(key: str, default: int) -> int:
-            value = str(form.get(key, "") or default)
-            if not value.isdigit():
-                raise ValueError(key)
-            return int(value)
-
-        try:
-            every, cell, overlap = (as_int("every", DEFAULT_EVERY),
-                                    as_int("cell_size", DEFAULT_CELL_SIZE),
-                                    as_int("overlap", DEFAULT_OVERLAP))
-        except ValueError as exc:
-            raise Invalid(f"{exc} must be a positive integer") from None
-        labels = [str(v) for v in form.getlist("label_set")] or None
+        fields = {k: str(form.get(k, "")).strip() for k in ("every", "cell_size", "overlap")}
+        body = _validated(ProjectCreate, {
+            "name": str(form.get("name", "")).strip(),
+            "label_set": [str(v) for v in form.getlist("label_set")] or None,
+            "blind": form.get("blind", "") in ("on", "1", "true"),
+            **{k: v for k, v in fields.items() if v}})
         project = project_svc.create_project(
-            session, str(form.get("name", "")).strip(), label_set=labels, cell_size=cell,
-            every=every, overlap=overlap, blind=form.get("blind", "") in ("on", "1", "true"))
+            session, body.name, label_set=[str(n) for n in body.label_set]
+            if body.label_set is not None else None, cell_size=body.cell_size,
+            every=body.every, overlap=body.overlap, blind=body.blind)
     except AppError as exc:
         return _projects_page(request, session, admin, exc.detail, exc.status)
     return RedirectResponse(f"/admin/projects/{project.id}", status_code=303)
@@ -176,8 +182,9 @@ def project_settings(project_id: Id, request: Request, session: SessionDep, admi
     check_form_csrf(request, csrf_token)
     project = project_svc.get_visible(session, admin, project_id)
     try:
-        k = int(overlap) if overlap.isdigit() else None
-        project_svc.update_project(session, project, overlap=k, blind=blind in ("on", "1", "true"))
+        body = _validated(ProjectUpdate, {"overlap": overlap.strip() or None,
+                                          "blind": blind in ("on", "1", "true")})
+        project_svc.update_project(session, project, overlap=body.overlap, blind=body.blind)
     except AppError as exc:
         return _project_page(request, session, admin, project_id, exc.detail, exc.status)
     return RedirectResponse(f"/admin/projects/{project_id}", status_code=303)
