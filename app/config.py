@@ -27,6 +27,9 @@ class Settings(BaseSettings):
     #: frames of 48 cells)
     max_body_kb: int = Field(default=4096, gt=0)
     max_zip_images: int = 5000
+    #: width x height of one image or video frame, read from its header before decoding (a
+    #: decoded frame costs 3 bytes a pixel: 40 million is ~120 MB; 4K UHD is 8.3 million)
+    max_image_pixels: int = Field(default=40_000_000, gt=0)
     session_max_age: int = 14 * 24 * 3600
     cookie_secure: bool = False
     #: send ``Server-Timing`` (app / lock / commit durations) on every response; off hides

@@ -123,7 +123,11 @@ async def receive_upload(request: Request, settings: Settings, *, file_field: st
             if name != file_field or up.path is not None:
                 state["kind"] = "skip"
                 return
-            fname = opts[b"filename"].decode("utf-8", "replace")
+            try:
+                fname = opts[b"filename"].decode("utf-8")
+            except UnicodeDecodeError:
+                raise BadRequest("the file name is not valid UTF-8: rename the file (or send "
+                                 "its name UTF-8 encoded)") from None
             up.filename = check_file_name(fname)
             up.path = settings.tmp_dir / f"upload-{uuid.uuid4().hex}"
             state["fh"] = open(up.path, "wb")  # noqa: SIM115 - closed in on_part_end/finally

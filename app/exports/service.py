@@ -201,6 +201,12 @@ def import_labelled_set(session: Session, settings: Settings, project: Project, 
     prev_files = {p.stem: p for p in list_images(prev_dir)} if prev_dir.is_dir() else {}
     prevs: dict[int, Path] = {}
     prev_names: dict[int, str] = {}
+    for img in images:  # every header before any image is decoded (image bombs)
+        video_svc.check_image_header(settings, img, f"{display}: images/{img.name}")
+        for extra, rel in ((prev_files.get(img.stem), "prev"),
+                           (masks_dir / f"{img.stem}.png", "masks")):
+            if extra is not None and extra.is_file():
+                video_svc.check_image_header(settings, extra, f"{display}: {rel}/{extra.name}")
     for i, img in enumerate(images):
         try:
             shape = read_image(img).shape[:2]

@@ -40,6 +40,7 @@ def start_extract_job(session: Session, settings: Settings, runner: JobRunner | 
             raise Invalid(f"{original_name}: file is empty")
         if size > settings.max_upload_bytes:
             raise PayloadTooLarge(f"upload larger than {settings.max_upload_mb:g} MB")
+        video_svc.check_content(tmp_path, original_name)
         stored = f"{uuid.uuid4().hex}{Path(original_name).suffix.lower()}"
         settings.uploads_dir.mkdir(parents=True, exist_ok=True)
         tmp_path.replace(settings.uploads_dir / stored)

@@ -10,6 +10,7 @@ import os
 import re
 import shutil
 import uuid
+import warnings
 import zipfile
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -18,6 +19,7 @@ from typing import Any
 
 import cv2
 import numpy as np
+from PIL import Image
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
@@ -66,6 +68,78 @@ def check_file_name(name: str | None) -> str:
         raise UnsupportedMedia(f"unsupported file type {suffix or '(none)'!r}; expected a video "
                                f"({', '.join(VIDEO_SUFFIXES)}) or a .zip of images")
     return name
+
+
+#: leading bytes of still-image formats (and a zip), to refuse one under a video name
+_MAGIC: tuple[tuple[bytes, str], ...] = (
+    (b"\x89PNG\r\n\x1a\n", "a still image (PNG)"), (b"\xff\xd8\xff", "a still image (JPEG)"),
+    (b"GIF87a", "a still image (GIF)"), (b"GIF89a", "a still image (GIF)"),
+    (b"BM", "a still image (BMP)"), (b"II*\x00", "a still image (TIFF)"),
+    (b"MM\x00*", "a still image (TIFF)"), (b"PK\x03\x04", "a zip archive"),
+)
+
+
+def check_content(path: Path, name: str) -> None:
+    """``UnsupportedMedia`` when the file's leading bytes contradict its name's claim.
+
+    OpenCV reads a PNG or JPEG as a one-frame "video", so a still image renamed ``.mp4``
+    would be stored as a video; a zip under a video name, or anything but a zip under
+    ``.zip``, is refused the same way.
+    """
+    with open(path, "rb") as f:
+        head = f.read(16)
+    suffix = Path(name).suffix.lower()
+    what = next((label for magic, label in _MAGIC if head.startswith(magic)), None)
+    if head[:4] == b"RIFF" and head[8:12] == b"WEBP":
+        what = "a still image (WebP)"
+    if suffix in VIDEO_SUFFIXES and what is not None:
+        raise UnsupportedMedia(f"{name}: {what} under a video name ({suffix}); upload a video, "
+                               f"or images as a .zip")
+    if suffix in ARCHIVE_SUFFIXES and not head.startswith((b"PK\x03\x04", b"PK\x05\x06")):
+        raise UnsupportedMedia(f"{name}: not a zip archive"
+                               + (f" ({what} under a .zip name)" if what else ""))
+
+
+def check_pixels(settings: Settings, width: int, height: int, where: str) -> None:
+    """``PayloadTooLarge`` when ``width x height`` exceeds ``settings.max_image_pixels``
+    (checked from a header before anything is decoded: a decoded frame costs 3 bytes a pixel)."""
+    if width * height > settings.max_image_pixels:
+        raise PayloadTooLarge(f"{where}: {width}x{height} is {width * height / 1e6:.1f} million "
+                              f"pixels, more than the limit of "
+                              f"{settings.max_image_pixels / 1e6:g} million "
+                              f"(MONOOBS_MAX_IMAGE_PIXELS)")
+
+
+def check_image_header(settings: Settings, path: Path, where: str) -> None:
+    """Read an image file's size from its header only (Pillow opens lazily: ``.size`` without
+    ``.load()``) and refuse it before it is decoded when it has too many pixels;
+    ``Invalid`` when no image header can be read."""
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            with Image.open(path) as im:
+                width, height = im.size
+    except Image.DecompressionBombError:  # over Pillow's own limit (179 million pixels)
+        raise PayloadTooLarge(f"{where}: the image has more pixels than the limit of "
+                              f"{settings.max_image_pixels / 1e6:g} million "
+                              f"(MONOOBS_MAX_IMAGE_PIXELS)") from None
+    except (OSError, ValueError, SyntaxError):
+        raise Invalid(f"{where}: not a readable image") from None
+    check_pixels(settings, width, height, where)
+
+
+def check_video_header(settings: Settings, path: Path, display: str) -> None:
+    """The container's frame width and height (OpenCV's properties, read when it opens,
+    before a frame is decoded) against ``settings.max_image_pixels``."""
+    cap = cv2.VideoCapture(str(path))
+    try:
+        if not cap.isOpened():
+            return  # the reader says why it cannot be read
+        width = int(cap.get(cv2.CAP_PROP_FRAME_WIDTH) or 0)
+        height = int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT) or 0)
+    finally:
+        cap.release()
+    check_pixels(settings, width, height, display)
 
 
 #: frames a container header may list beyond those that decode before the file counts as
@@ -142,6 +216,11 @@ def _extract(settings: Settings, source: Path, display: str, every: int, cell_si
     (index - 1; none for frame 0).  An image folder has no frame before another unless
     ``prevs`` gives one (image index -> file), as a labelled set's ``prev/`` does.
     ``progress(done, total)`` is called per sampled frame (the extract job's progress)."""
+    if source.is_dir():
+        for image in list_images(source):
+            check_image_header(settings, image, f"{display}: {image.name}")
+    else:
+        check_video_header(settings, source, display)
     try:
         info = VideoReader(source, count_frames=True).info
     except VideoError as exc:
@@ -173,6 +252,7 @@ def _extract(settings: Settings, source: Path, display: str, every: int, cell_si
             _write_frame(folder, name, fr.image, fmt)
             if prevs is not None and fr.index in prevs:
                 where = (prev_display or {}).get(fr.index, f"prev of frame {fr.index}")
+                check_image_header(settings, prevs[fr.index], f"{display}: {where}")
                 try:
                     prev = read_image(prevs[fr.index], color=True)
                 except VideoError as exc:
@@ -303,6 +383,7 @@ def ingest_upload(session: Session, settings: Settings, project: Project, tmp_pa
             raise Invalid(f"{original_name}: file is empty")
         if size > settings.max_upload_bytes:
             raise PayloadTooLarge(f"upload larger than {settings.max_upload_mb:g} MB")
+        check_content(tmp_path, original_name)
         if is_zip:
             uz = _unzip_images(settings, tmp_path, original_name)
             unzipped = uz.folder
