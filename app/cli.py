@@ -1,4 +1,4 @@
-"""The web app's commands in ``monoobs``: ``serve``, ``db upgrade``, ``user add|deactivate|activate``,
+"""The web app's commands in ``monoobs``: ``serve``, ``db upgrade|backup|restore``, ``user add|deactivate|activate``,
 ``token create|list|revoke``, ``project ...``.
 
 The library's CLI finds this module through the entry point ``monoobs.commands`` (``app =
@@ -46,6 +46,30 @@ def register(sub: argparse._SubParsersAction) -> None:
     up.add_argument("revision", nargs="?", default="head")
     _data_arg(up)
     up.set_defaults(func=run_db_upgrade)
+
+    bk = db.add_parser("backup", help="copy the SQLite database to OUT while the server runs "
+                                      "(SQLite's online backup; PostgreSQL: use pg_dump)",
+                       description="Copy the SQLite database to OUT with SQLite's online backup "
+                                   "API (safe while the server writes); the copy is written "
+                                   "under a temp name and renamed, so OUT is never half-"
+                                   "written.  For PostgreSQL use pg_dump (the command is "
+                                   "printed).")
+    bk.add_argument("out", type=Path, metavar="OUT")
+    bk.add_argument("--force", action="store_true", help="replace OUT if it exists")
+    _data_arg(bk)
+    bk.set_defaults(func=run_db_backup)
+    rs = db.add_parser("restore", help="replace the SQLite database with a backup (stop the "
+                                       "server first)",
+                       description="Replace the data directory's SQLite database with the "
+                                   "backup IN (checked first; written under a temp name and "
+                                   "renamed).  Stop the server first.  The uploads/ and "
+                                   "frames/ folders are not in the database: copy them with "
+                                   "it.  For PostgreSQL use pg_restore.")
+    rs.add_argument("source", type=Path, metavar="IN")
+    rs.add_argument("--force", action="store_true",
+                    help="replace an existing database (its labels are lost)")
+    _data_arg(rs)
+    rs.set_defaults(func=run_db_restore)
 
     user = sub.add_parser("user", help="accounts").add_subparsers(dest="user_cmd", metavar="COMMAND")
     add = user.add_parser("add", help="create an account (prints a generated password unless "
@@ -178,6 +202,104 @@ def run_db_upgrade(args: argparse.Namespace) -> int:
     settings = _settings(args)
     upgrade(settings, args.revision)
     print(f"database at {settings.db_url.split('@')[-1]} is at revision {args.revision}")
+    return 0
+
+
+def _sqlite_path(settings, verb: str) -> Path:
+    """The SQLite file of ``settings``; ``CLIError`` naming pg_dump/pg_restore otherwise."""
+    from sqlalchemy.engine import make_url
+
+    url = make_url(settings.db_url)
+    if not settings.is_sqlite:
+        plain = url.set(drivername="postgresql").render_as_string(hide_password=True)
+        tool = ("pg_dump --format=custom --file OUT" if verb == "backup"
+                else "pg_restore --clean --if-exists --dbname")
+        raise CLIError(f"db {verb} is for SQLite; this database is PostgreSQL: run "
+                       f"`{tool} '{plain}'`" + (" IN" if verb == "restore" else ""))
+    if not url.database or url.database == ":memory:":
+        raise CLIError(f"db {verb}: the database is not a SQLite file")
+    return Path(url.database)
+
+
+def _sqlite_copy(source: Path, target: Path) -> None:
+    """Copy the database ``source`` to ``target`` with SQLite's online backup API (a
+    consistent snapshot even while another process writes), via a temp file in ``target``'s
+    folder that is checked (``PRAGMA integrity_check``) and then renamed onto ``target``."""
+    import os
+    import sqlite3
+    import uuid
+
+    tmp = target.with_name(f".{target.name}.tmp-{uuid.uuid4().hex[:8]}")
+    try:
+        # one step (pages=-1): a single read transaction, so a consistent snapshot; in WAL mode
+        # the server's writers go on meanwhile
+        src = sqlite3.connect(source, timeout=30)
+        try:
+            dst = sqlite3.connect(tmp)
+            try:
+                src.backup(dst)
+                dst.execute("PRAGMA journal_mode=DELETE")  # one self-contained file
+                ok = dst.execute("PRAGMA integrity_check").fetchone()[0]
+            finally:
+                dst.close()
+        finally:
+            src.close()
+        if ok != "ok":
+            raise CLIError(f"{source}: the copy failed its integrity check: {ok}")
+        os.replace(tmp, target)
+    except sqlite3.DatabaseError as exc:
+        raise CLIError(f"{source}: not a readable SQLite database ({exc})") from None
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def run_db_backup(args: argparse.Namespace) -> int:
+    """``monoobs db backup OUT``: a consistent copy of the SQLite database while it is in use."""
+    settings = _settings(args)
+    source = _sqlite_path(settings, "backup")
+    out = args.out
+    if not source.is_file():
+        raise CLIError(f"no database at {source}: nothing to back up")
+    if out.is_dir():
+        raise CLIError(f"{out} is a folder: give the backup's file name, e.g. {out}/monoobs.sqlite3")
+    if not out.parent.is_dir():
+        raise CLIError(f"{out.parent}: no such folder")
+    if out.exists() and not args.force:
+        raise CLIError(f"{out} exists: pass --force to replace it")
+    if out.resolve() == source.resolve():
+        raise CLIError(f"{out} is the database itself")
+    _sqlite_copy(source, out)
+    print(f"backed up {source} to {out} ({out.stat().st_size} bytes)")
+    return 0
+
+
+def run_db_restore(args: argparse.Namespace) -> int:
+    """``monoobs db restore IN``: replace the (stopped) server's SQLite database by a backup."""
+    import sqlite3
+
+    settings = _settings(args)
+    target = _sqlite_path(settings, "restore")
+    source = args.source
+    if not source.is_file():
+        raise CLIError(f"{source}: no such file")
+    try:
+        conn = sqlite3.connect(source)
+        try:
+            tables = {r[0] for r in conn.execute("SELECT name FROM sqlite_master")}
+        finally:
+            conn.close()
+    except sqlite3.DatabaseError:
+        raise CLIError(f"{source}: not a SQLite database") from None
+    if "alembic_version" not in tables:
+        raise CLIError(f"{source}: not a monoobs database (no alembic_version table)")
+    if target.exists() and not args.force:
+        raise CLIError(f"{target} exists: stop the server and pass --force to replace it "
+                       f"(its current contents are lost)")
+    target.parent.mkdir(parents=True, exist_ok=True)
+    _sqlite_copy(source, target)
+    for stale in ("-wal", "-shm", "-journal"):  # the replaced database's, not the backup's
+        Path(f"{target}{stale}").unlink(missing_ok=True)
+    print(f"restored {source} to {target}; `monoobs serve` applies any newer migrations")
     return 0
 
 
