@@ -13,7 +13,7 @@ from pydantic import BaseModel, ValidationError
 
 from app.assignments import service as assignment_svc
 from app.deps import AdminPageDep, Id, PageUserDep, SessionDep, SettingsDep, check_form_csrf
-from app.error_handlers import _validation_detail
+from app.error_handlers import validation_detail
 from app.errors import AppError, Invalid
 from app.policy import can_review, require_admin
 from app.projects import service as project_svc
@@ -101,7 +101,7 @@ def _validated(schema: type[M], data: dict) -> M:
     try:
         return schema.model_validate(data)
     except ValidationError as exc:
-        raise Invalid(_validation_detail(RequestValidationError(exc.errors()))) from None
+        raise Invalid(validation_detail(RequestValidationError(exc.errors()))) from None
 
 
 def _projects_page(request, session, admin, error=None, status=200) -> Response:
