@@ -35,6 +35,7 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from app.config import Settings
 from app.db import write_transaction
+from app.errors import AppError
 from app.models import Job, utcnow
 
 log = logging.getLogger("monoobs.jobs")
@@ -320,7 +321,10 @@ class JobRunner:
                            "start it again")
             else:
                 message = job_error_message(exc)
-            log.warning("job %s failed: %s", job_id, message, exc_info=True)
+            # a refusal of the input (the user's to fix) is logged as one line; anything
+            # unexpected with its traceback
+            log.warning("job %s failed: %s", job_id, message,
+                        exc_info=not isinstance(exc, _EXPECTED))
             if ctx is not None:
                 try:
                     ctx.log(f"failed: {message}")
@@ -332,9 +336,15 @@ class JobRunner:
                 self._cancel.pop(job_id, None)
 
 
+#: failures whose message is the whole story (bad input, a library's one-line refusal)
+_EXPECTED = (AppError, JobError, ValueError, OSError)
+
+
 def job_error_message(exc: BaseException) -> str:
     """The user-facing text of a job's failure: its message, or the exception's type and
     the last frame of its traceback when it has none."""
+    if isinstance(exc, AppError):
+        return exc.detail.splitlines()[0][:2000] if exc.detail else type(exc).__name__
     text = str(exc).strip()
     if isinstance(exc, JobError | ValueError | OSError) and text:
         return text.splitlines()[0][:2000]

@@ -71,7 +71,8 @@ def test_streamed_csv_is_the_in_memory_csv(video, tmp_path):
 
 def test_a_failure_half_way_leaves_nothing(data_dir, tmp_path, capsys):
     """An image folder whose sixth image is not an image: the stream fails after five frames
-    were written; no table and no temporary file are left, the error is one line."""
+    were written; no table and no temporary file are left, the error is one line (exit 1: a
+    runtime failure, not a usage error)."""
     import shutil
 
     frames = sorted((data_dir / "sam2-bedroom-video" / "frames").glob("*.jpg"))[:8]
@@ -85,7 +86,7 @@ def test_a_failure_half_way_leaves_nothing(data_dir, tmp_path, capsys):
     for suffix in (".npz", ".csv"):
         capsys.readouterr()
         assert main(["features", str(src), "--every", "1", "--fit-frames", "2", "--set",
-                     "brightness", "--out", str(out_dir / f"t{suffix}"), "--quiet"]) == 2
+                     "brightness", "--out", str(out_dir / f"t{suffix}"), "--quiet"]) == 1
         err = capsys.readouterr().err.strip()
         assert "00005.jpg" in err and "\n" not in err
         assert list(out_dir.iterdir()) == []
