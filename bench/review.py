@@ -31,7 +31,7 @@ sys.path.insert(0, str(REPO))
 FIRST_SCREEN = """() => {
   const root = document.getElementById("review");
   if (!root || root.dataset.ready !== "true") return false;
-  const imgs = [...document.querySelectorAll(".rv-card img")].filter((i) => {
+  const imgs = [...document.querySelectorAll(".rv-card img[src]")].filter((i) => {
     const r = i.getBoundingClientRect();
     return r.top < innerHeight && r.bottom > 0;
   });

@@ -100,7 +100,7 @@ _CELL_MEANS = """async ([url, rows, cols, size]) => {
 
 
 #: every thumbnail of the grid decoded
-_IMAGES_LOADED = """() => [...document.querySelectorAll(".rv-card img")].every(
+_IMAGES_LOADED = """() => [...document.querySelectorAll(".rv-card img[src]")].every(
   (i) => i.complete && i.naturalWidth > 0)"""
 
 
