@@ -33,10 +33,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 from sklearn.utils.validation import check_is_fitted
 
-from monoobs.extract import FeatureExtractor, FrameInput, raw_cell_features
-
 # the frame iterator of monoobs.extract, under a public name here until extract.py exports one
-from monoobs.extract import _iter_inputs as iter_inputs
+from monoobs.extract import FeatureExtractor, FrameInput, iter_inputs, raw_cell_features
 from monoobs.grid import DEFAULT_CELL_SIZE, grid_shape
 
 #: the context blocks, in output order

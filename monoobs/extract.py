@@ -208,7 +208,7 @@ def _shared_blocks(f: np.ndarray, families: Sequence[str], cell_size: int,
     return out
 
 
-def _iter_inputs(X: Iterable[FrameInput]) -> Iterable[tuple[np.ndarray, np.ndarray | None]]:
+def iter_inputs(X: Iterable[FrameInput]) -> Iterable[tuple[np.ndarray, np.ndarray | None]]:
     if isinstance(X, np.ndarray) and X.ndim in (2, 3) and X.dtype != object:
         # a single frame given bare would be ambiguous with a stack of 2-D frames
         if X.ndim == 2:
@@ -270,7 +270,7 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
         families = self._validate_params()
         parts: dict[str, list[np.ndarray]] = {f: [] for f in families}
         n = 0
-        for frame, prev in _iter_inputs(X):
+        for frame, prev in iter_inputs(X):
             raw = raw_cell_features(frame, prev, families=families, cell_size=self.cell_size,
                                     edge=self.edge)
             for f in families:

@@ -56,7 +56,8 @@ class Frame:
     image: np.ndarray
 
 
-def _natural_key(name: str) -> list[object]:
+def natural_key(name: str) -> list[object]:
+    """Sort key for file names with numbers in them: ``img2`` before ``img10``."""
     return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", name)]
 
 
@@ -64,7 +65,7 @@ def list_images(folder: str | os.PathLike[str]) -> list[Path]:
     """Image files of a folder in natural (numeric) order."""
     folder = Path(folder)
     files = [p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES and p.is_file()]
-    return sorted(files, key=lambda p: _natural_key(p.name))
+    return sorted(files, key=lambda p: natural_key(p.name))
 
 
 def _to_mode(bgr: np.ndarray, color: bool) -> np.ndarray:

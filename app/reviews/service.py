@@ -10,6 +10,10 @@ own tints when the model predicts four classes) and cached per job and frame und
 decoded once, in one sequential pass over the job's frames, the first time any of them is
 asked for (a video decoder can only seek exactly by reading from the start); files are written
 under a temporary name and renamed, so a reader never sees half an image.
+
+Why ~520 lines in one module: the image cache, the grid, the frame detail and accept all work
+on the same job's predicted frames and the same cache folder; the pre-labelling and active
+learning parts, which only read predictions, live in their own modules.
 """
 
 from __future__ import annotations

@@ -2,6 +2,10 @@
 
 Every upload is stored under a generated name in ``data_dir``; the uploader's file name is kept
 only as display text.  On any failure the temp files, extracted frames and rows are removed.
+
+Why ~490 lines in one module: every way a video or image set comes in (upload, zip, server
+folder, the extract job) runs through the same checks (name, content, pixels, completeness)
+and the one extractor; split, the checks would drift apart between the ways in.
 """
 
 from __future__ import annotations
@@ -299,7 +303,7 @@ def _unzip_images(settings: Settings, archive: Path, display: str) -> _Unzipped:
     Images in a folder named ``prev`` are not frames: ``prev/STEM.png`` is the frame before
     the image ``STEM`` (any folder), as in a labelled set; one without such an image is ignored.
     """
-    from monoobs.video import _natural_key
+    from monoobs.video import natural_key
 
     try:
         zf = zipfile.ZipFile(archive)
@@ -319,7 +323,7 @@ def _unzip_images(settings: Settings, archive: Path, display: str) -> _Unzipped:
         if total > 4 * settings.max_upload_bytes:
             raise PayloadTooLarge(f"{display}: the images unpack to more than "
                                   f"{4 * settings.max_upload_mb:g} MB")
-        members.sort(key=lambda m: _natural_key(Path(m.filename).name))
+        members.sort(key=lambda m: natural_key(Path(m.filename).name))
         folder = settings.tmp_dir / f"unzip-{uuid.uuid4().hex}"
         folder.mkdir(parents=True)
         (folder / "prev").mkdir()
