@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import csv
 import io
+import time
 
 import cv2
 import numpy as np
@@ -79,8 +80,12 @@ def test_images_and_overlay_pixels(ctx, project, predicted):
         t = ctx.client.get(f"/api/jobs/{jid}/frames/0/{kind}.jpg", headers=R)
         assert t.status_code == 200 and len(t.content) < 30_000
         assert _decode(t.content).shape[1] == 240
-    # cached under the data dir, one set per predicted frame
+    # cached under the data dir, one set per predicted frame (the background pass that renders
+    # the rest may still run when a request's own image is ready: wait for its marker)
     cache = ctx.settings.data_dir / "cache" / "overlays" / f"job{jid}"
+    end = time.monotonic() + 60
+    while not (cache / ".complete").is_file() and time.monotonic() < end:
+        time.sleep(0.05)
     assert len(list(cache.glob("*.overlay.jpg"))) == 6
     assert ctx.client.get(f"/api/jobs/{jid}/frames/3/image.jpg", headers=R).status_code == 404
     assert ctx.client.get(f"/api/jobs/{jid}/frames/0/other.jpg", headers=R).status_code == 404
