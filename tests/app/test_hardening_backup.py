@@ -154,3 +154,72 @@ def test_postgres_points_to_pg_dump(tmp_path, verb):
     assert "\n" not in line and "s3cret" not in line
     tool = "pg_dump --format=custom" if verb == "backup" else "pg_restore"
     assert tool in line and "postgresql://" in line and "+psycopg" not in line
+
+
+def test_postgres_round_trip_with_the_documented_commands(tmp_path, small_video):
+    """The commands ``monoobs db backup|restore`` print for PostgreSQL, run for real: a
+    database with labels and history dumped with pg_dump, restored with pg_restore into an
+    empty database, holds the same labels and history rows."""
+    import shutil
+    import subprocess
+
+    from fastapi.testclient import TestClient
+    from sqlalchemy import create_engine, select
+
+    from app.config import Settings
+    from app.main import create_app
+    from app.migrate import upgrade
+    from app.models import Label, LabelHistory
+
+    require(shutil.which("pg_dump") is not None and shutil.which("pg_restore") is not None,
+            "pg_dump / pg_restore are not installed")
+    conn, user = pg_admin_connection()
+    require(conn is not None, "PostgreSQL on 127.0.0.1:5432 is not reachable")
+    src, dst = (f"monoobs_bk_{secrets.token_hex(3)}" for _ in range(2))
+    conn.execute(f'CREATE DATABASE "{src}"')
+    conn.execute(f'CREATE DATABASE "{dst}"')
+    try:
+        url = f"postgresql+psycopg://{user}@127.0.0.1:5432/{src}"
+        settings = Settings(data_dir=tmp_path / "data", database_url=url, secret_key="x")
+        upgrade(settings)
+        app = create_app(settings, migrate=False)
+        with TestClient(app) as client, app.state.session_factory() as s:
+            from app.users import service as user_svc
+
+            admin = user_svc.create_user(s, "boss", "admin", "boss-password-1")
+            H = {"Authorization": f"Bearer {user_svc.create_token(s, admin)}"}
+            pid = client.post("/api/projects", json={"name": "bk", "every": 10},
+                              headers=H).json()["id"]
+            with open(small_video, "rb") as f:
+                vid = client.post(f"/api/projects/{pid}/videos", files={"file": ("c.mp4", f)},
+                                  headers=H).json()["id"]
+            for fr in client.get(f"/api/videos/{vid}/frames", headers=H).json():
+                for label in ("wall", "object"):  # two changes: history holds both
+                    assert client.put(f"/api/frames/{fr['id']}/labels", headers=H, json={
+                        "cells": [{"row": 0, "col": 0, "label": label}]}).status_code == 200
+        app.state.engine.dispose()
+        plain = f"postgresql://{user}@127.0.0.1:5432"
+        dump = tmp_path / "bk.dump"
+        subprocess.run(["pg_dump", "--format=custom", "--file", str(dump), f"{plain}/{src}"],
+                       check=True, capture_output=True)
+        subprocess.run(["pg_restore", "--clean", "--if-exists", "--dbname", f"{plain}/{dst}",
+                        str(dump)], check=True, capture_output=True)
+
+        def rows(db):
+            engine = create_engine(f"postgresql+psycopg://{user}@127.0.0.1:5432/{db}")
+            with engine.connect() as c:
+                out = (sorted(c.execute(select(Label.frame_id, Label.row, Label.col,
+                                               Label.label)).all()),
+                       sorted(tuple(-1 if v is None else v for v in r) for r in c.execute(
+                           select(LabelHistory.frame_id, LabelHistory.old_label,
+                                  LabelHistory.new_label)).all()))
+            engine.dispose()
+            return out
+
+        labels, history = rows(src)
+        assert len(labels) == 3 and len(history) == 6
+        assert rows(dst) == (labels, history)
+    finally:
+        conn.execute(f'DROP DATABASE IF EXISTS "{src}" WITH (FORCE)')
+        conn.execute(f'DROP DATABASE IF EXISTS "{dst}" WITH (FORCE)')
+        conn.close()
