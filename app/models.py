@@ -29,6 +29,16 @@ def utcnow() -> datetime:
     return datetime.now(UTC)
 
 
+def as_utc(t: datetime) -> datetime:
+    """A stored time as aware UTC (SQLite gives it back naive, PostgreSQL aware)."""
+    return t.replace(tzinfo=UTC) if t.tzinfo is None else t.astimezone(UTC)
+
+
+def iso_utc(t: datetime | None) -> str | None:
+    """A stored time as ISO 8601 with ``Z`` (``None`` stays ``None``), for JSON views."""
+    return None if t is None else as_utc(t).isoformat().replace("+00:00", "Z")
+
+
 class User(Base):
     __tablename__ = "users"
 

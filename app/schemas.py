@@ -3,10 +3,12 @@ names, cell indices, UTC times, and the error body :class:`Problem`."""
 
 from __future__ import annotations
 
-from datetime import UTC, datetime
+from datetime import datetime
 from typing import Annotated, Literal
 
 from pydantic import AfterValidator, BaseModel, Field, StrictInt, StringConstraints
+
+from app.models import as_utc
 
 Name = Annotated[str, StringConstraints(pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")]
 LabelName = Literal["wall", "floor", "ceiling", "object"]
@@ -14,14 +16,8 @@ LabelName = Literal["wall", "floor", "ceiling", "object"]
 SmallInt = Annotated[StrictInt, Field(ge=0, le=10_000)]
 
 
-def _as_utc(value: datetime) -> datetime:
-    """Stored times are UTC; SQLite gives them back naive, PostgreSQL aware: make every
-    response say UTC the same way (ISO 8601 with ``Z``)."""
-    return value.replace(tzinfo=UTC) if value.tzinfo is None else value.astimezone(UTC)
-
-
 #: a UTC time in responses, always serialised with its zone (``...Z``)
-UTCDateTime = Annotated[datetime, AfterValidator(_as_utc)]
+UTCDateTime = Annotated[datetime, AfterValidator(as_utc)]
 
 
 class Problem(BaseModel):

@@ -19,7 +19,6 @@ import io
 import json
 from collections.abc import Iterable
 from dataclasses import dataclass
-from datetime import UTC, datetime
 from typing import Any
 
 import numpy as np
@@ -28,7 +27,7 @@ from sqlalchemy.orm import Session
 
 from app.db import write_transaction
 from app.errors import Invalid
-from app.models import Frame, GoldHistory, GoldLabel, Label, Project, User, Video, utcnow
+from app.models import Frame, GoldHistory, GoldLabel, Label, Project, User, Video, iso_utc, utcnow
 from monoobs.agreement import Coded, Ratings, agreement_report, majority_vote
 from monoobs.agreement.summary import AgreementReport
 from monoobs.labels import LABEL_NAMES, NAME_TO_LABEL, UNLABELLED
@@ -372,20 +371,12 @@ def frame_adjudication(session: Session, project: Project, frame: Frame, *,
 
 
 # -- gold labels -------------------------------------------------------------------------------
-def _iso(t: datetime | None) -> str | None:
-    if t is None:
-        return None
-    if t.tzinfo is None:
-        t = t.replace(tzinfo=UTC)
-    return t.astimezone(UTC).isoformat().replace("+00:00", "Z")
-
-
 def gold_cells(session: Session, frame: Frame) -> list[dict]:
     q = (select(GoldLabel.row, GoldLabel.col, GoldLabel.label, User.name, GoldLabel.decided_at)
          .join(User, User.id == GoldLabel.decided_by_id).where(GoldLabel.frame_id == frame.id)
          .order_by(GoldLabel.row, GoldLabel.col))
     return [{"row": r, "col": c, "label": LABEL_NAMES[lab], "decided_by": who,
-             "decided_at": _iso(t)} for r, c, lab, who, t in session.execute(q)]
+             "decided_at": iso_utc(t)} for r, c, lab, who, t in session.execute(q)]
 
 
 def gold_history(session: Session, frame: Frame) -> list[dict]:
@@ -395,7 +386,7 @@ def gold_history(session: Session, frame: Frame) -> list[dict]:
          .order_by(GoldHistory.id))
     return [{"row": r, "col": c, "old": None if o is None else LABEL_NAMES[o],
              "new": None if n is None else LABEL_NAMES[n], "changed_by": who,
-             "changed_at": _iso(t)} for r, c, o, n, who, t in session.execute(q)]
+             "changed_at": iso_utc(t)} for r, c, o, n, who, t in session.execute(q)]
 
 
 def put_gold(session: Session, project: Project, frame: Frame, user: User,

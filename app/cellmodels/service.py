@@ -6,7 +6,6 @@ from __future__ import annotations
 import hashlib
 import os
 import uuid
-from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +14,7 @@ from sqlalchemy.orm import Session
 
 from app.config import Settings
 from app.errors import Invalid, NotFound
-from app.models import CellModel, Frame, Label, Project, User, Video
+from app.models import CellModel, Frame, Label, Project, User, Video, iso_utc
 from monoobs.labels import UNLABELLED
 
 #: where training labels come from
@@ -91,14 +90,6 @@ def get_model(session: Session, model_id: int, project_ids: set[int] | None = No
     return model
 
 
-def _iso(t: datetime | None) -> str | None:
-    if t is None:
-        return None
-    if t.tzinfo is None:
-        t = t.replace(tzinfo=UTC)
-    return t.astimezone(UTC).isoformat().replace("+00:00", "Z")
-
-
 def model_view(model: CellModel) -> dict:
     ev = model.evaluation or {}
     return {
@@ -110,7 +101,7 @@ def model_view(model: CellModel) -> dict:
         "majority_baseline_pct": ev.get("majority_baseline_pct"),
         "object_recall": ev.get("object_recall"), "wall_recall": ev.get("wall_recall"),
         "training_seconds": model.training_seconds, "size_bytes": model.size_bytes,
-        "sha256": model.sha256, "job_id": model.job_id, "created_at": _iso(model.created_at),
+        "sha256": model.sha256, "job_id": model.job_id, "created_at": iso_utc(model.created_at),
         "file_url": f"/api/models/{model.id}/file", "url": f"/api/models/{model.id}",
     }
 

@@ -3,7 +3,7 @@ cancel, and the JSON view the API, the job page and the event stream share."""
 
 from __future__ import annotations
 
-from datetime import UTC, datetime
+from datetime import datetime
 
 from sqlalchemy import select
 from sqlalchemy.orm import Session
@@ -11,7 +11,7 @@ from sqlalchemy.orm import Session
 from app.db import write_transaction
 from app.errors import Conflict, NotFound
 from app.jobs.runner import JobRunner
-from app.models import JOB_KINDS, Job, Project, User, utcnow
+from app.models import JOB_KINDS, Job, Project, User, as_utc, iso_utc, utcnow
 
 #: states after which a job never changes again
 FINAL_STATES = ("done", "failed", "cancelled")
@@ -69,22 +69,12 @@ def cancel_job(session: Session, runner: JobRunner | None, job: Job) -> Job:
     return job
 
 
-def _iso(t: datetime | None) -> str | None:
-    if t is None:
-        return None
-    if t.tzinfo is None:  # SQLite gives naive UTC back
-        t = t.replace(tzinfo=UTC)
-    return t.astimezone(UTC).isoformat().replace("+00:00", "Z")
-
-
 def job_view(job: Job, *, now: datetime | None = None) -> dict:
     """The job as JSON: state, progress (done/total, fraction), frames/s and ETA while it
     runs, times, log lines, error and result."""
     now = now or utcnow()
-    started = job.started_at.replace(tzinfo=UTC) if job.started_at and \
-        job.started_at.tzinfo is None else job.started_at
-    finished = job.finished_at.replace(tzinfo=UTC) if job.finished_at and \
-        job.finished_at.tzinfo is None else job.finished_at
+    started = as_utc(job.started_at) if job.started_at else None
+    finished = as_utc(job.finished_at) if job.finished_at else None
     elapsed = ((finished or now) - started).total_seconds() if started else 0.0
     rate = job.done / elapsed if elapsed > 0 and job.done else None
     eta = (job.total - job.done) / rate if rate and job.status == "running" and \
@@ -99,8 +89,8 @@ def job_view(job: Job, *, now: datetime | None = None) -> dict:
         "elapsed_seconds": round(elapsed, 3),
         "log": (job.log or "").splitlines(), "error": job.error or None,
         "cancel_requested": bool(job.cancel_requested),
-        "created_at": _iso(job.created_at), "started_at": _iso(job.started_at),
-        "finished_at": _iso(job.finished_at), "created_by_id": job.created_by_id,
+        "created_at": iso_utc(job.created_at), "started_at": iso_utc(job.started_at),
+        "finished_at": iso_utc(job.finished_at), "created_by_id": job.created_by_id,
         "url": f"/api/jobs/{job.id}",
     }
 
