@@ -181,3 +181,21 @@ def live_server(tmp_path) -> Iterator[tuple[str, object]]:
         yield url, server
     finally:
         stop(server)
+
+
+@pytest.fixture(params=["sqlite", "postgres"])
+def server_env(request) -> Iterator[dict[str, str]]:
+    """Environment for a live server on each backend: ``{}`` (its SQLite file), or
+    ``MONOOBS_DATABASE_URL`` of a fresh PostgreSQL database, dropped afterwards."""
+    if request.param == "sqlite":
+        yield {}
+        return
+    conn, user = pg_admin_connection()
+    require(conn is not None, f"PostgreSQL on {PG_HOST}:{PG_PORT} is not reachable")
+    name = f"monoobs_live_{secrets.token_hex(4)}"
+    conn.execute(f'CREATE DATABASE "{name}"')
+    try:
+        yield {"MONOOBS_DATABASE_URL": f"postgresql+psycopg://{user}@{PG_HOST}:{PG_PORT}/{name}"}
+    finally:
+        conn.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
+        conn.close()

@@ -6,7 +6,6 @@ its history row.  SQLite and PostgreSQL."""
 from __future__ import annotations
 
 import os
-import secrets
 import signal
 import threading
 import time
@@ -18,29 +17,12 @@ import pytest
 from tests.live_server import (
     add_user,
     create_token,
-    pg_admin_connection,
     start_live_server,
     stop,
 )
-from tests.support import require
 
 N_ANNOTATORS = 20
 
-
-@pytest.fixture(params=["sqlite", "postgres"])
-def server_env(request):
-    if request.param == "sqlite":
-        yield {}
-        return
-    conn, user = pg_admin_connection()
-    require(conn is not None, "PostgreSQL on 127.0.0.1:5432 is not reachable")
-    name = f"monoobs_cc_{secrets.token_hex(4)}"
-    conn.execute(f'CREATE DATABASE "{name}"')
-    try:
-        yield {"MONOOBS_DATABASE_URL": f"postgresql+psycopg://{user}@127.0.0.1:5432/{name}"}
-    finally:
-        conn.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
-        conn.close()
 
 
 @pytest.mark.slow

@@ -15,8 +15,7 @@ import urllib.request
 import numpy as np
 import pytest
 
-from tests.live_server import add_user, create_token, pg_admin_connection, start_live_server, stop
-from tests.support import require
+from tests.live_server import add_user, create_token, start_live_server, stop
 
 
 def _api(base, token, method, path, body=None, files=None):
@@ -60,21 +59,6 @@ def _wait(base, token, url, states, timeout=240):
         time.sleep(0.2)
     raise AssertionError(f"{url}: {job}")
 
-
-@pytest.fixture(params=["sqlite", "postgres"])
-def server_env(request):
-    if request.param == "sqlite":
-        yield {}
-        return
-    conn, user = pg_admin_connection()
-    require(conn is not None, "PostgreSQL on 127.0.0.1:5432 is not reachable")
-    name = f"monoobs_crash_{secrets.token_hex(4)}"
-    conn.execute(f'CREATE DATABASE "{name}"')
-    try:
-        yield {"MONOOBS_DATABASE_URL": f"postgresql+psycopg://{user}@127.0.0.1:5432/{name}"}
-    finally:
-        conn.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
-        conn.close()
 
 
 @pytest.mark.slow
