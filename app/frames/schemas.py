@@ -16,3 +16,12 @@ class FrameOut(BaseModel):
     image_url: str
     annotate_url: str
     assigned: bool = False
+
+
+class NextUnlabelledOut(BaseModel):
+    """The next frame to label, or all ``None`` when every frame considered is done."""
+
+    frame_id: int | None
+    video_id: int | None = None
+    index: int | None = None
+    annotate_url: str | None

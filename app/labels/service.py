@@ -10,7 +10,7 @@ from sqlalchemy.orm import Session
 
 from app.db import write_transaction
 from app.errors import Forbidden, Invalid
-from app.models import Frame, Label, LabelHistory, Project, User, utcnow
+from app.models import Frame, Label, LabelHistory, Project, User, Video, utcnow
 from app.policy import can_write_labels, may_read_labels_of_others
 from app.users.service import require_by_name
 from monoobs.labels import LABEL_NAMES, NAME_TO_LABEL
@@ -172,3 +172,62 @@ def history(session: Session, frame: Frame, annotator: User) -> list[LabelHistor
 def can_write(session: Session, user: User, project: Project) -> bool:
     """Whether ``user`` may store labels of their own in ``project`` (see :mod:`app.policy`)."""
     return can_write_labels(session, user, project)
+
+
+def labelled_counts(session: Session, annotator: User, frame_ids: list[int] | None = None, *,
+                    project: Project | None = None) -> dict[int, int]:
+    """How many cells ``annotator`` has labelled in each frame, ``{frame_id: n}`` (frames with
+    none are left out).
+
+    Parameters
+    ----------
+    frame_ids : the frames to count (one ``IN`` query), or ``None`` with ``project``: every
+        frame of that project (one grouped query, however many frames it has).
+    project : the project whose frames are counted when ``frame_ids`` is ``None``.
+
+    Returns
+    -------
+    ``{frame_id: labelled cells}``; frames the annotator has not touched are absent.
+    """
+    q = (select(Label.frame_id, func.count()).where(Label.annotator_id == annotator.id)
+         .group_by(Label.frame_id))
+    if frame_ids is not None:
+        if not frame_ids:
+            return {}
+        q = q.where(Label.frame_id.in_(frame_ids))
+    elif project is not None:
+        q = q.join(Frame, Frame.id == Label.frame_id).join(Video, Video.id == Frame.video_id) \
+             .where(Video.project_id == project.id)
+    else:
+        raise ValueError("labelled_counts needs frame_ids or project")
+    return {int(f): int(n) for f, n in session.execute(q)}
+
+
+def frame_authors(session: Session, frame: Frame) -> dict[str, int]:
+    """Everyone with labels on ``frame`` and how many cells each labelled, ``{name: n}``
+    (including label sources without a login, such as the demo's ``synth``).
+
+    Returns
+    -------
+    ``{annotator name: labelled cells}``, in name order.
+    """
+    q = (select(User.name, func.count()).join(Label, Label.annotator_id == User.id)
+         .where(Label.frame_id == frame.id).group_by(User.name).order_by(User.name))
+    return {str(name): int(n) for name, n in session.execute(q)}
+
+
+def cell_state(labelled: int, total: int) -> str:
+    """The state of one frame for one annotator: ``todo`` (no cell), ``partial``, ``done``.
+
+    Parameters
+    ----------
+    labelled : cells the annotator has labelled in the frame.
+    total : the frame's cells (``rows * cols``).
+
+    Returns
+    -------
+    ``"todo"``, ``"partial"`` or ``"done"`` (every cell labelled).
+    """
+    if labelled <= 0:
+        return "todo"
+    return "done" if labelled >= total else "partial"

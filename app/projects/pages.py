@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from typing import Annotated, TypeVar
 
-from fastapi import APIRouter, Form, Request
+from fastapi import APIRouter, Form, Query, Request
 from fastapi.concurrency import run_in_threadpool
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import RedirectResponse, Response
@@ -15,6 +15,8 @@ from app.assignments import service as assignment_svc
 from app.deps import AdminPageDep, Id, PageUserDep, SessionDep, SettingsDep, check_form_csrf
 from app.error_handlers import validation_detail
 from app.errors import AppError, Invalid
+from app.frames import service as frame_svc
+from app.labels import service as label_svc
 from app.policy import can_review, require_admin
 from app.projects import service as project_svc
 from app.projects.schemas import ProjectCreate, ProjectUpdate
@@ -36,13 +38,55 @@ def index(request: Request, session: SessionDep, user: PageUserDep) -> Response:
     return render(request, "index.html", {"projects": rows})
 
 
-def _project_context(session, user, project_id: int) -> dict:
+#: frames per page of a video on the project page
+FRAMES_PER_PAGE = 50
+
+
+def _frame_pages(n_frames: int, page: int) -> dict:
+    """The page of a video's frames to show: ``{"page", "pages", "start", "stop"}`` (``page``
+    clamped into range, from 1)."""
+    pages = max(1, -(-n_frames // FRAMES_PER_PAGE))
+    page = min(max(1, page), pages)
+    start = (page - 1) * FRAMES_PER_PAGE
+    return {"page": page, "pages": pages, "start": start,
+            "stop": min(n_frames, start + FRAMES_PER_PAGE)}
+
+
+def _progress_summary(frames: list, counts: dict[int, int], assigned: set[int]) -> dict:
+    """The caller's progress over the project: assigned frames done / in progress / not started
+    and their cells; with no assignment, what the caller has labelled anyway."""
+    out = {"assigned": len(assigned), "done": 0, "partial": 0, "todo": 0, "cells": 0,
+           "cells_total": 0, "labelled_frames": 0, "labelled_cells": 0}
+    for f in frames:
+        n = counts.get(f.id, 0)
+        if n:
+            out["labelled_frames"] += 1
+            out["labelled_cells"] += n
+        if f.id in assigned:
+            out[label_svc.cell_state(n, f.rows * f.cols)] += 1
+            out["cells"] += min(n, f.rows * f.cols)
+            out["cells_total"] += f.rows * f.cols
+    return out
+
+
+def _project_context(session, user, project_id: int, video_id: int | None = None,
+                     page: int = 1) -> dict:
+    """The project page: each video with one page of its frames (``page`` of ``video_id``,
+    the first page of the others), each frame's state for the caller (``todo`` / ``partial``
+    n of rows x cols / ``done``) and the caller's progress over the whole project."""
     project = project_svc.get_visible(session, user, project_id)
-    videos = []
+    counts = label_svc.labelled_counts(session, user, project=project)
+    assigned = frame_svc.assigned_in_project(session, user, project)
+    videos, every_frame = [], []
     for v in video_svc.project_videos(session, project):
         frames = video_svc.video_frames(session, v)
-        mine = assignment_svc.assigned_ids(session, user, [f.id for f in frames])
-        videos.append((v, [(f, f.id in mine) for f in frames]))
+        every_frame.extend(frames)
+        paging = _frame_pages(len(frames), page if v.id == video_id else 1)
+        shown = [{"frame": f, "assigned": f.id in assigned, "cells": counts.get(f.id, 0),
+                  "total": f.rows * f.cols,
+                  "state": label_svc.cell_state(counts.get(f.id, 0), f.rows * f.cols)}
+                 for f in frames[paging["start"]:paging["stop"]]]
+        videos.append((v, shown, {**paging, "n_frames": len(frames)}))
     pipeline = None
     if can_review(user):
         from app.cellmodels import service as model_svc
@@ -53,15 +97,18 @@ def _project_context(session, user, project_id: int) -> dict:
                     "jobs": [job_svc.job_view(j)
                              for j in job_svc.list_jobs(session, project.id, limit=5)]}
     return {"project": project, "videos": videos,
-            "progress": assignment_svc.progress(session, project, user),
+            "progress": _progress_summary(every_frame, counts, assigned),
             "members": project_svc.members(session, project), "error": None,
             "pipeline": pipeline}
 
 
 @router.get("/projects/{project_id}")
 def project_page(project_id: Id, request: Request, session: SessionDep,
-                 user: PageUserDep) -> Response:
-    return render(request, "project.html", _project_context(session, user, project_id))
+                 user: PageUserDep, video: Annotated[int | None, Query(ge=1, le=2**31 - 1)] = None,
+                 page: Annotated[int, Query(ge=1, le=1_000_000)] = 1) -> Response:
+    """The project's videos, 50 frames a page (``?video=ID&page=N`` pages that video)."""
+    return render(request, "project.html", _project_context(session, user, project_id,
+                                                            video, page))
 
 
 @router.post("/projects/{project_id}/videos")

@@ -22,6 +22,7 @@ import { SaveQueue, backoff } from "./save-queue.js";
 import { StatusBar } from "./status.js";
 import { UndoHistory } from "./undo.js";
 import { attachPrelabels } from "./prelabel.js";
+import { ReviewView, withAsMe } from "./review-view.js";
 
 const SELECTED_KEY = "monoobs.annotate.label";
 const OPACITY_KEY = "monoobs.annotate.opacity";
@@ -52,7 +53,13 @@ class AnnotatePage {
     this.cfg = cfg;
     this.labelNames = cfg.labels.map((l) => l.name);
     this.ready = false; // labels loaded
-    this.writable = cfg.can_write !== false;
+    this.canWrite = cfg.can_write !== false;
+    // Reviewers and admins (cfg.review) look first: the page is read-only until "label as me"
+    // is on, and always while it shows someone else's labels or a combined view.
+    this.review = cfg.review ? new ReviewView(this) : null;
+    this.showingOther = this.review ? this.review.showingOther : cfg.view_labels_url && cfg.view_labels_url !== cfg.api_labels_url;
+    this.writable = this.canWrite && !this.showingOther && (!this.review || Boolean(cfg.review.label_as_me));
+    root.dataset.writable = String(this.writable);
     this.progress = cfg.progress ? { ...cfg.progress } : null;
     this.completeAtLoad = false;
     this.current = this.restoreSelected();
@@ -158,6 +165,9 @@ class AnnotatePage {
     });
     this.status.els.saveRetry.addEventListener("click", () => this.queue.retryNow());
     $('[data-testid="help-button"]', this.root)?.addEventListener("click", () => this.help.toggle());
+    if (this.els.next && this.els.next.tagName !== "A") this.els.next.addEventListener("click", () => this.goNext());
+    $('[data-testid="next-unlabelled"]', this.root)?.addEventListener("click", () => this.nextUnlabelled());
+    this.review?.start();
   }
 
   bindKeys() {
@@ -180,8 +190,10 @@ class AnnotatePage {
       { keys: ["z"], ctrl: true, shift: true, show: "Ctrl+Shift+Z", label: "Redo", group: edit, down: () => this.redo() },
       { keys: ["y"], ctrl: true, show: "Ctrl+Y", label: "Redo", group: edit, down: () => this.redo() },
       { keys: ["c"], show: "C", label: "Copy the previous frame's labels", group: edit, repeat: false, down: () => this.copyPrevious() },
-      { keys: ["ArrowLeft", "j"], show: "← / J", label: "Previous sampled frame", group: nav, repeat: false, down: () => this.nav.go(this.cfg.prev_url) },
-      { keys: ["ArrowRight", "k"], show: "→ / K", label: "Next sampled frame", group: nav, repeat: false, down: () => this.nav.go(this.cfg.next_url) },
+      { keys: ["ArrowLeft", "j"], show: "← / J", label: "Previous sampled frame", group: nav, repeat: false, down: () => this.goPrev() },
+      { keys: ["ArrowRight", "k"], show: "→ / K", label: "Next sampled frame", group: nav, repeat: false, down: () => this.goNext() },
+      { keys: ["n"], show: "N", label: "Next frame you have not finished labelling", group: nav, repeat: false, down: () => this.nextUnlabelled() },
+      ...(this.review ? [{ keys: ["l"], show: "L", label: "Label as me on / off (reviewers, admins)", group: edit, repeat: false, down: () => this.setLabelAsMe(!this.writable) }] : []),
       this.viewer.keyBindings(),
       { keys: ["?"], show: "?", label: "Show or hide this help", group: "Help", down: () => this.help.toggle() },
       { keys: ["Escape"], show: "Esc", label: "Close this help", group: "Help", down: () => this.help.close() },
@@ -204,8 +216,14 @@ class AnnotatePage {
     clearTimeout(this.loadTimer);
     this.showState("loading", {});
     try {
-      const data = await fetchJson(this.cfg.api_labels_url);
-      this.painter.adopt((data && data.cells) || []);
+      let data;
+      if (this.review && this.review.view) {
+        data = await this.review.loadCombined(); // the consensus; nothing here is the caller's to edit
+        this.painter.adopt([]);
+      } else {
+        data = await fetchJson(this.cfg.view_labels_url || this.cfg.api_labels_url);
+        this.painter.adopt((data && data.cells) || []);
+      }
       this.completeAtLoad = this.painter.complete;
       this.updateProgressLocally();
       this.ready = true;
@@ -218,7 +236,7 @@ class AnnotatePage {
             `${rows}x${cols}; labels outside the page grid are not shown.`,
         );
       }
-      if (!this.writable) {
+      if (!this.canWrite) {
         this.status.showNotice("Read-only: you may look at this frame but not label it.", { sticky: true });
       }
       this.showState("saved", { pending: 0 });
@@ -408,6 +426,7 @@ class AnnotatePage {
    * count it was given, unless the context says the frame is not assigned to this user.
    */
   updateProgressLocally() {
+    if (this.review && this.review.view) return; // the combined views show no one's own cells
     const labelled = this.painter.labelled;
     const total = this.painter.cells.length;
     const count = this.els.cellCount;
@@ -425,7 +444,75 @@ class AnnotatePage {
   showHover(cell) {
     const el = this.els.hover;
     if (!el) return;
-    el.textContent = cell ? `cell ${cell.row}, ${cell.col}${cell.value ? ` · ${cell.value}` : ""}` : "";
+    const combined = this.review?.hoverText(cell);
+    el.textContent = combined || (cell ? `cell ${cell.row}, ${cell.col}${cell.value ? ` · ${cell.value}` : ""}` : "");
+  }
+
+  // ------------------------------------------------------------------ navigation and review
+
+  goPrev() {
+    if (this.cfg.prev_url) this.nav.go(this.cfg.prev_url);
+    else this.status.showNotice(`This is the first sampled frame of ${this.videoName()}.`);
+  }
+
+  goNext() {
+    if (this.cfg.next_url) {
+      this.nav.go(this.cfg.next_url);
+      return;
+    }
+    this.status.showNotice(
+      `This is the last sampled frame of ${this.videoName()}` +
+        `${this.cfg.video ? ` (${this.cfg.video.sampled} of ${this.cfg.video.sampled})` : ""}. ` +
+        "Press N for the next frame you have not finished labelling.",
+    );
+  }
+
+  videoName() {
+    return this.cfg.video ? this.cfg.video.name : "this video";
+  }
+
+  /** Jump to the next frame (after this one, wrapping round) the caller has not fully labelled. */
+  async nextUnlabelled() {
+    if (!this.cfg.next_unlabelled_url) return;
+    try {
+      const data = await fetchJson(this.cfg.next_unlabelled_url);
+      if (data && data.annotate_url) {
+        const keep = new URL(window.location.href).searchParams;
+        const u = new URL(data.annotate_url, window.location.origin);
+        keep.forEach((v, k) => u.searchParams.set(k, v));
+        this.nav.go(u.pathname + u.search);
+      } else {
+        this.status.showNotice("Every other frame is fully labelled by you: nothing left to label.");
+      }
+    } catch (err) {
+      this.status.showError(`Could not find the next unlabelled frame: ${err.message}`);
+    }
+  }
+
+  /** "Label as me" on or off (reviewers, admins): the viewer paints or only looks. */
+  setLabelAsMe(on) {
+    if (!this.review || !this.canWrite) return;
+    if (on && this.showingOther) {
+      // someone else's labels are on screen: reload on the caller's own, labelling
+      this.nav.go(withAsMe(`/annotate/${this.cfg.frame.id}`, true));
+      return;
+    }
+    if (!on) this.endStroke();
+    this.writable = on;
+    this.root.dataset.writable = String(on);
+    this.viewer.setMode(on ? "paint" : "read");
+    if (this.review.asMe) this.review.asMe.checked = on;
+    this.cfg.prev_url = withAsMe(this.cfg.prev_url, on);
+    this.cfg.next_url = withAsMe(this.cfg.next_url, on);
+    for (const link of [this.els.prev, this.els.next]) {
+      if (link && link.tagName === "A") link.setAttribute("href", withAsMe(link.getAttribute("href"), on));
+    }
+    try {
+      window.history.replaceState(null, "", withAsMe(window.location.pathname + window.location.search, on));
+    } catch {
+      /* a sandboxed page: the toggle still works */
+    }
+    this.review.describe();
   }
 }
 
