@@ -168,6 +168,7 @@ class AnnotatePage {
     if (this.els.next && this.els.next.tagName !== "A") this.els.next.addEventListener("click", () => this.goNext());
     $('[data-testid="next-unlabelled"]', this.root)?.addEventListener("click", () => this.nextUnlabelled());
     this.review?.start();
+    this.syncWritable();
   }
 
   bindKeys() {
@@ -433,9 +434,11 @@ class AnnotatePage {
     if (count) {
       count.dataset.labelled = String(labelled);
       count.dataset.total = String(total);
-      count.textContent = `${labelled} / ${total} cells labelled`;
+      const whose = this.showingOther && this.review ? ` by ${this.review.review.annotator}` : this.showingOther ? " by them" : "";
+      count.textContent = `${labelled} / ${total} cells labelled${whose}`;
     }
-    if (!this.progress || this.cfg.frame.assigned === false) return;
+    // someone else's labels on screen: the caller's progress is not theirs to change
+    if (!this.progress || this.cfg.frame.assigned === false || this.showingOther) return;
     const base = this.cfg.progress.done - (this.completeAtLoad ? 1 : 0);
     const done = Math.max(0, base + (labelled === total ? 1 : 0));
     if (done !== this.progress.done) this.setProgress({ done, assigned: this.progress.assigned });
@@ -489,6 +492,17 @@ class AnnotatePage {
     }
   }
 
+  /** Buttons and hints that only make sense while the page may label. */
+  syncWritable() {
+    if (this.els.copyPrev && this.cfg.prev_url) this.els.copyPrev.disabled = !this.writable;
+    const hint = this.root.querySelector(".ann-hint");
+    if (hint && this.review) {
+      hint.textContent = this.writable
+        ? "Drag to paint, right-drag to erase; press ? for every shortcut."
+        : "Read-only: drag to pan, wheel to zoom; press ? for every shortcut.";
+    }
+  }
+
   /** "Label as me" on or off (reviewers, admins): the viewer paints or only looks. */
   setLabelAsMe(on) {
     if (!this.review || !this.canWrite) return;
@@ -501,6 +515,7 @@ class AnnotatePage {
     this.writable = on;
     this.root.dataset.writable = String(on);
     this.viewer.setMode(on ? "paint" : "read");
+    this.syncWritable();
     if (this.review.asMe) this.review.asMe.checked = on;
     this.cfg.prev_url = withAsMe(this.cfg.prev_url, on);
     this.cfg.next_url = withAsMe(this.cfg.next_url, on);
