@@ -212,3 +212,16 @@ def test_annotation_page_screenshots(review_site, open_as):
         _ready(page)
         expect(page.get_by_test_id("video-name")).to_have_text("nyu-rooms")
         _shot(page, f"annotate-anna-{w}x{h}.png")
+
+
+def test_reviewer_finds_the_exports_on_the_project_page(review_site, open_as):
+    site = review_site
+    page = open_as("rita")
+    page.goto(f"/projects/{site.project_id}")
+    link = page.get_by_test_id("export-csv")
+    expect(link).to_be_visible()
+    r = page.request.get(link.get_attribute("href"))
+    assert r.status == 200 and "synth" in r.text() and "nina" in r.text()
+    anna = open_as("anna")
+    anna.goto(f"/projects/{site.project_id}")
+    expect(anna.get_by_test_id("review-links")).to_have_count(0)
