@@ -1,4 +1,4 @@
-"""The web app's commands in ``monoobs``: ``serve``, ``db upgrade|backup|restore``, ``user add|deactivate|activate``,
+"""The web app's commands in ``monoobs``: ``serve``, ``db upgrade|backup|restore``, ``user add|passwd|deactivate|activate``,
 ``token create|list|revoke``, ``project ...``.
 
 The library's CLI finds this module through the entry point ``monoobs.commands`` (``app =
@@ -80,6 +80,18 @@ def register(sub: argparse._SubParsersAction) -> None:
                      help="read the password from the first line of stdin")
     _data_arg(add)
     add.set_defaults(func=run_user_add)
+    pw = user.add_parser("passwd", help="set an account's password (prompts twice, or "
+                                        "--password-stdin); its browser sessions are logged out",
+                         description="Set the password of account NAME (also gives a label "
+                                     "source a log-in).  Its browser sessions are logged out; "
+                                     "its API tokens are kept (monoobs token revoke).  Without "
+                                     "--password-stdin the password is asked twice on the "
+                                     "terminal (not echoed).")
+    pw.add_argument("name")
+    pw.add_argument("--password-stdin", action="store_true",
+                    help="read the password from the first line of stdin")
+    _data_arg(pw)
+    pw.set_defaults(func=run_user_passwd)
     for verb, text in (("deactivate", "stop an account at once: its browser sessions and API "
                                       "tokens are revoked, log-in is refused"),
                        ("activate", "allow a deactivated account to log in again (its old "
@@ -321,6 +333,39 @@ def run_user_add(args: argparse.Namespace) -> int:
     return 0
 
 
+def _read_new_password(args: argparse.Namespace) -> str:
+    """The new password: stdin's first line with ``--password-stdin``, else asked twice on the
+    terminal; ``CLIError`` when there is no terminal to ask on or the two differ."""
+    import getpass
+
+    if args.password_stdin:
+        password = sys.stdin.readline().rstrip("\r\n")
+        if not password:
+            raise CLIError("no password on stdin")
+        return password
+    if not sys.stdin.isatty():
+        raise CLIError("stdin is not a terminal: pass --password-stdin and the password on "
+                       "stdin's first line")
+    password = getpass.getpass(f"new password for {args.name}: ")
+    if getpass.getpass("again: ") != password:
+        raise CLIError("the two passwords differ; nothing was changed")
+    return password
+
+
+def run_user_passwd(args: argparse.Namespace) -> int:
+    """``monoobs user passwd NAME``: set a password and log the account's browsers out."""
+    from app.users import service as user_svc
+
+    password = _read_new_password(args)
+    with _opened(args) as (settings, session):
+        user = _run_service(user_svc.require_by_name, session, args.name)
+        revoked = _run_service(user_svc.set_password, session, user, password,
+                               revoke_sessions=True)
+    print(f"password of {args.name!r} changed; {revoked} browser session(s) logged out "
+          f"(API tokens kept)")
+    return 0
+
+
 def run_token_create(args: argparse.Namespace) -> int:
     from app.users import service as user_svc
 
@@ -461,7 +506,7 @@ def run_serve(args: argparse.Namespace) -> int:
                   flush=True)
         else:
             print(f"demo: the {DEMO_ADMIN!r} account exists already (password not shown again; "
-                  f"reset with `monoobs user add`)", flush=True)
+                  f"reset with `monoobs user passwd {DEMO_ADMIN}`)", flush=True)
     app = create_app(settings, migrate=False)
     print(f"monoobs serving http://{args.host}:{args.port}/ (data in {settings.data_dir})",
           flush=True)

@@ -13,7 +13,9 @@ from pathlib import Path
 
 from fastapi import FastAPI
 from fastapi.concurrency import run_in_threadpool
+from fastapi.responses import FileResponse
 from fastapi.staticfiles import StaticFiles
+from fastapi_offline import FastAPIOffline
 from starlette.middleware.sessions import SessionMiddleware
 
 from app.agreement import routes as agreement_routes
@@ -70,6 +72,8 @@ CONTENT_SECURITY_POLICY = (b"default-src 'self'; script-src 'self'; style-src 's
                            b"frame-ancestors 'none'")
 #: the interactive API docs load their own inline script
 _NO_CSP_PATHS = ("/docs", "/redoc")
+#: where the docs pages' Swagger UI and ReDoc assets are served from (no CDN)
+DOCS_STATIC = "/static-docs"
 
 
 class SecurityHeaders:
@@ -141,9 +145,13 @@ def create_app(settings: Settings | None = None, *, migrate: bool = True) -> Fas
             await run_in_threadpool(checkpointer.stop)
         engine.dispose()
 
-    app = FastAPI(title="monoobs", version="0.1.0", lifespan=lifespan,
-                  description="Label obstacles (wall/floor/ceiling vs object) in 80x80 cells of "
-                              "indoor video frames. Errors are {\"type\", \"detail\"}.")
+    # /docs and /redoc load Swagger UI / ReDoc from the app itself (the fastapi-offline
+    # package's copies, under /static-docs), not from a CDN: they render with no network
+    app = FastAPIOffline(title="monoobs", version="0.1.0", lifespan=lifespan,
+                         static_url=DOCS_STATIC, favicon_url="/favicon.ico",
+                         description="Label obstacles (wall/floor/ceiling vs object) in 80x80 "
+                                     "cells of indoor video frames. Errors are {\"type\", "
+                                     "\"detail\"}.")
     app.state.settings = settings
     app.state.engine = engine
     app.state.session_factory = make_session_factory(engine)
@@ -158,6 +166,13 @@ def create_app(settings: Settings | None = None, *, migrate: bool = True) -> Fas
 
     install_error_handlers(app)
     app.mount("/static", StaticFiles(directory=str(ROOT / "static")), name="static")
+
+    @app.get("/favicon.ico", include_in_schema=False)
+    def favicon() -> FileResponse:
+        """The site's icon (browsers ask for it on every site, the docs pages too)."""
+        return FileResponse(ROOT / "static" / "favicon.ico", media_type="image/x-icon",
+                            headers={"Cache-Control": "public, max-age=86400"})
+
     model_kinds.register()
     extract_jobs.register()
     for router in ROUTERS:

@@ -28,9 +28,43 @@ def csrf_token(request: Request) -> str:
     return token
 
 
+FLASH_KINDS = ("info", "warning", "error")
+
+
+def flash(request: Request, text: str, *, kind: str = "info", link: str | None = None,
+          link_text: str | None = None) -> None:
+    """Keep a one-time message for the next page this browser is shown (post/redirect/get).
+
+    Parameters
+    ----------
+    request : Request
+        The request whose session (the signed cookie) carries the message.
+    text : str
+        The message (cut to 500 characters: the cookie is small).
+    kind : str
+        ``info``, ``warning`` or ``error`` (the page's style and ``data-kind``).
+    link, link_text : str, optional
+        A same-site path shown after the message (e.g. the existing video of a duplicate).
+    """
+    session = request.scope.get("session")
+    if session is None:
+        return
+    session["flash"] = {"kind": kind if kind in FLASH_KINDS else "info", "text": text[:500],
+                        "link": link if link and link.startswith("/") else None,
+                        "link_text": (link_text or "")[:200]}
+
+
+def _pop_flash(request: Request) -> dict | None:
+    session = request.scope.get("session")
+    value = session.pop("flash", None) if session is not None else None
+    return value if isinstance(value, dict) else None
+
+
 def render(request: Request, name: str, context: dict | None = None, *, status_code: int = 200,
            headers: dict[str, str] | None = None) -> HTMLResponse:
-    ctx = {"user": getattr(request.state, "user", None), "csrf_token": csrf_token(request)}
+    """Render a page with the user, the CSRF token and a pending :func:`flash` message."""
+    ctx = {"user": getattr(request.state, "user", None), "csrf_token": csrf_token(request),
+           "flash": _pop_flash(request)}
     ctx.update(context or {})
     return templates.TemplateResponse(request=request, name=name, context=ctx,
                                       status_code=status_code, headers=headers)

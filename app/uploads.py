@@ -7,6 +7,7 @@ limit, so an over-limit upload never fills a disk.
 
 from __future__ import annotations
 
+import hashlib
 import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -68,6 +69,13 @@ class Upload:
     filename: str | None = None
     size: int = 0
     fields: dict[str, str] = field(default_factory=dict)
+    #: sha256 of the file part, updated as it streams in (no second read of the file)
+    hasher: hashlib._Hash = field(default_factory=hashlib.sha256)
+
+    @property
+    def sha256(self) -> str:
+        """The hex sha256 of the received file (of nothing if there was no file part)."""
+        return self.hasher.hexdigest()
 
     @property
     def file_path(self) -> Path:
@@ -142,6 +150,7 @@ async def receive_upload(request: Request, settings: Settings, *, file_field: st
             if up.size > limit:
                 raise PayloadTooLarge(f"upload larger than {settings.max_upload_mb:g} MB")
             state["fh"].write(data[start:end])
+            up.hasher.update(data[start:end])
         elif kind == "field":
             state["buf"] += data[start:end]
             if len(state["buf"]) > MAX_FIELD:

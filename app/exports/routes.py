@@ -61,7 +61,8 @@ def _export_allowed(session: Session, user: User, project_id: int) -> Project:
 @router.get("/export.csv", response_class=Response,
             responses={200: {"content": {"text/csv": {}}}})
 def export_csv(project_id: Id, session: SessionDep, user: CurrentUserDep) -> Response:
-    """All labels: project, video, frame_index, row, col, annotator, label, time."""
+    """All labels: project, video (id), video_name (file name), frame_index, row, col,
+    annotator, label, time (UTC, ISO 8601 with ``Z``), source."""
     project = _export_allowed(session, user, project_id)
     body = export_svc.to_csv(export_svc.label_rows(session, project))
     return Response(body, media_type="text/csv; charset=utf-8", headers={

@@ -24,7 +24,7 @@ from app.db import write_transaction
 from app.errors import Invalid, NotFound, PayloadTooLarge
 from app.frames import service as frame_svc
 from app.labels import service as label_svc
-from app.models import Frame, Label, Project, User, Video
+from app.models import Frame, Label, Project, User, Video, iso_utc
 from app.policy import Role
 from app.projects import service as project_svc
 from app.users import service as user_svc
@@ -33,24 +33,41 @@ from monoobs.grid import mask_to_cell_labels
 from monoobs.labels import LABEL_NAMES, UNLABELLED
 from monoobs.video import IMAGE_SUFFIXES, VideoError, list_images, read_image
 
+#: ``video`` is the video's id, ``video_name`` its uploaded file name (display text: two
+#: videos may share a name, the id tells them apart); ``time`` is UTC ISO 8601 with ``Z``;
 #: ``source`` (last): how the label came about, ``annotator``, ``review`` or ``prelabel``
-CSV_COLUMNS = ["project", "video", "frame_index", "row", "col", "annotator", "label", "time",
-               "source"]
+CSV_COLUMNS = ["project", "video", "video_name", "frame_index", "row", "col", "annotator",
+               "label", "time", "source"]
 
 
 def label_rows(session: Session, project: Project, annotator: User | None = None) -> list[dict]:
-    """Every stored label of the project (optionally one annotator's), in a stable order."""
-    q = (select(Video.id, Frame.index, Label.row, Label.col, User.name, Label.label,
-                Label.updated_at, Label.source)
+    """Every stored label of the project (optionally one annotator's), in a stable order.
+
+    Parameters
+    ----------
+    session : Session
+        Any session.
+    project : Project
+        Whose labels.
+    annotator : User, optional
+        Only this annotator's labels.
+
+    Returns
+    -------
+    list of dict
+        One dict per label with the keys of :data:`CSV_COLUMNS`.
+    """
+    q = (select(Video.id, Video.original_name, Frame.index, Label.row, Label.col, User.name,
+                Label.label, Label.updated_at, Label.source)
          .join(Frame, Frame.id == Label.frame_id).join(Video, Video.id == Frame.video_id)
          .join(User, User.id == Label.annotator_id).where(Video.project_id == project.id)
          .order_by(Video.id, Frame.index, User.name, Label.row, Label.col))
     if annotator is not None:
         q = q.where(Label.annotator_id == annotator.id)
-    return [{"project": project.name, "video": v, "frame_index": i, "row": r, "col": c,
-             "annotator": a, "label": LABEL_NAMES[lab], "time": t.isoformat() if t else None,
+    return [{"project": project.name, "video": v, "video_name": name, "frame_index": i,
+             "row": r, "col": c, "annotator": a, "label": LABEL_NAMES[lab], "time": iso_utc(t),
              "source": src}
-            for v, i, r, c, a, lab, t, src in session.execute(q)]
+            for v, name, i, r, c, a, lab, t, src in session.execute(q)]
 
 
 def to_csv(rows: list[dict]) -> str:

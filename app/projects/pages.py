@@ -8,7 +8,7 @@ from typing import Annotated, TypeVar
 from fastapi import APIRouter, Form, Request
 from fastapi.concurrency import run_in_threadpool
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import RedirectResponse, Response
+from fastapi.responses import JSONResponse, RedirectResponse, Response
 from pydantic import BaseModel, ValidationError
 
 from app.assignments import service as assignment_svc
@@ -18,9 +18,10 @@ from app.errors import AppError, Invalid
 from app.policy import can_review, require_admin
 from app.projects import service as project_svc
 from app.projects.schemas import ProjectCreate, ProjectUpdate
-from app.templating import render
+from app.templating import flash, render
 from app.uploads import every_field, receive_upload
 from app.users import service as user_svc
+from app.videos import deletion
 from app.videos import service as video_svc
 
 router = APIRouter(tags=["pages"], include_in_schema=False)
@@ -67,31 +68,55 @@ def project_page(project_id: Id, request: Request, session: SessionDep,
 @router.post("/projects/{project_id}/videos")
 async def upload_page(project_id: Id, request: Request, session: SessionDep,
                       settings: SettingsDep, user: PageUserDep) -> Response:
-    """The project page's upload form (admins); errors are shown on the page."""
+    """The project page's upload form (admins), post/redirect/get: success or failure, the
+    browser ends on ``GET /projects/{id}`` with the outcome as a flash message (a warning
+    with a link when the same content is already in the project).  ``static/js/upload.js``
+    sends the form with ``X-Upload-Form: 1`` to show progress, and gets the redirect's
+    target as JSON instead (it then navigates there itself)."""
     require_admin(user, "only admins upload videos")
     project = await run_in_threadpool(project_svc.get_visible, session, user, project_id)
+    back = f"/projects/{project_id}"
     try:
         up = await receive_upload(request, settings)
     except AppError as exc:
-        return await _project_error(request, session, user, project_id, exc)
+        return _after_upload(request, back, exc, exc.status)
     try:
         check_form_csrf(request, up.fields.get("csrf_token"))
-        await run_in_threadpool(video_svc.ingest_upload, session, settings, project,
-                                up.file_path, original_name=up.file_name,
-                                every=every_field(up))
+        video = await run_in_threadpool(video_svc.ingest_upload, session, settings, project,
+                                        up.file_path, original_name=up.file_name,
+                                        every=every_field(up), sha256=up.sha256)
+        twins = await run_in_threadpool(video_svc.duplicates_of, session, video)
+        n = await run_in_threadpool(video_svc.count_frames, session, video)
     except AppError as exc:
         if exc.status == 403:
             raise
-        return await _project_error(request, session, user, project_id, exc)
+        return _after_upload(request, back, exc, exc.status)
     finally:
         up.discard()
-    return RedirectResponse(f"/projects/{project_id}", status_code=303)
+    if twins:
+        first = twins[0]
+        flash(request, f"{video.original_name}: the same file (sha256 {video.sha256[:12]}...) is "
+                       f"already in this project as video {first.id} ({first.original_name}); "
+                       f"it was stored again as video {video.id}. Delete one of them if the "
+                       f"second upload was a mistake:", kind="warning",
+              link=f"/admin/projects/{project_id}#video-{first.id}",
+              link_text=f"{first.original_name} (video {first.id})")
+    else:
+        flash(request, f"{video.original_name}: {n} frames sampled (every {video.every}).")
+    return _after_upload(request, back, None, 201)
 
 
-async def _project_error(request, session, user, project_id, exc: AppError) -> Response:
-    context = await run_in_threadpool(_project_context, session, user, project_id)
-    return render(request, "project.html", {**context, "error": exc.detail},
-                  status_code=exc.status)
+def _after_upload(request: Request, url: str, exc: AppError | None, status: int) -> Response:
+    """Flash a failed upload's message and send the browser back to ``url`` (303), or, for
+    the progress script (``X-Upload-Form: 1``), tell it where to go (JSON, the upload's
+    status)."""
+    if exc is not None:
+        flash(request, f"Upload refused: {exc.detail}", kind="error")
+    if request.headers.get("x-upload-form") == "1":
+        return JSONResponse({"location": url, "status": status,
+                             "detail": exc.detail if exc is not None else None},
+                            status_code=200)
+    return RedirectResponse(url, status_code=303)
 
 
 # -- admin: projects ---------------------------------------------------------------------
@@ -141,9 +166,12 @@ def _project_page(request, session, admin, project_id, error=None, status=200) -
     member_ids = {u.id for u in members}
     others = [u for u in user_svc.list_users(session) if u.id not in member_ids]
     progress = [(u, assignment_svc.progress(session, project, u)) for u in members]
+    videos = [(v, video_svc.count_frames(session, v),
+               [t.id for t in video_svc.duplicates_of(session, v)])
+              for v in video_svc.project_videos(session, project)]
     return render(request, "admin_project.html", {
         "project": project, "members": progress, "others": others, "error": error,
-        "videos": video_svc.project_videos(session, project)}, status_code=status)
+        "videos": videos}, status_code=status)
 
 
 @admin_router.get("/projects/{project_id}")
@@ -178,13 +206,77 @@ def remove_member(project_id: Id, request: Request, session: SessionDep, admin: 
 
 @admin_router.post("/projects/{project_id}/settings")
 def project_settings(project_id: Id, request: Request, session: SessionDep, admin: AdminPageDep,
-                     overlap: Text = "", blind: Text = "", csrf_token: Text = "") -> Response:
+                     overlap: Text = "", blind: Text = "", every: Text = "",
+                     csrf_token: Text = "") -> Response:
+    """The settings form: the sampling step of later uploads, overlap k and blind mode,
+    validated by the API's :class:`ProjectUpdate` (the same messages as ``PATCH``)."""
     check_form_csrf(request, csrf_token)
     project = project_svc.get_visible(session, admin, project_id)
     try:
         body = _validated(ProjectUpdate, {"overlap": overlap.strip() or None,
+                                          "every": every.strip() or None,
                                           "blind": blind in ("on", "1", "true")})
-        project_svc.update_project(session, project, overlap=body.overlap, blind=body.blind)
+        project_svc.update_project(session, project, overlap=body.overlap, blind=body.blind,
+                                   every=body.every)
     except AppError as exc:
         return _project_page(request, session, admin, project_id, exc.detail, exc.status)
     return RedirectResponse(f"/admin/projects/{project_id}", status_code=303)
+
+
+@admin_router.post("/projects/{project_id}/videos/{video_id}/delete")
+def delete_video_page(project_id: Id, video_id: Id, request: Request, session: SessionDep,
+                      settings: SettingsDep, admin: AdminPageDep, confirm: Text = "",
+                      csrf_token: Text = "") -> Response:
+    """Delete a video from the admin project page; ``confirm`` must repeat its file name (a
+    typed confirmation, so one stray click deletes nothing).  Post/redirect/get: the outcome
+    is a flash message on the admin project page."""
+    check_form_csrf(request, csrf_token)
+    project = project_svc.get_visible(session, admin, project_id)
+    back = f"/admin/projects/{project_id}"
+    try:
+        video = video_svc.get_video(session, admin, video_id)
+        if video.project_id != project.id:
+            raise Invalid(f"video {video_id} is not in project {project.name!r}")
+        name = video.original_name
+        if confirm.strip() != name:
+            raise Invalid(f"to delete video {video_id}, type its file name {name!r} exactly "
+                          f"(got {confirm.strip()[:60]!r}); nothing was deleted")
+        result = deletion.delete_video(session, settings, video_id)
+    except AppError as exc:
+        flash(request, exc.detail, kind="error")
+        return RedirectResponse(back, status_code=303)
+    flash(request, f"Deleted video {video_id} ({name}): {result.rows.get('frames', 0)} frames, "
+                   f"{result.rows.get('labels', 0)} labels, "
+                   f"{result.rows.get('jobs', 0)} jobs; {_files_note(result)}",
+          kind="warning" if result.file_errors else "info")
+    return RedirectResponse(back, status_code=303)
+
+
+@admin_router.post("/projects/{project_id}/delete")
+def delete_project_page(project_id: Id, request: Request, session: SessionDep,
+                        settings: SettingsDep, admin: AdminPageDep, confirm: Text = "",
+                        csrf_token: Text = "") -> Response:
+    """Delete a project with everything in it; ``confirm`` must repeat its name."""
+    check_form_csrf(request, csrf_token)
+    project = project_svc.get_visible(session, admin, project_id)
+    name = project.name
+    try:
+        if confirm.strip() != name:
+            raise Invalid(f"to delete project {name!r}, type its name exactly (got "
+                          f"{confirm.strip()[:60]!r}); nothing was deleted")
+        result = deletion.delete_project(session, settings, project_id)
+    except AppError as exc:
+        flash(request, exc.detail, kind="error")
+        return RedirectResponse(f"/admin/projects/{project_id}", status_code=303)
+    flash(request, f"Deleted project {name!r}: {result.rows.get('videos', 0)} videos, "
+                   f"{result.rows.get('frames', 0)} frames, {result.rows.get('labels', 0)} "
+                   f"labels; {_files_note(result)}",
+          kind="warning" if result.file_errors else "info")
+    return RedirectResponse("/admin/projects", status_code=303)
+
+
+def _files_note(result: deletion.Deletion) -> str:
+    if not result.file_errors:
+        return f"{len(result.files)} files and folders removed."
+    return (f"{len(result.file_errors)} of {len(result.files)} files or folders could not be "
+            f"removed (see the server log): {'; '.join(result.file_errors[:3])}")

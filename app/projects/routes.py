@@ -6,14 +6,16 @@ from fastapi import APIRouter, Response
 
 from app.assignments import service as assignment_svc
 from app.assignments.schemas import Progress
-from app.deps import AdminDep, CurrentUserDep, Id, SessionDep
+from app.deps import AdminDep, CurrentUserDep, Id, SessionDep, SettingsDep
 from app.projects import service as project_svc
 from app.projects.schemas import MemberAdd, ProjectCreate, ProjectDetail, ProjectOut, ProjectUpdate
 from app.schemas import PROBLEMS, Name, Problem
 from app.users import service as user_svc
 from app.users.schemas import UserOut
+from app.videos import deletion
 from app.videos import service as video_svc
-from app.videos.routes import video_out
+from app.videos.routes import deletion_out, video_out
+from app.videos.schemas import DeletionOut
 
 router = APIRouter(prefix="/api/projects", tags=["projects"], responses=PROBLEMS)
 
@@ -54,6 +56,17 @@ def update_project(project_id: Id, body: ProjectUpdate, session: SessionDep,
     project = project_svc.update_project(session, project, overlap=body.overlap,
                                          blind=body.blind, every=body.every)
     return ProjectOut.model_validate(project)
+
+
+@router.delete("/{project_id}", response_model=DeletionOut,
+               responses={404: {"model": Problem}, 409: {"model": Problem}})
+def delete_project(project_id: Id, session: SessionDep, settings: SettingsDep,
+                   admin: AdminDep) -> DeletionOut:
+    """Delete the project with all its videos (frames, labels, history, assignments, gold
+    labels, predictions), jobs, models and memberships in one transaction; then their files.
+    Accounts stay.  409 while one of its jobs is queued or running (cancel it first)."""
+    project_svc.get_visible(session, admin, project_id)
+    return deletion_out(deletion.delete_project(session, settings, project_id))
 
 
 @router.get("/{project_id}/members", response_model=list[UserOut])

@@ -10,13 +10,21 @@ from fastapi import APIRouter, Form, Path, Request
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import RedirectResponse, Response
 
-from app.deps import AdminPageDep, Id, OptionalPageUserDep, SessionDep, check_form_csrf
+from app.deps import (
+    AdminPageDep,
+    Id,
+    OptionalPageUserDep,
+    PageUserDep,
+    SessionDep,
+    check_form_csrf,
+)
 from app.errors import AppError, Invalid, RateLimited
 from app.policy import Role
 from app.schemas import Name
 from app.security import new_csrf_token
-from app.templating import render
+from app.templating import flash, render
 from app.users import service as user_svc
+from app.users.routes import check_password_attempt, password_succeeded
 
 router = APIRouter(tags=["pages"], include_in_schema=False)
 admin_router = APIRouter(prefix="/admin", tags=["pages"], include_in_schema=False)
@@ -82,6 +90,38 @@ def logout(request: Request, session: SessionDep,
     return RedirectResponse("/login", status_code=303)
 
 
+# -- the caller's account ----------------------------------------------------------------
+Secret = Annotated[str, Form(max_length=1000)]
+
+
+@router.get("/account")
+def account_page(request: Request, user: PageUserDep) -> Response:
+    """The logged-in user's account: name, role, and the password change form."""
+    return render(request, "account.html", {})
+
+
+@router.post("/account/password")
+def account_password(request: Request, session: SessionDep, user: PageUserDep,
+                     current_password: Secret = "", new_password: Secret = "",
+                     new_password_again: Secret = "", csrf_token: Text = "") -> Response:
+    """Change one's own password (the current one is checked, throttled like log-ins); the
+    other browsers' sessions are logged out.  Post/redirect/get: the outcome is a flash
+    message on ``/account``."""
+    check_form_csrf(request, csrf_token)
+    try:
+        if new_password != new_password_again:
+            raise Invalid("the two new passwords differ; nothing was changed")
+        check_password_attempt(request, user.name)
+        revoked = user_svc.change_password(session, user, current_password, new_password,
+                                           keep_session=request.session.get("sid"))
+        password_succeeded(request, user.name)
+    except AppError as exc:
+        flash(request, exc.detail, kind="error")
+        return RedirectResponse("/account", status_code=303)
+    flash(request, f"Password changed; {revoked} other session(s) logged out.")
+    return RedirectResponse("/account", status_code=303)
+
+
 # -- admin: accounts and tokens ----------------------------------------------------------
 def _users_page(request, session, error=None, status=200, created=None) -> Response:
     return render(request, "admin_users.html", {"users": user_svc.list_users(session),
@@ -119,6 +159,24 @@ def set_user_active(name: Annotated[Name, Path()], request: Request, session: Se
                             by=admin)
     except AppError as exc:
         return _users_page(request, session, exc.detail, exc.status)
+    return RedirectResponse("/admin/users", status_code=303)
+
+
+@admin_router.post("/users/{name}/password")
+def reset_password(name: Annotated[Name, Path()], request: Request, session: SessionDep,
+                   admin: AdminPageDep, password: Secret = "", csrf_token: Text = "") -> Response:
+    """An admin sets another account's password; their sessions are logged out.
+    Post/redirect/get: the outcome is a flash message on ``/admin/users``."""
+    check_form_csrf(request, csrf_token)
+    try:
+        user = user_svc.require_by_name(session, name)
+        keep = request.session.get("sid") if user.id == admin.id else None
+        revoked = user_svc.set_password(session, user, password, revoke_sessions=True,
+                                        keep_session=keep)
+    except AppError as exc:
+        flash(request, exc.detail, kind="error")
+        return RedirectResponse("/admin/users", status_code=303)
+    flash(request, f"New password set for {name}; {revoked} session(s) logged out.")
     return RedirectResponse("/admin/users", status_code=303)
 
 

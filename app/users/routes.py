@@ -5,14 +5,25 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Path, Query, Response
+from fastapi import APIRouter, Path, Query, Request, Response
 
 from app.deps import AdminDep, CurrentUserDep, Id, SessionDep
+from app.errors import RateLimited
 from app.models import ApiToken
 from app.policy import require_admin
 from app.schemas import PROBLEMS, Name, Problem
 from app.users import service as user_svc
-from app.users.schemas import TokenCreate, TokenInfo, TokenOut, UserCreate, UserOut, UserUpdate
+from app.users.schemas import (
+    PasswordChange,
+    PasswordChanged,
+    PasswordReset,
+    TokenCreate,
+    TokenInfo,
+    TokenOut,
+    UserCreate,
+    UserOut,
+    UserUpdate,
+)
 
 me_router = APIRouter(prefix="/api/me", tags=["users"], responses=PROBLEMS)
 router = APIRouter(prefix="/api/users", tags=["users"], responses=PROBLEMS)
@@ -22,6 +33,38 @@ tokens_router = APIRouter(prefix="/api/tokens", tags=["tokens"], responses=PROBL
 @me_router.get("", response_model=UserOut)
 def me(user: CurrentUserDep) -> UserOut:
     return UserOut.model_validate(user)
+
+
+def check_password_attempt(request: Request, account: str) -> None:
+    """Count a current-password check against the log-in throttle (per account and address),
+    so a stolen session cannot be used to guess the password; :class:`RateLimited` when over."""
+    limiter = request.app.state.login_limiter
+    client = request.client.host if request.client else "unknown"
+    wait = limiter.attempt(account.lower(), client)
+    if wait > 0:
+        raise RateLimited(f"too many wrong passwords; try again in {int(wait) + 1} s",
+                          headers={"Retry-After": str(int(wait) + 1)})
+
+
+def password_succeeded(request: Request, account: str) -> None:
+    limiter = request.app.state.login_limiter
+    limiter.succeeded(account.lower(), request.client.host if request.client else "unknown")
+
+
+@me_router.post("/password", response_model=PasswordChanged,
+                responses={403: {"model": Problem}, 422: {"model": Problem},
+                           429: {"model": Problem}})
+def change_my_password(body: PasswordChange, request: Request, session: SessionDep,
+                       user: CurrentUserDep) -> PasswordChanged:
+    """Change the caller's own password; ``current_password`` must be right (403 otherwise,
+    throttled like log-ins).  The caller's other browser sessions are logged out; this one
+    (with the cookie) stays; API tokens are kept."""
+    check_password_attempt(request, user.name)
+    keep = request.scope.get("session", {}).get("sid")
+    revoked = user_svc.change_password(session, user, body.current_password, body.new_password,
+                                       keep_session=keep)
+    password_succeeded(request, user.name)
+    return PasswordChanged(user=user.name, sessions_revoked=revoked)
 
 
 @router.get("", response_model=list[UserOut])
@@ -55,6 +98,20 @@ def update_user(name: Annotated[Name, Path()], body: UserUpdate, session: Sessio
     working at once (and stay revoked if the user is activated again)."""
     user = user_svc.require_by_name(session, name)
     return UserOut.model_validate(user_svc.set_active(session, user, body.is_active, by=admin))
+
+
+@router.post("/{name}/password", response_model=PasswordChanged,
+             responses={404: {"model": Problem}, 422: {"model": Problem}})
+def reset_password(name: Annotated[Name, Path()], body: PasswordReset, request: Request,
+                   session: SessionDep, admin: AdminDep) -> PasswordChanged:
+    """Set another account's password (an admin's reset; also gives a label source a log-in):
+    every browser session of theirs is logged out (an admin resetting their own keeps the
+    current one); API tokens are kept."""
+    user = user_svc.require_by_name(session, name)
+    keep = request.scope.get("session", {}).get("sid") if user.id == admin.id else None
+    revoked = user_svc.set_password(session, user, body.password, revoke_sessions=True,
+                                    keep_session=keep)
+    return PasswordChanged(user=user.name, sessions_revoked=revoked)
 
 
 def token_info(token: ApiToken) -> TokenInfo:

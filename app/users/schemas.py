@@ -50,3 +50,26 @@ class TokenInfo(BaseModel):
     name: str
     created_at: UTCDateTime
     revoked_at: UTCDateTime | None
+
+
+class PasswordChange(BaseModel):
+    """The caller's own password change (``POST /api/me/password``)."""
+
+    model_config = ConfigDict(extra="forbid")
+    current_password: Annotated[str, Field(min_length=1, max_length=1000)]
+    new_password: Annotated[str, Field(min_length=8, max_length=200)]
+
+
+class PasswordReset(BaseModel):
+    """An admin's reset of another account's password (``POST /api/users/{name}/password``)."""
+
+    model_config = ConfigDict(extra="forbid")
+    password: Annotated[str, Field(min_length=8, max_length=200)]
+
+
+class PasswordChanged(BaseModel):
+    """The answer to a password change or reset."""
+
+    user: str
+    sessions_revoked: int = Field(description="browser sessions logged out by the change "
+                                              "(the caller's own session is kept)")

@@ -11,7 +11,7 @@ from sqlalchemy.orm import Session
 
 from app.assignments.service import rebalance_projects_of
 from app.db import write_transaction
-from app.errors import Conflict, Invalid, NotFound
+from app.errors import Conflict, Forbidden, Invalid, NotFound
 from app.models import ApiToken, User, UserSession, utcnow
 from app.policy import ROLES, Role
 from app.security import (
@@ -25,6 +25,7 @@ from app.security import (
 
 NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
 MIN_PASSWORD = 8
+MAX_PASSWORD = 200
 
 
 def check_name(name: str, what: str = "name") -> str:
@@ -70,16 +71,92 @@ def ensure_user(session: Session, name: str, role: str = Role.ANNOTATOR) -> User
     return get_by_name(session, name) or create_user(session, name, role, None)
 
 
-def set_password(session: Session, user: User, password: str) -> None:
+def check_password(password: str) -> str:
+    """``password`` if long enough (and not over 200 characters, the API's limit)."""
     if len(password) < MIN_PASSWORD:
         raise Invalid(f"password must have at least {MIN_PASSWORD} characters")
+    if len(password) > MAX_PASSWORD:
+        raise Invalid(f"password must have at most {MAX_PASSWORD} characters")
+    return password
+
+
+def set_password(session: Session, user: User, password: str, *,
+                 revoke_sessions: bool = False, keep_session: str | None = None) -> int:
+    """Give ``user`` a new password.
+
+    Parameters
+    ----------
+    session : Session
+        The request's session.
+    user : User
+        Whose password.
+    password : str
+        The new password (8 to 200 characters).
+    revoke_sessions : bool
+        Also revoke the user's live browser sessions in the same transaction (a password
+        change or reset logs the other devices out); API tokens are kept (revoke those on
+        ``/admin/tokens``).
+    keep_session : str, optional
+        The session id (the cookie's) to keep: the browser that changed its own password
+        stays logged in.
+
+    Returns
+    -------
+    int
+        The number of sessions revoked.
+    """
+    check_password(password)
     pw_hash = hash_password(password)
+    revoked = 0
     with write_transaction(session):
         user = session.merge(user)
         had_password = bool(user.password_hash)
         user.password_hash = pw_hash
+        if revoke_sessions:
+            q = update(UserSession).where(UserSession.user_id == user.id,
+                                          UserSession.revoked_at.is_(None))
+            if isinstance(keep_session, str) and keep_session:
+                q = q.where(UserSession.token_hash != hash_token(keep_session))
+            revoked = int(session.execute(q.values(revoked_at=utcnow())).rowcount or 0)  # type: ignore[attr-defined]
         if not had_password:  # a label source became a person: they may take frames now
             rebalance_projects_of(session, user)
+    return revoked
+
+
+def change_password(session: Session, user: User, current: str, new: str, *,
+                    keep_session: str | None = None) -> int:
+    """The logged-in user's own password change: ``current`` must be their password.
+
+    Parameters
+    ----------
+    session : Session
+        The request's session.
+    user : User
+        The caller.
+    current : str
+        Their current password (checked first; a wrong one changes nothing).
+    new : str
+        The new password (8 to 200 characters, different from the current one).
+    keep_session : str, optional
+        The caller's own session id, which stays live; their other sessions are revoked.
+
+    Returns
+    -------
+    int
+        The number of other sessions revoked.
+
+    Raises
+    ------
+    Forbidden
+        ``current`` is not the user's password.
+    Invalid
+        ``new`` is too short or too long, or equals ``current``.
+    """
+    if not user.password_hash or not verify_password(current, user.password_hash):
+        raise Forbidden("the current password is wrong; nothing was changed")
+    if new == current:
+        raise Invalid("the new password is the current one; choose another")
+    return set_password(session, user, new, revoke_sessions=True, keep_session=keep_session)
 
 
 def authenticate(session: Session, name: str, password: str) -> User | None:

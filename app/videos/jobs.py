@@ -26,7 +26,7 @@ from app.videos import service as video_svc
 
 def start_extract_job(session: Session, settings: Settings, runner: JobRunner | None,
                       project: Project, tmp_path: Path, *, original_name: str,
-                      every: int | None, user: User) -> Job:
+                      every: int | None, user: User, sha256: str | None = None) -> Job:
     """Check the upload's name, size and step, move it to ``uploads/`` under a generated name
     and queue its ``extract`` job.  Bad input is a 4xx here and leaves no file."""
     try:
@@ -41,6 +41,7 @@ def start_extract_job(session: Session, settings: Settings, runner: JobRunner | 
         if size > settings.max_upload_bytes:
             raise PayloadTooLarge(f"upload larger than {settings.max_upload_mb:g} MB")
         video_svc.check_content(tmp_path, original_name)
+        digest = sha256 or video_svc.file_sha256(tmp_path)
         stored = f"{uuid.uuid4().hex}{Path(original_name).suffix.lower()}"
         settings.uploads_dir.mkdir(parents=True, exist_ok=True)
         tmp_path.replace(settings.uploads_dir / stored)
@@ -49,7 +50,7 @@ def start_extract_job(session: Session, settings: Settings, runner: JobRunner | 
     try:
         return job_svc.create_job(session, runner, project, "extract", {
             "stored_name": stored, "original_name": original_name, "every": step,
-            "size": size}, user=user)
+            "size": size, "sha256": digest}, user=user)
     except BaseException:
         (settings.uploads_dir / stored).unlink(missing_ok=True)
         raise
@@ -86,8 +87,9 @@ def run_extract(ctx: JobContext) -> Publish:
             video = video_svc.save_upload_rows(session, project, ex,
                                                original_name=p["original_name"],
                                                stored_name=p["stored_name"], every=p["every"],
-                                               size=p["size"])
-            return {"video_id": video.id, "frames": len(ex.frames)}
+                                               size=p["size"], sha256=p.get("sha256", ""))
+            twins = [v.id for v in video_svc.duplicates_of(session, video)]
+            return {"video_id": video.id, "frames": len(ex.frames), "duplicate_of": twins}
         except BaseException:
             stored.unlink(missing_ok=True)
             shutil.rmtree(ex.folder, ignore_errors=True)

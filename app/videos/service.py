@@ -10,6 +10,7 @@ and the one extractor; split, the checks would drift apart between the ways in.
 
 from __future__ import annotations
 
+import hashlib
 import os
 import re
 import shutil
@@ -350,14 +351,45 @@ def _unzip_images(settings: Settings, archive: Path, display: str) -> _Unzipped:
     return _Unzipped(folder, stems, prevs, prev_names)
 
 
+def file_sha256(path: Path) -> str:
+    """The hex sha256 of a file, read in 1 MB chunks (never whole into memory)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        while chunk := f.read(1 << 20):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def duplicates_of(session: Session, video: Video) -> list[Video]:
+    """The project's other videos with the same content (same non-empty sha256), oldest first.
+
+    Parameters
+    ----------
+    session : Session
+        Any session.
+    video : Video
+        The video whose twins are wanted.
+
+    Returns
+    -------
+    list of Video
+        Empty when the video's hash is unknown (``""``) or unique in its project.
+    """
+    if not video.sha256:
+        return []
+    return list(session.scalars(select(Video).where(
+        Video.project_id == video.project_id, Video.sha256 == video.sha256,
+        Video.id != video.id).order_by(Video.id)))
+
+
 def _save_rows(session: Session, project: Project, ex: Extracted, *, original_name: str,
-               stored_name: str, kind: str, every: int, size: int) -> Video:
+               stored_name: str, kind: str, every: int, size: int, sha256: str = "") -> Video:
     """Insert the video, its frames and their assignments in one transaction."""
     try:
         with write_transaction(session):
             video = Video(project_id=project.id, original_name=original_name, stored_name=stored_name,
                           kind=kind, frame_count=ex.frame_count, fps=ex.fps, width=ex.width,
-                          height=ex.height, every=every, size_bytes=size)
+                          height=ex.height, every=every, size_bytes=size, sha256=sha256)
             session.add(video)
             session.flush()
             session.add_all([Frame(video_id=video.id, **f) for f in ex.frames])
@@ -370,10 +402,14 @@ def _save_rows(session: Session, project: Project, ex: Extracted, *, original_na
 
 
 def ingest_upload(session: Session, settings: Settings, project: Project, tmp_path: Path, *,
-                  original_name: str, every: int | None = None) -> Video:
+                  original_name: str, every: int | None = None, sha256: str | None = None
+                  ) -> Video:
     """Validate an uploaded file (already streamed to ``tmp_path``), extract frames, store rows.
 
     ``tmp_path`` is moved into ``data_dir/uploads`` on success and deleted on failure.
+    ``sha256``: the file's hash as computed while it streamed in (:class:`app.uploads.Upload`);
+    read from the file in chunks when not given.  :func:`duplicates_of` then finds the
+    project's earlier uploads of the same content.
     """
     check_file_name(original_name)
     is_zip = Path(original_name).suffix.lower() in ARCHIVE_SUFFIXES
@@ -388,6 +424,7 @@ def ingest_upload(session: Session, settings: Settings, project: Project, tmp_pa
         if size > settings.max_upload_bytes:
             raise PayloadTooLarge(f"upload larger than {settings.max_upload_mb:g} MB")
         check_content(tmp_path, original_name)
+        digest = sha256 or file_sha256(tmp_path)
         if is_zip:
             uz = _unzip_images(settings, tmp_path, original_name)
             unzipped = uz.folder
@@ -397,7 +434,8 @@ def ingest_upload(session: Session, settings: Settings, project: Project, tmp_pa
             ex = _extract(settings, tmp_path, original_name, step, project.cell_size)
         stored = f"{uuid.uuid4().hex}{Path(original_name).suffix.lower()}"
         video = _save_rows(session, project, ex, original_name=original_name, stored_name=stored,
-                           kind="images" if is_zip else "video", every=step, size=size)
+                           kind="images" if is_zip else "video", every=step, size=size,
+                           sha256=digest)
         settings.uploads_dir.mkdir(parents=True, exist_ok=True)
         tmp_path.replace(settings.uploads_dir / stored)
         return video
@@ -423,11 +461,11 @@ def extract_upload(settings: Settings, stored: Path, original_name: str, every: 
 
 
 def save_upload_rows(session: Session, project: Project, ex: Extracted, *, original_name: str,
-                     stored_name: str, every: int, size: int) -> Video:
+                     stored_name: str, every: int, size: int, sha256: str = "") -> Video:
     """The rows of an extracted upload (joins the enclosing write transaction)."""
     kind = "images" if Path(original_name).suffix.lower() in ARCHIVE_SUFFIXES else "video"
     return _save_rows(session, project, ex, original_name=original_name, stored_name=stored_name,
-                      kind=kind, every=every, size=size)
+                      kind=kind, every=every, size=size, sha256=sha256)
 
 
 def ingest_folder(session: Session, settings: Settings, project: Project, source: Path, *,
@@ -437,7 +475,7 @@ def ingest_folder(session: Session, settings: Settings, project: Project, source
     step = every or (1 if source.is_dir() else project.every)
     ex = _extract(settings, source, display_name, step, project.cell_size, stems)
     return save_extracted(session, project, ex, original_name=display_name, kind=kind,
-                          every=step)
+                          every=step, sha256="" if source.is_dir() else file_sha256(source))
 
 
 def extract_folder(settings: Settings, project: Project, source: Path, *, error_name: str,
@@ -456,10 +494,10 @@ def extract_folder(settings: Settings, project: Project, source: Path, *, error_
 
 
 def save_extracted(session: Session, project: Project, ex: Extracted, *, original_name: str,
-                   kind: str, every: int) -> Video:
+                   kind: str, every: int, sha256: str = "") -> Video:
     """The rows of an extracted server-side source (joins an enclosing write transaction)."""
     return _save_rows(session, project, ex, original_name=original_name[:255], stored_name="",
-                      kind=kind, every=every, size=0)
+                      kind=kind, every=every, size=0, sha256=sha256)
 
 
 def image_stems(folder: Path) -> list[str]:

@@ -27,11 +27,17 @@ def test_admin_uploads_through_the_project_page(ctx, project, small_video):
     assert r.status_code == 303, r.text
     page = ctx.client.get(f"/projects/{project['id']}")
     assert "walk.mp4" in page.text and page.text.count('data-testid="frame-link-') == 2
-    # bad file: the page shows the error, nothing is stored
+    assert 'data-testid="flash"' in page.text and "walk.mp4: 2 frames sampled" in page.text
+    # bad file: post/redirect/get, the error is shown on the GET, nothing is stored
     r = ctx.client.post(url, data={"csrf_token": token},
-                        files={"file": ("notes.mp4", b"not a video", "video/mp4")})
-    assert r.status_code == 422 and "not a readable video" in r.text
-    assert 'data-testid="upload-error"' in r.text
+                        files={"file": ("notes.mp4", b"not a video", "video/mp4")},
+                        follow_redirects=False)
+    assert r.status_code == 303 and r.headers["location"] == f"/projects/{project['id']}"
+    page = ctx.client.get(r.headers["location"])
+    assert page.status_code == 200 and 'data-kind="error"' in page.text
+    assert "Upload refused" in page.text and "not a readable video" in page.text
+    # shown once: a reload no longer shows it
+    assert "not a readable video" not in ctx.client.get(r.headers["location"]).text
     # no CSRF token: refused, nothing stored
     r = ctx.client.post(url, files={"file": ("again.mp4", small_video.read_bytes(), "video/mp4")})
     assert r.status_code == 403
@@ -98,8 +104,9 @@ def test_page_and_api_uploads_refuse_the_same_bad_every(ctx, project, small_vide
         page = ctx.client.post(f"/projects/{project['id']}/videos",
                                data={"csrf_token": token, "every": bad}, files=files,
                                follow_redirects=False)
-        assert api.status_code == page.status_code == 422, (bad, api.text)
+        assert api.status_code == 422 and page.status_code == 303, (bad, api.text)
         assert api.json()["detail"] == message
-        assert 'data-testid="upload-error"' in page.text and str(escape(message)) in page.text
+        shown = ctx.client.get(page.headers["location"]).text
+        assert 'data-testid="flash"' in shown and str(escape(message)) in shown
     assert ctx.count(Video) == 0 and ctx.count(Frame) == 0
     assert [p.name for p in ctx.settings.tmp_dir.iterdir()] == []
