@@ -78,9 +78,13 @@ def test_openapi_fuzzing_finds_no_server_errors(seeded_server, tmp_path, who, se
     if who == "admin":
         # as admin these would revoke the run's own token or deactivate the annotator of the
         # next run (401 from then on: no failure, but nothing tested); the annotator run still
-        # fuzzes them (403), and test_users_revocation.py covers their bad input
+        # fuzzes them (403), and test_users_revocation.py covers their bad input; deleting
+        # the seeded project or its videos would leave the rest of the run 404s
+        # (test_videos_delete.py covers those)
         cmd += ["--exclude-name", "DELETE /api/tokens/{token_id}",
-                "--exclude-name", "PATCH /api/users/{name}"]
+                "--exclude-name", "PATCH /api/users/{name}",
+                "--exclude-name", "DELETE /api/projects/{project_id}",
+                "--exclude-name", "DELETE /api/videos/{video_id}"]
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=240, cwd=tmp_path)
     tail = r.stdout[-4000:] + r.stderr[-2000:]
     assert r.returncode == 0, tail
