@@ -166,7 +166,7 @@ def test_reviewer_picker_lists_members_and_label_sources(ctx, project, video):
     assert cfg["review"]["label_as_me"] is True
 
 
-@pytest.mark.parametrize("n_frames", [120])
+@pytest.mark.parametrize("n_frames", [120])  # 3 pages of 50
 def test_project_page_states_progress_and_pages(ctx, project, n_frames, tmp_path):
     from monoobs.video import write_video
 
@@ -206,6 +206,10 @@ def test_project_page_states_progress_and_pages(ctx, project, n_frames, tmp_path
     assert assigned > 0 and attrs["done"] == "1" and attrs["partial"] == "2"
     assert int(attrs["todo"]) == assigned - 3 and attrs["cells"] == str(4 + 1 + 3)
     assert ctx.client.get(f"/projects/{project['id']}?page=0").status_code == 422
+    # a page past the end shows the last one
+    last = ctx.client.get(f"/projects/{project['id']}?video={vid}&page=99").text
+    assert last.count('data-testid="frame-link-') == n_frames - 100
+    assert '<strong aria-current="page" data-testid="page-current">3</strong>' in last
     # an admin with no assignments is not told "0 / 0"
     _login(ctx.client, "admin", "admin-password")
     admin_page = ctx.client.get(f"/projects/{project['id']}").text
