@@ -215,3 +215,27 @@ def test_project_page_states_progress_and_pages(ctx, project, n_frames, tmp_path
     admin_page = ctx.client.get(f"/projects/{project['id']}").text
     assert "0 / 0" not in admin_page and "No frames are assigned to you" in admin_page
     assert "0 / 0" not in ctx.client.get("/").text
+
+
+def test_long_video_pager_links_only_pages_near_the_current_one(ctx, project, video):
+    """1000 more sampled frames (rows in the database: the page never reads their images):
+    20 pages of 50; the pager links the first, the last and the pages within 3 of the current."""
+    from sqlalchemy import insert
+
+    from app.models import Frame
+
+    vid = video["video"]["id"]
+    base = max(f["index"] for f in video["frames"]) + 1
+    with ctx.session() as s:
+        s.execute(insert(Frame), [{"video_id": vid, "index": base + i, "stem": f"x{i}",
+                                   "image_path": "missing/x.png", "width": 320, "height": 240,
+                                   "rows": 3, "cols": 4} for i in range(1000)])
+        s.commit()
+    n = 1000 + len(video["frames"])
+    pages = -(-n // 50)
+    _login(ctx.client, "ann1", "ann1-password")
+    html = ctx.client.get(f"/projects/{project['id']}?video={vid}&page=10").text
+    assert html.count('data-testid="frame-link-') == 50
+    linked = sorted({int(p) for p in re.findall(rf'data-testid="page-{vid}-(\d+)"', html)})
+    assert linked == [1, 7, 8, 9, 11, 12, 13, pages]
+    assert f"frames 451–500 of {n}" in html and html.count("…") >= 2
