@@ -119,10 +119,15 @@ export class ReviewView {
     this.grids.replaceChildren();
     this.grids.hidden = false;
     const colors = Object.fromEntries(this.cfg.labels.map((l) => [l.name, l.color]));
+    if (!data.annotators.length) {
+      const p = document.createElement("p");
+      p.setAttribute("data-testid", "review-grids-empty");
+      p.textContent = "No one has labelled this frame yet.";
+      this.grids.append(p);
+    }
     for (const name of data.annotators) {
       const box = document.createElement("figure");
       box.className = "ann-grid";
-      box.dataset.testid = `review-grid-${name}`;
       box.setAttribute("data-testid", `review-grid-${name}`);
       const cap = document.createElement("figcaption");
       const values = data.cells.map((c) => (c.labels || {})[name] ?? null);

@@ -225,3 +225,15 @@ def test_reviewer_finds_the_exports_on_the_project_page(review_site, open_as):
     anna = open_as("anna")
     anna.goto(f"/projects/{site.project_id}")
     expect(anna.get_by_test_id("review-links")).to_have_count(0)
+
+
+def test_all_annotators_view_of_a_frame_no_one_labelled(review_site, open_as):
+    f3 = review_site.frames[3]
+    for who in ("anna", "nina", "rita"):
+        review_site.clear(who, f3)
+    page = open_as("boss")
+    page.goto(f"{f3.annotate_url}?view=all")
+    _ready(page)
+    expect(page.get_by_test_id("review-grids-empty")).to_have_text("No one has labelled this frame yet.")
+    expect(page.get_by_test_id("annotate")).to_have_attribute("data-disagree", "0")
+    expect(page.get_by_test_id("stage").locator('[data-testid^="cell-"]:not([data-label=""])')).to_have_count(0)
