@@ -95,6 +95,7 @@ def annotate(frame_id: Id, request: Request, session: SessionDep, user: PageUser
     query = _query(annotator, view, as_me)
     progress = assignment_svc.progress(session, project, user)
     position = frame_svc.position(session, frame)
+    after = frame_svc.next_video_start(session, frame) if nxt is None else None
     context = {
         "frame": {"id": frame.id, "index": frame.index, "video_id": frame.video_id,
                   "image_url": f"/api/frames/{frame.id}/image",
@@ -106,6 +107,9 @@ def annotate(frame_id: Id, request: Request, session: SessionDep, user: PageUser
         "labels": project_svc.label_set_info(project),
         "prev_url": f"/annotate/{prev.id}{query}" if prev else None,
         "next_url": f"/annotate/{nxt.id}{query}" if nxt else None,
+        # at the end of a video: the next video's first frame (Next asks before crossing)
+        "next_video": {"name": after.video.original_name, "url": f"/annotate/{after.id}{query}"}
+        if after else None,
         "api_labels_url": f"/api/frames/{frame.id}/labels",
         # what the page shows first: the caller's own labels, or (reviewers) another's
         "view_labels_url": (f"/api/frames/{frame.id}/labels?{urlencode({'annotator': shown.name})}"

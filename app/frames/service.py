@@ -160,3 +160,12 @@ def position(session: Session, frame: Frame) -> tuple[int, int]:
     total = session.scalar(select(func.count()).select_from(Frame).where(
         Frame.video_id == frame.video_id))
     return int(before or 0) + 1, int(total or 0)
+
+
+def next_video_start(session: Session, frame: Frame) -> Frame | None:
+    """The first sampled frame of the project's next video (by id) that has frames, or
+    ``None`` after the last one: where "Next" goes from the last frame of a video."""
+    q = (select(Frame).join(Video, Video.id == Frame.video_id)
+         .where(Video.project_id == frame.video.project_id, Video.id > frame.video_id)
+         .order_by(Video.id, Frame.index).limit(1))
+    return session.scalar(q)

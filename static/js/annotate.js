@@ -463,10 +463,20 @@ class AnnotatePage {
       this.nav.go(this.cfg.next_url);
       return;
     }
+    const nextVideo = this.cfg.next_video;
+    if (nextVideo && this.endNoticeShown) {
+      this.nav.go(nextVideo.url); // asked once already: cross into the next video
+      return;
+    }
+    this.endNoticeShown = true; // a second Next within the notice's 6 s crosses over
+    clearTimeout(this.endNoticeTimer);
+    this.endNoticeTimer = setTimeout(() => { this.endNoticeShown = false; }, 6000);
     this.status.showNotice(
       `This is the last sampled frame of ${this.videoName()}` +
         `${this.cfg.video ? ` (${this.cfg.video.sampled} of ${this.cfg.video.sampled})` : ""}. ` +
-        "Press N for the next frame you have not finished labelling.",
+        (nextVideo
+          ? `Press K (or Next) again for the next video, ${nextVideo.name}; N for the next frame you have not finished.`
+          : "It is the project's last video: press N for the next frame you have not finished labelling."),
     );
   }
 
@@ -519,6 +529,7 @@ class AnnotatePage {
     if (this.review.asMe) this.review.asMe.checked = on;
     this.cfg.prev_url = withAsMe(this.cfg.prev_url, on);
     this.cfg.next_url = withAsMe(this.cfg.next_url, on);
+    if (this.cfg.next_video) this.cfg.next_video.url = withAsMe(this.cfg.next_video.url, on);
     for (const link of [this.els.prev, this.els.next]) {
       if (link && link.tagName === "A") link.setAttribute("href", withAsMe(link.getAttribute("href"), on));
     }

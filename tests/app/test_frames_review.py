@@ -239,3 +239,23 @@ def test_long_video_pager_links_only_pages_near_the_current_one(ctx, project, vi
     linked = sorted({int(p) for p in re.findall(rf'data-testid="page-{vid}-(\d+)"', html)})
     assert linked == [1, 7, 8, 9, 11, 12, 13, pages]
     assert f"frames 451–500 of {n}" in html and html.count("…") >= 2
+
+
+def test_last_frame_of_a_video_leads_to_the_next_video(ctx, project, video, small_video):
+    H = project["admin"]["headers"]
+    r = ctx.client.post(f"/api/projects/{project['id']}/videos",
+                        files={"file": ("second.mp4", small_video.read_bytes(), "video/mp4")},
+                        headers=H)
+    assert r.status_code == 201, r.text
+    second = ctx.client.get(f"/api/videos/{r.json()['id']}/frames", headers=H).json()
+    _login(ctx.client, "rev", "rev-password")
+    last = video["frames"][-1]
+    cfg = _config(ctx.client.get(f"/annotate/{last['id']}?annotator=ann1").text)
+    assert cfg["next_url"] is None
+    assert cfg["next_video"] == {"name": "second.mp4",
+                                 "url": f"/annotate/{second[0]['id']}?annotator=ann1"}
+    assert cfg["video"]["position"] == cfg["video"]["sampled"] == len(video["frames"])
+    cfg = _config(ctx.client.get(f"/annotate/{second[-1]['id']}").text)
+    assert cfg["next_url"] is None and cfg["next_video"] is None
+    cfg = _config(ctx.client.get(f"/annotate/{video['frames'][0]['id']}").text)
+    assert cfg["next_video"] is None and cfg["next_url"] == f"/annotate/{video['frames'][1]['id']}"
