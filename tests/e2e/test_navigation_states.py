@@ -146,3 +146,32 @@ def test_admin_without_assignments_sees_no_zero_of_zero(review_site, open_as):
     page.goto(site.frames[0].annotate_url)
     _ready(page)
     expect(page.get_by_test_id("progress")).to_be_hidden()
+
+
+def test_next_at_the_end_crosses_into_the_next_video_when_pressed_again(review_site, open_as,
+                                                                        tmp_path):
+    """Last in this module: it adds a second video to the project."""
+    import numpy as np
+
+    from monoobs.video import write_video
+
+    site = review_site
+    rng = np.random.default_rng(2)
+    clip = tmp_path / "hall.mp4"
+    write_video(clip, [rng.integers(0, 255, (240, 320, 3), dtype=np.uint8) for _ in range(10)],
+                fps=10.0)
+    with site.api("boss") as api:
+        r = api.post(f"/api/projects/{site.project_id}/videos", data={"every": "5"},
+                     files={"file": ("hall.mp4", clip.read_bytes(), "video/mp4")})
+        assert r.status_code == 201, r.text
+        first = api.get(f"/api/videos/{r.json()['id']}/frames").json()[0]
+    page = open_as("anna")
+    page.goto(site.frames[-1].annotate_url)
+    _ready(page)
+    page.keyboard.press("k")
+    expect(page.get_by_test_id("notice")).to_contain_text("again for the next video, hall.mp4")
+    assert page.url.endswith(site.frames[-1].annotate_url)
+    page.get_by_test_id("next").click()
+    page.wait_for_url(re.compile(rf"/annotate/{first['id']}$"))
+    _ready(page)
+    expect(page.get_by_test_id("video-name")).to_have_text("hall.mp4")
