@@ -75,6 +75,15 @@ export class ReviewView {
     this.picker?.addEventListener("change", () => {
       this.page.nav.go(viewUrl(this.cfg.frame.id, this.picker.value, this.cfg.user?.name));
     });
+    // A focused <select> swallows the page's keys (keys.js ignores it) and the left / right
+    // arrows would step to another annotator: keep those two for Prev / Next.
+    this.picker?.addEventListener("keydown", (e) => {
+      if (e.key !== "ArrowLeft" && e.key !== "ArrowRight") return;
+      e.preventDefault();
+      this.picker.blur();
+      if (e.key === "ArrowLeft") this.page.goPrev();
+      else this.page.goNext();
+    });
     this.asMe?.addEventListener("change", () => this.page.setLabelAsMe(this.asMe.checked));
     this.describe();
   }

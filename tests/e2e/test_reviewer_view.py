@@ -237,3 +237,15 @@ def test_all_annotators_view_of_a_frame_no_one_labelled(review_site, open_as):
     expect(page.get_by_test_id("review-grids-empty")).to_have_text("No one has labelled this frame yet.")
     expect(page.get_by_test_id("annotate")).to_have_attribute("data-disagree", "0")
     expect(page.get_by_test_id("stage").locator('[data-testid^="cell-"]:not([data-label=""])')).to_have_count(0)
+
+
+def test_arrow_keys_on_the_focused_picker_move_between_frames(review_site, open_as):
+    f0, f1 = review_site.frames[0], review_site.frames[1]
+    page = open_as("rita")
+    page.goto(f"{f0.annotate_url}?annotator=nina")
+    _ready(page)
+    page.get_by_test_id("review-picker").focus()
+    page.keyboard.press("ArrowRight")
+    page.wait_for_url(re.compile(rf"/annotate/{f1.id}\?annotator=nina$"))
+    _ready(page)
+    expect(page.get_by_test_id("review-picker")).to_have_value("a:nina")
