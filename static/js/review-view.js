@@ -75,6 +75,15 @@ export class ReviewView {
     this.picker?.addEventListener("change", () => {
       this.page.nav.go(viewUrl(this.cfg.frame.id, this.picker.value, this.cfg.user?.name));
     });
+    // A focused <select> swallows the page's keys (keys.js ignores it) and the left / right
+    // arrows would step to another annotator: keep those two for Prev / Next.
+    this.picker?.addEventListener("keydown", (e) => {
+      if (e.key !== "ArrowLeft" && e.key !== "ArrowRight") return;
+      e.preventDefault();
+      this.picker.blur();
+      if (e.key === "ArrowLeft") this.page.goPrev();
+      else this.page.goNext();
+    });
     this.asMe?.addEventListener("change", () => this.page.setLabelAsMe(this.asMe.checked));
     this.describe();
   }
@@ -119,10 +128,15 @@ export class ReviewView {
     this.grids.replaceChildren();
     this.grids.hidden = false;
     const colors = Object.fromEntries(this.cfg.labels.map((l) => [l.name, l.color]));
+    if (!data.annotators.length) {
+      const p = document.createElement("p");
+      p.setAttribute("data-testid", "review-grids-empty");
+      p.textContent = "No one has labelled this frame yet.";
+      this.grids.append(p);
+    }
     for (const name of data.annotators) {
       const box = document.createElement("figure");
       box.className = "ann-grid";
-      box.dataset.testid = `review-grid-${name}`;
       box.setAttribute("data-testid", `review-grid-${name}`);
       const cap = document.createElement("figcaption");
       const values = data.cells.map((c) => (c.labels || {})[name] ?? null);

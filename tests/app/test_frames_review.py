@@ -166,7 +166,7 @@ def test_reviewer_picker_lists_members_and_label_sources(ctx, project, video):
     assert cfg["review"]["label_as_me"] is True
 
 
-@pytest.mark.parametrize("n_frames", [120])
+@pytest.mark.parametrize("n_frames", [120])  # 3 pages of 50
 def test_project_page_states_progress_and_pages(ctx, project, n_frames, tmp_path):
     from monoobs.video import write_video
 
@@ -206,8 +206,56 @@ def test_project_page_states_progress_and_pages(ctx, project, n_frames, tmp_path
     assert assigned > 0 and attrs["done"] == "1" and attrs["partial"] == "2"
     assert int(attrs["todo"]) == assigned - 3 and attrs["cells"] == str(4 + 1 + 3)
     assert ctx.client.get(f"/projects/{project['id']}?page=0").status_code == 422
+    # a page past the end shows the last one
+    last = ctx.client.get(f"/projects/{project['id']}?video={vid}&page=99").text
+    assert last.count('data-testid="frame-link-') == n_frames - 100
+    assert '<strong aria-current="page" data-testid="page-current">3</strong>' in last
     # an admin with no assignments is not told "0 / 0"
     _login(ctx.client, "admin", "admin-password")
     admin_page = ctx.client.get(f"/projects/{project['id']}").text
     assert "0 / 0" not in admin_page and "No frames are assigned to you" in admin_page
     assert "0 / 0" not in ctx.client.get("/").text
+
+
+def test_long_video_pager_links_only_pages_near_the_current_one(ctx, project, video):
+    """1000 more sampled frames (rows in the database: the page never reads their images):
+    20 pages of 50; the pager links the first, the last and the pages within 3 of the current."""
+    from sqlalchemy import insert
+
+    from app.models import Frame
+
+    vid = video["video"]["id"]
+    base = max(f["index"] for f in video["frames"]) + 1
+    with ctx.session() as s:
+        s.execute(insert(Frame), [{"video_id": vid, "index": base + i, "stem": f"x{i}",
+                                   "image_path": "missing/x.png", "width": 320, "height": 240,
+                                   "rows": 3, "cols": 4} for i in range(1000)])
+        s.commit()
+    n = 1000 + len(video["frames"])
+    pages = -(-n // 50)
+    _login(ctx.client, "ann1", "ann1-password")
+    html = ctx.client.get(f"/projects/{project['id']}?video={vid}&page=10").text
+    assert html.count('data-testid="frame-link-') == 50
+    linked = sorted({int(p) for p in re.findall(rf'data-testid="page-{vid}-(\d+)"', html)})
+    assert linked == [1, 7, 8, 9, 11, 12, 13, pages]
+    assert f"frames 451–500 of {n}" in html and html.count("…") >= 2
+
+
+def test_last_frame_of_a_video_leads_to_the_next_video(ctx, project, video, small_video):
+    H = project["admin"]["headers"]
+    r = ctx.client.post(f"/api/projects/{project['id']}/videos",
+                        files={"file": ("second.mp4", small_video.read_bytes(), "video/mp4")},
+                        headers=H)
+    assert r.status_code == 201, r.text
+    second = ctx.client.get(f"/api/videos/{r.json()['id']}/frames", headers=H).json()
+    _login(ctx.client, "rev", "rev-password")
+    last = video["frames"][-1]
+    cfg = _config(ctx.client.get(f"/annotate/{last['id']}?annotator=ann1").text)
+    assert cfg["next_url"] is None
+    assert cfg["next_video"] == {"name": "second.mp4",
+                                 "url": f"/annotate/{second[0]['id']}?annotator=ann1"}
+    assert cfg["video"]["position"] == cfg["video"]["sampled"] == len(video["frames"])
+    cfg = _config(ctx.client.get(f"/annotate/{second[-1]['id']}").text)
+    assert cfg["next_url"] is None and cfg["next_video"] is None
+    cfg = _config(ctx.client.get(f"/annotate/{video['frames'][0]['id']}").text)
+    assert cfg["next_video"] is None and cfg["next_url"] == f"/annotate/{video['frames'][1]['id']}"
