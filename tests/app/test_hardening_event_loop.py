@@ -31,15 +31,19 @@ def test_reads_stay_fast_while_writes_queue(live_server, tmp_path):
     assert len(frames) == 300
     stop = threading.Event()
 
+    write_ms: list[float] = []
+
     def writer() -> None:  # long batch writes back to back, flipping every cell each time
         k = 0
         while not stop.is_set():
+            t0 = time.perf_counter()
             r = c.post("/api/labels/batch", json={"frames": [
                 {"frame_id": f["id"], "cells": [
                     {"row": row, "col": col, "label": ("wall", "object")[(row + col + k) % 2]}
                     for row in range(f["rows"]) for col in range(f["cols"])]}
                 for f in frames]})
             assert r.status_code == 200, r.text
+            write_ms.append((time.perf_counter() - t0) * 1000)
             k += 1
 
     def autosave() -> None:
@@ -70,7 +74,11 @@ def test_reads_stay_fast_while_writes_queue(live_server, tmp_path):
     stop.set()
     for t in threads:
         t.join(120)
-    # the target is 50 ms on an idle machine; on a loaded one the reads' own p99 sets the bar
-    # (an event loop waiting on the write lock stalls them for seconds: 1.2-3 s before)
-    assert busy < max(50.0, 4 * quiet), f"GET /api/me p99 {busy:.0f} ms during long writes, " \
-        f"{quiet:.0f} ms without"
+    # The target is 50 ms on an idle machine (bench/soak.py measures it).  Here the bar must hold
+    # on a loaded machine too: an event loop waiting on the write lock stalls a read for as long
+    # as a batch write takes (1.2-3 s before the fix), so a p99 that is a small fraction of the
+    # writes' own median, or within 4x of the quiet reads, means the reads did not wait on them.
+    assert write_ms, "no batch write finished"
+    bar = max(50.0, 4 * quiet, statistics.median(write_ms) / 3)
+    assert busy < bar, f"GET /api/me p99 {busy:.0f} ms during long writes (bar {bar:.0f} ms), " \
+        f"{quiet:.0f} ms without, batch writes {statistics.median(write_ms):.0f} ms median"
