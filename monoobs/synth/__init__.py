@@ -20,6 +20,15 @@ from monoobs.synth.generate import (
     sample_indices,
     validate,
 )
+from monoobs.synth.randomise import (
+    DEFAULT_PRESET,
+    PRESETS,
+    CameraEffects,
+    Look,
+    Randomisation,
+    randomise_scene,
+    sample_look,
+)
 from monoobs.synth.render import Renderer, compile_scene, render
 from monoobs.synth.scene import (
     SCENE_KINDS,
@@ -35,6 +44,8 @@ from monoobs.synth.scene import (
 from monoobs.synth.sheet import contact_sheet, overlay, save_contact_sheet
 
 __all__ = [
+    "DEFAULT_PRESET", "PRESETS", "CameraEffects", "Look", "Randomisation", "randomise_scene",
+    "sample_look",
     "HFOV_DEG", "MANIFEST", "SCENE_KINDS", "Box", "Cylinder", "Intrinsics", "Light", "Manifest",
     "Opening", "PathSpec", "Pose", "Renderer", "Scene", "WallItem", "camera_path", "compile_scene",
     "contact_sheet", "generate", "is_synth_set", "loop_point", "make_scene", "overlay", "render",

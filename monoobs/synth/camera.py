@@ -151,7 +151,7 @@ def _smoothstep(x: float) -> float:
 
 
 def camera_path(scene: Scene, n_frames: int, fps: float = 25.0, seed: int = 0, *,
-                start: int = 0) -> list[Pose]:
+                start: int = 0, pitch_deg: float | None = None) -> list[Pose]:
     """Poses for frames ``start .. start + n_frames - 1`` of the walk (``start >= -1``).
 
     Frame ``-1`` is one step before the first frame (the ``prev/`` image of frame 0).
@@ -165,6 +165,15 @@ def camera_path(scene: Scene, n_frames: int, fps: float = 25.0, seed: int = 0, *
         Frames per second (the paper's videos: 25).
     seed : int
         Seeds the wobble, the glances and the jolts (not the scene).
+    start : int
+        The first frame (-1: one step before frame 0).
+    pitch_deg : float, optional
+        The walk's fixed pitch in degrees (default: drawn from the seed, -5..+2), to which the
+        wobble and the jolts add.
+
+    Returns
+    -------
+    list of Pose
     """
     if n_frames < 0:
         raise ValueError(f"n_frames must be >= 0, got {n_frames}")
@@ -186,6 +195,8 @@ def camera_path(scene: Scene, n_frames: int, fps: float = 25.0, seed: int = 0, *
     lz, _, _ = _loop_geometry(spec)
     s0 = float(base.random()) * 0.3 * lz
     pitch0 = math.radians(-5.0 + 7.0 * float(base.random()))
+    if pitch_deg is not None:
+        pitch0 = math.radians(float(pitch_deg))
     speed_f, speed_p = 0.05 + 0.1 * float(base.random()), float(base.random()) * 2 * math.pi
     # wobble: three sinusoids per channel (roll, pitch, yaw, height, sway)
     amps = (math.radians(1.4), math.radians(1.0), math.radians(0.8), 0.012, 0.02)

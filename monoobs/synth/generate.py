@@ -17,6 +17,7 @@ import numpy as np
 from monoobs.evaluate import DEFAULT_EVERY
 from monoobs.labels import LABEL_NAMES
 from monoobs.synth.camera import HFOV_DEG, camera_path
+from monoobs.synth.randomise import CameraEffects, Randomisation, randomise_scene, sample_look
 from monoobs.synth.render import Renderer
 from monoobs.synth.scene import SCENE_KINDS, make_scene
 from monoobs.video import write_video
@@ -54,6 +55,9 @@ class Manifest:
     poses: dict[str, dict[str, Any]] = field(default_factory=dict)
     scene_params: dict[str, Any] = field(default_factory=dict)
     building: int | None = None
+    #: ``{"spec": Randomisation.to_dict(), "look": Look.to_dict()}``; ``None``: not randomised
+    #: (then absent from manifest.json, which stays as it was before randomisation existed)
+    randomisation: dict[str, Any] | None = None
 
     def __post_init__(self) -> None:
         # JSON-normal form, so that a loaded manifest equals the one generate() returned
@@ -64,6 +68,8 @@ class Manifest:
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d["size"] = list(self.size)
+        if d["randomisation"] is None:
+            del d["randomisation"]
         return d
 
     def save(self, path: str | os.PathLike[str]) -> None:
@@ -147,6 +153,7 @@ def check_target(out: Path) -> None:
 def generate(out_dir: str | os.PathLike[str], *, frames: int = 250, seed: int = 0,
              size: tuple[int, int] = (640, 480), every: int = DEFAULT_EVERY, scene: str = "corridor",
              fps: float = 25.0, all_masks: bool = False, building: int | None = None,
+             randomisation: Randomisation | None = None,
              progress: Callable[[int, int], None] | None = None) -> Manifest:
     """Render a synthetic indoor video with exact labels into ``out_dir``.
 
@@ -167,6 +174,12 @@ def generate(out_dir: str | os.PathLike[str], *, frames: int = 250, seed: int = 
     building : int, optional
         The building's seed: sets made with the same ``building`` share wall, floor and
         ceiling materials and colours (see :func:`monoobs.synth.scene.make_scene`).
+    randomisation : Randomisation, optional
+        Domain randomisation (:mod:`monoobs.synth.randomise`): one look drawn from its ranges
+        for this video (seeded by ``seed``), applied to the scene, the camera and every frame;
+        the masks stay exact.  ``None`` (default): the frames are exactly as without it.
+        With ``building``, the building's palette is kept (the props' materials, the clutter,
+        the window, the camera and the photometric effects still vary).
     progress : callable, optional
         ``progress(done, total)`` after each rendered frame.
 
@@ -187,6 +200,8 @@ def generate(out_dir: str | os.PathLike[str], *, frames: int = 250, seed: int = 
         raise ValueError(f"seed must be >= 0, got {seed}")
     if building is not None and (int(building) != building or building < 0):
         raise ValueError(f"building must be an integer >= 0, got {building!r}")
+    if randomisation is not None and not isinstance(randomisation, Randomisation):
+        raise ValueError(f"randomisation must be a Randomisation, got {type(randomisation).__name__}")
     w, h = (int(v) for v in size)
     out = Path(out_dir)
     check_target(out)
@@ -194,7 +209,7 @@ def generate(out_dir: str | os.PathLike[str], *, frames: int = 250, seed: int = 
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
     try:
         manifest = _render_set(tmp, frames, seed, (w, h), every, scene, float(fps), all_masks, progress,
-                               None if building is None else int(building))
+                               None if building is None else int(building), randomisation)
         _swap_in(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -216,24 +231,39 @@ def _swap_in(tmp: Path, out: Path) -> None:
 def _render_set(root: Path, frames: int, seed: int, size: tuple[int, int], every: int, kind: str,
                 fps: float, all_masks: bool,
                 progress: Callable[[int, int], None] | None,
-                building: int | None = None) -> Manifest:
+                building: int | None = None,
+                randomisation: Randomisation | None = None) -> Manifest:
     for sub in ("images", "prev", "masks") + (("all_masks",) if all_masks else ()):
         (root / sub).mkdir()
     scene = make_scene(seed, kind, building=building)
+    effects: CameraEffects | None = None
+    pitch: float | None = None
+    record: dict[str, Any] | None = None
+    if randomisation is not None:
+        look = sample_look(randomisation, seed)
+        scene = randomise_scene(scene, look, seed, keep_palette=building is not None)
+        effects = CameraEffects(look, size, seed)
+        pitch = look.pitch_deg
+        record = {"spec": randomisation.to_dict(), "look": look.to_dict()}
     scene.texel_density = texel_density_for(size)
-    renderer = Renderer(scene, size)
-    poses = camera_path(scene, frames + 1, fps, seed, start=-1)  # poses[i + 1] is frame i
+    renderer = Renderer(scene, size, noise=effects is None)
+    # poses[i + 1] is frame i
+    poses = camera_path(scene, frames + 1, fps, seed, start=-1, pitch_deg=pitch)
+
+    def frame(i: int) -> tuple[np.ndarray, np.ndarray]:
+        rgb, mask, _ = renderer.render(poses[i + 1], frame_index=i)
+        return (rgb if effects is None else effects.apply(rgb, i)), mask
     indices = sample_indices(frames, every)
     wanted = set(indices)
 
     def stream() -> Iterator[np.ndarray]:
         prev: np.ndarray | None = None
         for i in range(frames):
-            rgb, mask, _ = renderer.render(poses[i + 1], frame_index=i)
+            rgb, mask = frame(i)
             stem = f"{i:06d}.png"
             if i in wanted:
                 if prev is None:
-                    prev = renderer.render(poses[0], frame_index=-1)[0]
+                    prev = frame(-1)[0]
                 _imwrite(root / "images" / stem, rgb)
                 _imwrite(root / "prev" / stem, prev)
                 _imwrite(root / "masks" / stem, mask)
@@ -255,6 +285,7 @@ def _render_set(root: Path, frames: int, seed: int, size: tuple[int, int], every
         poses={str(i): poses[i + 1].to_dict() for i in indices},
         scene_params=scene.describe(),
         building=building,
+        randomisation=record,
     )
     manifest.save(root / MANIFEST)
     return manifest

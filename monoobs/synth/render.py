@@ -115,6 +115,7 @@ def _box_faces(lo: tuple[float, float, float], hi: tuple[float, float, float], l
 
 
 _ROOM_LABELS = (WALL, WALL, FLOOR, CEILING, WALL, WALL)
+_TINT_NAMES = {WALL: "wall", FLOOR: "floor", CEILING: "ceiling", OBJECT: "object"}
 #: in a building's scenes, obstacles of one material come in this many looks (the building's
 #: props: the paper's obstacle courses rearranged one lab's boxes, chairs and bins)
 N_PROPS = 4
@@ -201,15 +202,68 @@ class SceneModel:
             prng = np.random.Generator(np.random.PCG64([scene.palette_seed, 5, int(s.label)]))
             tex = textures.make_texture(s.material, cast(np.random.Generator, textures.SplitRng(prng, rng)),
                                          h, w, dens)
+        tints = scene.tints
+        if tints and _TINT_NAMES[int(s.label)] in tints:
+            # a randomised palette: the texture's pattern in the given mean colour
+            target = np.asarray(tints[_TINT_NAMES[int(s.label)]], np.float32)
+            mean = tex.reshape(-1, 3).mean(axis=0)
+            tex *= target / np.maximum(mean, 1e-3)
+            np.clip(tex, 0.0, 1.0, out=tex)
         if s.kind == "room" and s.label == WALL:
             self._paint_wall(tex, s, rng)
         return tex
 
+    @staticmethod
+    def _wall_side(s: Surface) -> str:
+        return {(0, 0): "left", (0, 1): "right", (2, 0): "back", (2, 1): "front"}[
+            (s.axis, int(s.const > 0))]
+
+    def _paint_windows(self, tex: np.ndarray, s: Surface) -> None:
+        """Windows on a lit wall texture (0..255): a bright view out, a frame, a glow around."""
+        scene = self.scene
+        side = self._wall_side(s)
+        wins = [it for it in scene.wall_items if it.kind == "window" and it.side == side]
+        if not wins:
+            return
+        dens = scene.texel_density
+        h, w = tex.shape[:2]
+        for k, it in enumerate(wins):
+            rng = np.random.Generator(np.random.PCG64([scene.seed, 4248, k]))
+            x0, x1 = int((it.u0 - s.u_lo) * dens), int((it.u1 - s.u_lo) * dens)
+            y0, y1 = int((it.v0 - s.v_lo) * dens), int((it.v1 - s.v_lo) * dens)
+            x0, x1, y0, y1 = max(x0, 0), min(x1, w), max(y0, 0), min(y1, h)
+            if x1 - x0 < 6 or y1 - y0 < 6:
+                continue
+            # the glow: daylight on the wall around the window, fading over ~0.5 m
+            yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+            dx = np.maximum(np.maximum(x0 - xx, xx - x1), 0.0)
+            dy = np.maximum(np.maximum(y0 - yy, yy - y1), 0.0)
+            glow = 1.0 + (0.25 + 0.35 * float(rng.random())) * np.exp(-np.sqrt(dx * dx + dy * dy) / (0.5 * dens))
+            tex *= glow[..., None]
+            # the view out: bright sky above, a paler, greener band below (rows grow upward)
+            t = (np.arange(y1 - y0, dtype=np.float32) / max(y1 - y0 - 1, 1))[:, None, None]
+            sky = np.array([228, 236, 250], np.float32) * (0.9 + 0.1 * float(rng.random()))
+            low = np.array([196, 204, 186], np.float32) * (0.85 + 0.15 * float(rng.random()))
+            view = low + (sky - low) * t
+            view = view + 10.0 * (textures.fbm(rng, y1 - y0, x1 - x0, 0.3 * dens, 3)[..., None])
+            tex[y0:y1, x0:x1] = np.broadcast_to(view, (y1 - y0, x1 - x0, 3))
+            # the frame and the mullions (white paint or wood)
+            fc = np.array([215, 212, 205] if rng.random() < 0.6 else [120, 85, 55], np.float32)
+            fw = max(int(0.05 * dens), 1)
+            mx, my = (x0 + x1) // 2, y0 + int((y1 - y0) * (0.55 + 0.2 * float(rng.random())))
+            for sl in ((slice(y0, y0 + fw), slice(x0, x1)), (slice(y1 - fw, y1), slice(x0, x1)),
+                       (slice(y0, y1), slice(x0, x0 + fw)), (slice(y0, y1), slice(x1 - fw, x1)),
+                       (slice(y0, y1), slice(mx - fw // 2, mx + fw // 2 + 1)),
+                       (slice(my - fw // 2, my + fw // 2 + 1), slice(x0, x1))):
+                tex[sl] = fc
+            # a sill below
+            tex[max(y0 - fw, 0):y0, max(x0 - fw, 0):min(x1 + fw, w)] = fc * 0.9
+        np.clip(tex, 0.0, 255.0, out=tex)
+
     def _paint_wall(self, tex: np.ndarray, s: Surface, rng: np.random.Generator) -> None:
         scene = self.scene
         dens = scene.texel_density
-        side = {(0, 0): "left", (0, 1): "right", (2, 0): "back", (2, 1): "front"}[
-            (s.axis, int(s.const > 0))]
+        side = self._wall_side(s)
         textures.paint_skirting(tex, rng, int(round(0.1 * dens)) if rng.random() < 0.7 else 0)
         for it in scene.wall_items:
             if it.side != side:
@@ -218,6 +272,8 @@ class SceneModel:
                    int((it.v0 - s.v_lo) * dens), int((it.v1 - s.v_lo) * dens))
             if it.kind == "door":
                 textures.paint_door(tex, rng, *box, dens)
+            elif it.kind == "window":
+                continue  # painted on the lit texture (it is bright), see _paint_windows
             else:
                 textures.paint_picture(tex, rng, *box, dens)
 
@@ -315,6 +371,8 @@ class SceneModel:
                     tex[sl] *= 0.7
             if s.kind == "room" and s.label == CEILING:
                 self._paint_lights(tex, s)
+            if s.kind == "room" and s.label == WALL and self.scene.wall_items:
+                self._paint_windows(tex, s)
             img = tex.astype(np.uint8)
             pyr: list[np.ndarray] = [img]
             for _ in range(N_LEVELS - 1):

@@ -94,7 +94,7 @@ class Opening:
 
 @dataclass(frozen=True)
 class WallItem:
-    """A door or picture painted on a wall: ``u0..u1`` along it, ``v0..v1`` above the floor.
+    """A door, picture or window painted on a wall (``kind``: door, picture, window): ``u0..u1`` along it, ``v0..v1`` above the floor.
 
     ``u`` is ``z`` on the left/right walls and ``x`` on the back/front walls.
     """
@@ -158,6 +158,9 @@ class Scene:
     #: the building's seed when the scene is one of a building's (shared wall / floor / ceiling
     #: materials and colours); ``None``: the scene's own palette (from ``seed``)
     palette_seed: int | None = None
+    #: a randomised palette's mean albedo (RGB) per surface class (``"wall"``, ``"floor"``,
+    #: ``"ceiling"``); ``None``: the materials' own colours (see ``monoobs.synth.randomise``)
+    tints: dict[str, tuple[float, float, float]] | None = None
     _cache: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -174,6 +177,8 @@ class Scene:
     def describe(self) -> dict[str, Any]:
         """A JSON-ready description (for the manifest)."""
         d = {k: v for k, v in asdict(self).items() if k != "_cache"}
+        if d["tints"] is None:  # unrandomised scenes describe themselves as before
+            del d["tints"]
         d["obstacles"] = [{**asdict(o), "label": "object"} for o in self.obstacles]
         d["n_obstacles"] = len({o.group for o in self.obstacles})
         return d
