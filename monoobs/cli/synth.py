@@ -40,7 +40,7 @@ def parse_randomisation(preset: str | None, overrides: list[str] | None):
         A preset name (``monoobs.synth.PRESETS``), ``"none"``, or ``None`` (not given).
     overrides : list of str or None
         ``NAME=LO:HI`` (a range), ``NAME=X`` (a probability, or the range ``X:X``) or
-        ``NAME=none`` (camera_height, pitch_deg: the scene's own); any override without a
+        ``NAME=none`` (camera_height, pitch_deg, exposure: the scene's / renderer's own); any override without a
         preset starts from the default preset.
 
     Returns
@@ -56,6 +56,7 @@ def parse_randomisation(preset: str | None, overrides: list[str] | None):
     from dataclasses import fields
 
     from monoobs.synth import DEFAULT_PRESET, PRESETS, Randomisation
+    from monoobs.synth.randomise import OPTIONAL
 
     if preset is None and not overrides:
         return None
@@ -77,8 +78,8 @@ def parse_randomisation(preset: str | None, overrides: list[str] | None):
         if key not in kinds:
             raise CLIError(f"--dr: unknown parameter {key!r}; expected one of {', '.join(sorted(kinds))}")
         if value.lower() == "none":
-            if key not in ("camera_height", "pitch_deg"):
-                raise CLIError(f"--dr {key}: only camera_height and pitch_deg can be none")
+            if key not in OPTIONAL:
+                raise CLIError(f"--dr {key}: only {', '.join(OPTIONAL)} can be none")
             kw[key] = None
             continue
         try:

@@ -44,8 +44,15 @@ class Randomisation:
         against the walls, next to furniture and on top of it (partial occlusion).
     window : float
         Probability of a window (a bright patch 0.8-2 m wide, labelled wall) on one wall.
+    exposure : (lo, hi) or None
+        Auto-exposure: the target mean grey level of a frame.  Each frame's gain is
+        ``(target / mean) ** 0.8`` of its clean render's mean (a camera that mostly, not fully,
+        compensates); ``None``: no auto-exposure (the renderer's exposure).
     gain : (lo, hi)
-        Global exposure gain (1 = the renderer's exposure).
+        Exposure error on top of the auto-exposure (1 = none).
+    contrast : (lo, hi)
+        Contrast about the frame's target mean grey level (1 = unchanged; real frames have
+        darker darks and brighter brights than the renderer's soft light).
     flicker : float
         Per-frame auto-exposure drift: the gain is multiplied by ``exp(N(0, flicker))``.
     gradient : (lo, hi)
@@ -81,17 +88,19 @@ class Randomisation:
     home_palette: float = 0.75
     clutter: Range = (0.3, 1.6)
     window: float = 0.5
-    gain: Range = (0.7, 1.35)
+    exposure: Range | None = (90.0, 145.0)
+    gain: Range = (0.8, 1.25)
+    contrast: Range = (1.0, 1.7)
     flicker: float = 0.03
-    gradient: Range = (0.0, 0.35)
+    gradient: Range = (0.0, 0.45)
     vignette: Range = (0.1, 0.5)
-    white_balance: Range = (-0.12, 0.18)
+    white_balance: Range = (-0.1, 0.12)
     tint: Range = (-0.04, 0.04)
     saturation: Range = (0.8, 1.35)
     gamma: Range = (0.85, 1.2)
     read_noise: Range = (0.8, 4.0)
     shot_noise: Range = (0.0, 0.35)
-    defocus: Range = (0.5, 1.4)
+    defocus: Range = (0.4, 1.2)
     motion_blur: Range = (0.0, 6.0)
     jpeg: Range = (35.0, 95.0)
     camera_height: Range | None = (0.6, 1.5)
@@ -101,7 +110,7 @@ class Randomisation:
         for f in fields(self):
             v = getattr(self, f.name)
             lo_b, hi_b = LIMITS[f.name]
-            if v is None and f.name in ("camera_height", "pitch_deg"):
+            if v is None and f.name in OPTIONAL:
                 continue
             if isinstance(v, (tuple, list)):
                 if len(v) != 2:
@@ -148,14 +157,17 @@ class Randomisation:
 #: hard bounds of every parameter (a range must lie inside them)
 LIMITS: dict[str, Range] = {
     "home_palette": (0.0, 1.0), "clutter": (0.0, 6.0), "window": (0.0, 1.0),
-    "gain": (0.2, 4.0), "flicker": (0.0, 0.3), "gradient": (0.0, 0.9), "vignette": (0.0, 0.8),
+    "exposure": (20.0, 230.0), "contrast": (0.5, 3.0), "gain": (0.2, 4.0), "flicker": (0.0, 0.3), "gradient": (0.0, 0.9), "vignette": (0.0, 0.8),
     "white_balance": (-0.6, 0.6), "tint": (-0.3, 0.3), "saturation": (0.0, 2.5),
     "gamma": (0.4, 2.5), "read_noise": (0.0, 20.0), "shot_noise": (0.0, 2.0),
     "defocus": (0.0, 6.0), "motion_blur": (0.0, 30.0), "jpeg": (0.0, 100.0),
     "camera_height": (0.3, 2.0), "pitch_deg": (-35.0, 25.0),
 }
 
-_PHOTO_OFF = dict(gain=(1.0, 1.0), flicker=0.0, gradient=(0.0, 0.0), vignette=(0.28, 0.28),
+#: parameters that may be ``None`` (left as the scene and the renderer have them)
+OPTIONAL = ("camera_height", "pitch_deg", "exposure")
+
+_PHOTO_OFF = dict(exposure=None, contrast=(1.0, 1.0), gain=(1.0, 1.0), flicker=0.0, gradient=(0.0, 0.0), vignette=(0.28, 0.28),
                   white_balance=(0.0, 0.0), tint=(0.0, 0.0), saturation=(1.0, 1.0),
                   gamma=(1.0, 1.0), read_noise=(1.8, 1.8), shot_noise=(0.0, 0.0),
                   defocus=(0.65, 0.65), motion_blur=(0.0, 0.0), jpeg=(0.0, 0.0))
@@ -168,7 +180,8 @@ PRESETS: dict[str, Randomisation] = {
                                  camera_height=None, pitch_deg=None),
     # the geometry and materials only: the camera effects stay as the renderer's
     "geometry": Randomisation(**_PHOTO_OFF),  # type: ignore[arg-type]
-    "strong": Randomisation(home_palette=0.85, clutter=(0.8, 3.0), window=0.7, gain=(0.5, 1.7),
+    "strong": Randomisation(home_palette=0.85, clutter=(0.8, 3.0), window=0.7, exposure=(60.0, 170.0),
+                            gain=(0.6, 1.6), contrast=(0.9, 2.1),
                             flicker=0.06, gradient=(0.0, 0.55), vignette=(0.1, 0.6),
                             white_balance=(-0.2, 0.3), tint=(-0.06, 0.06), saturation=(0.7, 1.6),
                             gamma=(0.75, 1.35), read_noise=(1.0, 7.0), shot_noise=(0.0, 0.6),
@@ -195,7 +208,9 @@ class Look:
     ceiling_rgb: tuple[float, float, float]
     clutter: float
     window: bool
+    exposure: float | None
     gain: float
+    contrast: float
     flicker: float
     gradient: float
     gradient_angle: float
@@ -230,8 +245,15 @@ HOME_FLOORS: tuple[tuple[str, float, tuple[tuple[float, float, float], ...] | No
                            (0.72, 0.70, 0.64))),
 )
 #: furniture materials in a home: (material, probability)
-HOME_OBJECTS = (("wood", 0.34), ("fabric", 0.28), ("plastic", 0.1), ("paint", 0.1),
+HOME_OBJECTS: tuple[tuple[str, float], ...] = (("wood", 0.34), ("fabric", 0.28), ("plastic", 0.1), ("paint", 0.1),
                 ("cardboard", 0.1), ("metal", 0.08))
+
+#: colours of painted, plastic and upholstered furniture in a home: white, cream, beige, grey,
+#: dark grey, black, brown, navy, dark red, olive (wood, metal and cardboard keep their own)
+HOME_FURNITURE = ((0.85, 0.84, 0.80), (0.85, 0.80, 0.68), (0.72, 0.64, 0.52), (0.50, 0.50, 0.50),
+                  (0.25, 0.25, 0.26), (0.10, 0.10, 0.10), (0.38, 0.27, 0.18), (0.15, 0.20, 0.35),
+                  (0.45, 0.15, 0.13), (0.40, 0.40, 0.25))
+_TINTED = ("paint", "plastic", "fabric")
 
 
 def _u(rng: np.random.Generator, r: Range) -> float:
@@ -276,17 +298,19 @@ def sample_look(spec: Randomisation, seed: int) -> Look:
     clutter = _u(rng, spec.clutter)
     window = bool(rng.random() < spec.window)
     vals = {name: _u(rng, getattr(spec, name)) for name in (
-        "gain", "gradient", "vignette", "white_balance", "tint", "saturation", "gamma",
+        "gain", "contrast", "gradient", "vignette", "white_balance", "tint", "saturation", "gamma",
         "read_noise", "shot_noise", "defocus", "motion_blur", "jpeg")}
     angle = float(2 * math.pi * rng.random())
     jpeg = int(round(vals.pop("jpeg")))
     height = _u(rng, spec.camera_height or (0.0, 0.0))
     pitch = _u(rng, spec.pitch_deg or (0.0, 0.0))
+    exposure = _u(rng, spec.exposure or (0.0, 0.0))
     return Look(home_palette=home, wall_rgb=wall, floor_material=floor_mat, floor_rgb=floor,
                 ceiling_rgb=ceiling, clutter=clutter, window=window, flicker=spec.flicker,
                 gradient_angle=angle, jpeg=jpeg,
                 camera_height=None if spec.camera_height is None else height,
-                pitch_deg=None if spec.pitch_deg is None else pitch, **vals)
+                pitch_deg=None if spec.pitch_deg is None else pitch,
+                exposure=None if spec.exposure is None else exposure, **vals)
 
 
 # -- geometry and materials --------------------------------------------------------------------
@@ -321,11 +345,16 @@ def randomise_scene(scene: Scene, look: Look, seed: int, *, keep_palette: bool =
         mrng = np.random.Generator(np.random.PCG64([int(seed), 4247]))
         mats, probs = zip(*HOME_OBJECTS, strict=True)
         remap: dict[tuple[int, str], str] = {}
+        tints = dict(out.tints or {})
         for i, p in enumerate(obstacles):
             key = (p.group, p.material)
             if key not in remap:
                 remap[key] = str(mats[int(mrng.choice(len(mats), p=probs))])
+                colour = _jitter(mrng, HOME_FURNITURE[int(mrng.integers(len(HOME_FURNITURE)))], 0.06)
+                if remap[key] in _TINTED:
+                    tints[f"object {p.group} {remap[key]}"] = colour
             obstacles[i] = replace(p, material=remap[key])
+        out.tints = tints or None
     obstacles += clutter_props(out, look.clutter, np.random.Generator(np.random.PCG64([int(seed), 4244])),
                                first_group=1 + max((p.group for p in obstacles), default=-1),
                                existing=obstacles)
@@ -538,6 +567,10 @@ class CameraEffects:
     def apply(self, rgb: np.ndarray, frame_index: int) -> np.ndarray:
         """The camera's effects on a clean frame (uint8 RGB, not modified): a new uint8 RGB.
 
+        Order: defocus, motion streak, colour matrix (white balance, saturation), gain
+        (auto-exposure, exposure error, vignette, gradient, flicker), contrast, sensor noise,
+        clip, tone curve, JPEG.
+
         Parameters
         ----------
         rgb : numpy.ndarray
@@ -559,7 +592,15 @@ class CameraEffects:
             img = cv2.filter2D(img, -1, motion_kernel(fp["streak"], fp["angle"]),
                                borderType=cv2.BORDER_REFLECT)
         lin = cv2.transform(img.astype(np.float32), self.colour)
-        f: np.ndarray = np.asarray(cv2.multiply(lin, self.gain, scale=fp["flicker"]), np.float32)
+        gain = fp["flicker"]
+        if lk.exposure is not None:  # auto-exposure on the clean frame's mean grey level
+            mean = float(rgb[::4, ::4].mean())
+            gain *= min(max((lk.exposure / max(mean, 1.0)) ** 0.8, 0.25), 4.0)
+        f: np.ndarray = np.asarray(cv2.multiply(lin, self.gain, scale=gain), np.float32)
+        if lk.contrast != 1.0:
+            mid = float(lk.exposure if lk.exposure is not None else 118.0)
+            f *= np.float32(lk.contrast)
+            f += np.float32((1.0 - lk.contrast) * mid)
         np.maximum(f, 0.0, out=f)
         std = np.asarray(cv2.sqrt(f * np.float32(lk.shot_noise ** 2) + np.float32(lk.read_noise ** 2)),
                          np.float32)

@@ -193,6 +193,9 @@ class SceneModel:
                     rng = np.random.Generator(np.random.PCG64(
                         [scene.palette_seed, 6, key[2], key[1] % N_PROPS]))
                 big = textures.make_texture(s.material, rng, max(h, p_ext), max(w, p_ext), dens)
+                tint = (scene.tints or {}).get(f"object {key[1]} {s.material}")
+                if tint is not None:  # a randomised home palette's furniture colour
+                    _retint(big, tint)
                 cache[key] = big
             return big[:h, :w].copy()
         rng = np.random.Generator(np.random.PCG64([scene.seed, *key]))
@@ -205,10 +208,7 @@ class SceneModel:
         tints = scene.tints
         if tints and _TINT_NAMES[int(s.label)] in tints:
             # a randomised palette: the texture's pattern in the given mean colour
-            target = np.asarray(tints[_TINT_NAMES[int(s.label)]], np.float32)
-            mean = tex.reshape(-1, 3).mean(axis=0)
-            tex *= target / np.maximum(mean, 1e-3)
-            np.clip(tex, 0.0, 1.0, out=tex)
+            _retint(tex, tints[_TINT_NAMES[int(s.label)]])
         if s.kind == "room" and s.label == WALL:
             self._paint_wall(tex, s, rng)
         return tex
@@ -773,6 +773,13 @@ class Renderer:
             blob *= mask[r0:r1, c0:c1] == FLOOR
             sub = img[r0:r1, c0:c1]
             cv2.add(sub, cv2.merge([blob.astype(np.uint8)] * 3), dst=sub)
+
+
+def _retint(tex: np.ndarray, rgb: tuple[float, float, float]) -> None:
+    """Scale a float texture in place so that its mean colour is ``rgb`` (clipped to 0..1)."""
+    mean = tex.reshape(-1, 3).mean(axis=0)
+    tex *= np.asarray(rgb, np.float32) / np.maximum(mean, 1e-3)
+    np.clip(tex, 0.0, 1.0, out=tex)
 
 
 def _corners(lo, hi) -> list[list[float]]:

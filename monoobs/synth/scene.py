@@ -159,7 +159,8 @@ class Scene:
     #: materials and colours); ``None``: the scene's own palette (from ``seed``)
     palette_seed: int | None = None
     #: a randomised palette's mean albedo (RGB) per surface class (``"wall"``, ``"floor"``,
-    #: ``"ceiling"``); ``None``: the materials' own colours (see ``monoobs.synth.randomise``)
+    #: ``"ceiling"``) and per obstacle material (``"object GROUP MATERIAL"``); ``None``: the
+    #: materials' own colours (see ``monoobs.synth.randomise``)
     tints: dict[str, tuple[float, float, float]] | None = None
     _cache: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
 

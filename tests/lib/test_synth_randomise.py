@@ -14,7 +14,7 @@ import pytest
 from monoobs import synth
 from monoobs.cli import main
 from monoobs.synth import PRESETS, CameraEffects, Randomisation, randomise_scene, sample_look
-from monoobs.synth.randomise import HOME_OBJECTS, HOME_WALLS, LIMITS, clutter_props
+from monoobs.synth.randomise import HOME_FURNITURE, HOME_OBJECTS, HOME_WALLS, LIMITS, clutter_props
 from monoobs.synth.scene import footprint, make_scene
 from monoobs.video import read_image
 
@@ -60,7 +60,7 @@ def test_looks_are_seeded_and_stay_within_their_ranges(preset):
     assert looks[7] == sample_look(spec, 7)
     assert len({lk.gain for lk in looks}) == 60  # every video its own draw
     for lk in looks:
-        for name in ("gain", "gradient", "vignette", "white_balance", "tint", "saturation", "gamma",
+        for name in ("exposure", "gain", "contrast", "gradient", "vignette", "white_balance", "tint", "saturation", "gamma",
                      "read_noise", "shot_noise", "defocus", "motion_blur", "clutter",
                      "camera_height", "pitch_deg"):
             lo, hi = getattr(spec, name)
@@ -123,6 +123,11 @@ def test_home_palette_window_and_camera():
     assert min(np.abs(np.array(rs.tints["wall"]) - np.array(w)).max() for w in HOME_WALLS) <= 0.04 * 0.95 + 1e-6
     home_mats = {m for m, _ in HOME_OBJECTS}
     assert {p.material for p in rs.obstacles} <= home_mats
+    for p in rs.obstacles:  # painted, plastic and upholstered furniture in home colours
+        tint = rs.tints.get(f"object {p.group} {p.material}")
+        assert (tint is not None) == (p.material in ("paint", "plastic", "fabric")) or p.kind == "prop"
+        if tint is not None:
+            assert min(np.abs(np.array(tint) - np.array(c)).max() for c in HOME_FURNITURE) <= 0.06 * 0.95 + 0.01
     wins = [it for it in rs.wall_items if it.kind == "window"]
     assert len(wins) == 1 and wins[0].v1 <= rs.height - 0.15
     poses = synth.camera_path(rs, 100, 25.0, 2, pitch_deg=look.pitch_deg)
@@ -132,7 +137,8 @@ def test_home_palette_window_and_camera():
     # with a building's palette the materials stay the building's
     b = make_scene(2, "room", texel_density=32, building=3)
     kept = randomise_scene(b, look, 2, keep_palette=True)
-    assert (kept.wall_material, kept.floor_material, kept.tints) == (b.wall_material, b.floor_material, None)
+    assert (kept.wall_material, kept.floor_material) == (b.wall_material, b.floor_material)
+    assert kept.tints and not {"wall", "floor", "ceiling"} & set(kept.tints)  # the furniture only
 
 
 def test_window_is_a_bright_wall():
@@ -158,7 +164,7 @@ def test_window_is_a_bright_wall():
 
 # -- camera effects ----------------------------------------------------------------------------
 def _flat_look(**kw):
-    spec = Randomisation(gain=(1.0, 1.0), flicker=0.0, gradient=(0.0, 0.0), vignette=(0.0, 0.0),
+    spec = Randomisation(exposure=None, contrast=(1.0, 1.0), gain=(1.0, 1.0), flicker=0.0, gradient=(0.0, 0.0), vignette=(0.0, 0.0),
                          white_balance=(0.0, 0.0), tint=(0.0, 0.0), saturation=(1.0, 1.0),
                          gamma=(1.0, 1.0), read_noise=(3.0, 3.0), shot_noise=(0.0, 0.0),
                          defocus=(0.5, 0.5), motion_blur=(0.0, 0.0), jpeg=(0.0, 0.0))
@@ -180,6 +186,18 @@ def test_noise_gain_and_white_balance_do_what_they_say():
     shot = CameraEffects(_flat_look(read_noise=(0.0, 0.0), shot_noise=(0.5, 0.5)), SMALL, 3).apply(grey, 0)
     assert 4.5 < shot.astype(np.float64).std() < 5.5  # sqrt(0.25 * 100) = 5
     assert np.array_equal(grey, np.full_like(grey, 100))  # the input is not modified
+
+
+def test_auto_exposure_and_contrast():
+    dark = np.full((SMALL[1], SMALL[0], 3), 60, np.uint8)
+    lk = _flat_look(exposure=(120.0, 120.0), read_noise=(0.0, 0.0))
+    assert abs(CameraEffects(lk, SMALL, 3).apply(dark, 0).mean() - 60 * 2 ** 0.8) < 1.0
+    two = dark.copy()
+    two[:, : SMALL[0] // 2] = 80
+    two[:, SMALL[0] // 2:] = 160
+    out = CameraEffects(_flat_look(contrast=(1.5, 1.5), read_noise=(0.0, 0.0)), SMALL, 3).apply(two, 0)
+    # about the mid grey 118 (no auto-exposure): 80 -> 61, 160 -> 181 (away from the edge's blur)
+    assert abs(out[:, 10:60].mean() - 61) < 1.0 and abs(out[:, 100:150].mean() - 181) < 1.0
 
 
 def test_per_frame_draws_stay_within_the_video_ranges():
@@ -272,7 +290,7 @@ def test_cli_randomise_options(tmp_path, capsys):
     (["--dr", "gain"], "NAME=LO:HI"),
     (["--dr", "blur=1:2"], "unknown parameter 'blur'"),
     (["--dr", "window=0.2:0.4"], "takes one number"),
-    (["--dr", "gain=none"], "only camera_height and pitch_deg"),
+    (["--dr", "gain=none"], "only camera_height, pitch_deg, exposure can be none"),
     (["--randomise", "none", "--dr", "gain=1:2"], "cannot go with --randomise none"),
 ])
 def test_cli_bad_randomisation_exits_2_with_one_line(tmp_path, capsys, extra, message):
