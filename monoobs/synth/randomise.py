@@ -42,6 +42,10 @@ class Randomisation:
     clutter : (lo, hi)
         Small props (0.06-0.5 m: boxes, bins, bags, books, lamps) per metre of wall, placed
         against the walls, next to furniture and on top of it (partial occlusion).
+    furniture : (lo, hi)
+        Home furniture pieces per room video (``floor(U(lo, hi))``, in home-palette rooms only):
+        sofas, armchairs, beds, bookcases with books, dressers with a television, each against
+        a wall in place of the obstacles that stood there.
     window : float
         Probability of a window (a bright patch 0.8-2 m wide, labelled wall) on one wall.
     exposure : (lo, hi) or None
@@ -86,7 +90,8 @@ class Randomisation:
     """
 
     home_palette: float = 0.75
-    clutter: Range = (0.3, 1.6)
+    clutter: Range = (0.5, 2.0)
+    furniture: Range = (0.0, 3.99)
     window: float = 0.5
     exposure: Range | None = (90.0, 145.0)
     gain: Range = (0.8, 1.25)
@@ -156,7 +161,7 @@ class Randomisation:
 
 #: hard bounds of every parameter (a range must lie inside them)
 LIMITS: dict[str, Range] = {
-    "home_palette": (0.0, 1.0), "clutter": (0.0, 6.0), "window": (0.0, 1.0),
+    "home_palette": (0.0, 1.0), "clutter": (0.0, 6.0), "furniture": (0.0, 8.0), "window": (0.0, 1.0),
     "exposure": (20.0, 230.0), "contrast": (0.5, 3.0), "gain": (0.2, 4.0), "flicker": (0.0, 0.3), "gradient": (0.0, 0.9), "vignette": (0.0, 0.8),
     "white_balance": (-0.6, 0.6), "tint": (-0.3, 0.3), "saturation": (0.0, 2.5),
     "gamma": (0.4, 2.5), "read_noise": (0.0, 20.0), "shot_noise": (0.0, 2.0),
@@ -176,11 +181,11 @@ _PHOTO_OFF = dict(exposure=None, contrast=(1.0, 1.0), gain=(1.0, 1.0), flicker=0
 PRESETS: dict[str, Randomisation] = {
     "home": Randomisation(),
     # the photometric effects only: the same geometry and masks as without randomisation
-    "photometric": Randomisation(home_palette=0.0, clutter=(0.0, 0.0), window=0.0,
+    "photometric": Randomisation(home_palette=0.0, clutter=(0.0, 0.0), furniture=(0.0, 0.0), window=0.0,
                                  camera_height=None, pitch_deg=None),
     # the geometry and materials only: the camera effects stay as the renderer's
     "geometry": Randomisation(**_PHOTO_OFF),  # type: ignore[arg-type]
-    "strong": Randomisation(home_palette=0.85, clutter=(0.8, 3.0), window=0.7, exposure=(60.0, 170.0),
+    "strong": Randomisation(home_palette=0.85, clutter=(0.8, 3.0), furniture=(1.0, 5.99), window=0.7, exposure=(60.0, 170.0),
                             gain=(0.6, 1.6), contrast=(0.9, 2.1),
                             flicker=0.06, gradient=(0.0, 0.55), vignette=(0.1, 0.6),
                             white_balance=(-0.2, 0.3), tint=(-0.06, 0.06), saturation=(0.7, 1.6),
@@ -207,6 +212,7 @@ class Look:
     floor_rgb: tuple[float, float, float]
     ceiling_rgb: tuple[float, float, float]
     clutter: float
+    furniture: int
     window: bool
     exposure: float | None
     gain: float
@@ -305,8 +311,9 @@ def sample_look(spec: Randomisation, seed: int) -> Look:
     height = _u(rng, spec.camera_height or (0.0, 0.0))
     pitch = _u(rng, spec.pitch_deg or (0.0, 0.0))
     exposure = _u(rng, spec.exposure or (0.0, 0.0))
+    furniture = int(math.floor(_u(rng, spec.furniture)))
     return Look(home_palette=home, wall_rgb=wall, floor_material=floor_mat, floor_rgb=floor,
-                ceiling_rgb=ceiling, clutter=clutter, window=window, flicker=spec.flicker,
+                ceiling_rgb=ceiling, clutter=clutter, furniture=furniture, window=window, flicker=spec.flicker,
                 gradient_angle=angle, jpeg=jpeg,
                 camera_height=None if spec.camera_height is None else height,
                 pitch_deg=None if spec.pitch_deg is None else pitch,
@@ -354,6 +361,9 @@ def randomise_scene(scene: Scene, look: Look, seed: int, *, keep_palette: bool =
                 if remap[key] in _TINTED:
                     tints[f"object {p.group} {remap[key]}"] = colour
             obstacles[i] = replace(p, material=remap[key])
+        if scene.kind == "room" and look.furniture > 0:
+            frng = np.random.Generator(np.random.PCG64([int(seed), 4249]))
+            obstacles = home_furniture(out, look.furniture, frng, obstacles, tints)
         out.tints = tints or None
     obstacles += clutter_props(out, look.clutter, np.random.Generator(np.random.PCG64([int(seed), 4244])),
                                first_group=1 + max((p.group for p in obstacles), default=-1),
@@ -391,6 +401,154 @@ def _place(side: str, a: float, b: float, w: float, d: float, scene: Scene
     if side == "back":
         return a, b, a + w, b + d
     return a, scene.length - b - d, a + w, scene.length - b
+
+
+def _sub(side: str, fp: tuple[float, float, float, float], a0: float, a1: float, b0: float,
+         b1: float) -> tuple[float, float, float, float]:
+    """The part of a wall-standing footprint at ``a0..a1`` along the wall and ``b0..b1`` from it."""
+    x0, z0, x1, z1 = fp
+    if side == "left":
+        return x0 + b0, z0 + a0, x0 + b1, z0 + a1
+    if side == "right":
+        return x1 - b1, z0 + a0, x1 - b0, z0 + a1
+    if side == "back":
+        return x0 + a0, z0 + b0, x0 + a1, z0 + b1
+    return x0 + a0, z1 - b1, x0 + a1, z1 - b0
+
+
+#: home furniture: (kind, probability, (length along the wall), (depth from it))
+FURNITURE = (("sofa", 0.28, (1.5, 2.2), (0.8, 0.95)), ("armchair", 0.14, (0.75, 0.95), (0.75, 0.9)),
+             ("bed", 0.2, (1.9, 2.1), (0.9, 1.4)), ("bookcase", 0.2, (0.6, 1.2), (0.28, 0.4)),
+             ("dresser", 0.18, (0.8, 1.5), (0.4, 0.55)))
+
+
+def _piece(rng: np.random.Generator, kind: str, side: str, fp: tuple[float, float, float, float],
+           group: int, height: float, tints: dict[str, tuple[float, float, float]]) -> list[Box | Cylinder]:
+    """The boxes of one furniture piece on ``fp`` with its back to the ``side`` wall."""
+    x0, z0, x1, z1 = fp
+    length = (z1 - z0) if side in ("left", "right") else (x1 - x0)
+    depth = (x1 - x0) if side in ("left", "right") else (z1 - z0)
+
+    def box(a0: float, a1: float, b0: float, b1: float, y0: float, y1: float, mat: str) -> Box:
+        lo_x, lo_z, hi_x, hi_z = _sub(side, fp, a0, a1, b0, b1)
+        return Box((lo_x, y0, lo_z), (hi_x, y1, hi_z), mat, group, kind)
+
+    def tint(mat: str, palette: tuple[tuple[float, float, float], ...] = HOME_FURNITURE) -> None:
+        tints[f"object {group} {mat}"] = _jitter(rng, palette[int(rng.integers(len(palette)))], 0.06)
+
+    parts: list[Box | Cylinder] = []
+    if kind in ("sofa", "armchair"):
+        seat, arm, back_t = 0.38 + 0.08 * rng.random(), 0.12 + 0.1 * rng.random(), 0.18 + 0.08 * rng.random()
+        back_h, arm_h = 0.75 + 0.2 * rng.random(), seat + 0.15 + 0.1 * rng.random()
+        parts += [box(arm, length - arm, back_t, depth, 0.0, seat, "fabric"),
+                  box(0.0, length, 0.0, back_t, 0.0, back_h, "fabric"),
+                  box(0.0, arm, back_t, depth, 0.0, arm_h, "fabric"),
+                  box(length - arm, length, back_t, depth, 0.0, arm_h, "fabric")]
+        n = max(int(round((length - 2 * arm) / 0.55)), 1)  # seat cushions, slightly apart
+        cw = (length - 2 * arm) / n
+        for k in range(n):
+            parts.append(box(arm + k * cw + 0.01, arm + (k + 1) * cw - 0.01, back_t + 0.02, depth - 0.01,
+                             seat, seat + 0.1, "fabric"))
+        tint("fabric")
+    elif kind == "bed":
+        base_h, top = 0.25 + 0.1 * rng.random(), 0.5 + 0.1 * rng.random()
+        head = rng.random() < 0.5  # the headboard at one end
+        a_h = (0.0, 0.06) if head else (length - 0.06, length)
+        parts += [box(0.0, length, 0.0, depth, 0.0, base_h, "wood"),
+                  box(0.06 if head else 0.0, length if head else length - 0.06, 0.0, depth, base_h, top, "fabric"),
+                  box(*a_h, 0.0, depth, 0.0, top + 0.35 + 0.4 * rng.random(), "wood")]
+        pa = (0.1, 0.5) if head else (length - 0.5, length - 0.1)
+        parts.append(box(*pa, 0.1, depth - 0.1, top, top + 0.12, "paint"))  # the pillow(s)
+        tint("fabric")
+        tint("paint", HOME_FURNITURE[:2])
+    elif kind == "bookcase":
+        h = min(1.4 + 0.7 * rng.random(), height - 0.3)
+        t = 0.02
+        parts += [box(0.0, length, 0.0, t, 0.0, h, "wood"), box(0.0, t, 0.0, depth, 0.0, h, "wood"),
+                  box(length - t, length, 0.0, depth, 0.0, h, "wood")]
+        n = 3 + int(rng.integers(3))
+        gap = (h - t) / n
+        for k in range(n + 1):
+            parts.append(box(t, length - t, t, depth, k * gap, k * gap + t, "wood"))
+        for k in range(n):
+            a = t + 0.01
+            while a < length - t - 0.12:  # rows of books of one height, some gaps
+                w = 0.08 + 0.3 * rng.random()
+                bh = min(gap * (0.55 + 0.4 * rng.random()), gap - 0.02)
+                if rng.random() < 0.8 and a + w < length - t:
+                    mat = ("paint", "plastic", "cardboard")[int(rng.integers(3))]
+                    parts.append(box(a, a + w, t + 0.02, depth - 0.03 * rng.random() - 0.01,
+                                     k * gap + t, k * gap + t + bh, mat))
+                a += w + 0.02 + 0.1 * rng.random()
+        tint("paint", ((0.55, 0.12, 0.10), (0.12, 0.22, 0.45), (0.80, 0.78, 0.70), (0.20, 0.35, 0.20)))
+        tint("plastic", ((0.10, 0.10, 0.10), (0.70, 0.55, 0.20), (0.45, 0.45, 0.50)))
+    else:  # dresser (or a TV stand) with a television on it, or a lamp
+        h = 0.6 + 0.35 * rng.random()
+        parts.append(box(0.0, length, 0.0, depth, 0.0, h, "wood"))
+        if rng.random() < 0.6:
+            tw = min(0.6 + 0.5 * rng.random(), length - 0.1)
+            a0 = (length - tw) / 2
+            th = 0.56 * tw
+            parts += [box(a0 + tw / 2 - 0.12, a0 + tw / 2 + 0.12, 0.08, 0.25, h, h + 0.03, "plastic"),
+                      box(a0 + tw / 2 - 0.03, a0 + tw / 2 + 0.03, 0.12, 0.16, h + 0.03, h + 0.1, "plastic"),
+                      box(a0, a0 + tw, 0.1, 0.16, h + 0.1, h + 0.1 + th, "plastic")]
+            tints[f"object {group} plastic"] = _jitter(rng, (0.06, 0.06, 0.07), 0.05)
+        else:
+            cx, cz, _, _ = _sub(side, fp, length * 0.75, length * 0.75, depth / 2, depth / 2)
+            parts += [Cylinder(cx, cz, 0.07, h, h + 0.3, "paint", group, kind),
+                      Cylinder(cx, cz, 0.16, h + 0.3, h + 0.55, "fabric", group, kind)]
+            tint("paint")
+            tint("fabric", HOME_FURNITURE[:3])
+    return parts
+
+
+def home_furniture(scene: Scene, n: int, rng: np.random.Generator, obstacles: list[Box | Cylinder],
+                   tints: dict[str, tuple[float, float, float]]) -> list[Box | Cylinder]:
+    """``n`` furniture pieces against a room's walls, in place of the obstacles standing there.
+
+    Each piece takes a random place along a random wall, within the free band between the wall
+    and the camera's lap, away from the doorways; obstacle groups whose footprint it would
+    touch are removed.  A piece that does not fit (too deep for the band) is skipped.
+
+    Parameters
+    ----------
+    scene : Scene
+        A room (its path and openings decide the free band).
+    n : int
+        Pieces to try.
+    rng : numpy.random.Generator
+    obstacles : list
+        The room's obstacle parts (not modified).
+    tints : dict
+        The scene's tints; the pieces' colours are added to it.
+
+    Returns
+    -------
+    list of Box and Cylinder
+        The obstacles with the pieces in.
+    """
+    out = list(obstacles)
+    group = 1 + max((p.group for p in out), default=-1)
+    bands = _free_band(scene)
+    kinds, probs = [f[0] for f in FURNITURE], [f[1] for f in FURNITURE]
+    for _ in range(n):
+        kind_i = int(rng.choice(len(kinds), p=probs))
+        side, along, band = bands[int(rng.integers(len(bands)))]
+        _, _, (l0, l1), (d0, d1) = FURNITURE[kind_i]
+        length, depth = l0 + (l1 - l0) * rng.random(), d0 + (d1 - d0) * rng.random()
+        depth = min(depth, band)
+        if depth < d0 or length > along - 0.4:
+            continue
+        a = 0.2 + (along - 0.4 - length) * rng.random()
+        fp = _place(side, a, 0.0, length, depth, scene)
+        if any(o.side == side and not (fp[3] < o.z0 - 0.05 or fp[1] > o.z1 + 0.05)
+               for o in scene.openings):
+            continue
+        gone = {p.group for p in out if _overlap(footprint(p), fp, 0.03)}
+        out = [p for p in out if p.group not in gone]
+        out += _piece(rng, kinds[kind_i], side, fp, group, scene.height, tints)
+        group += 1
+    return out
 
 
 def _small_parts(rng: np.random.Generator, fp: tuple[float, float, float, float], y0: float,
@@ -451,6 +609,7 @@ def clutter_props(scene: Scene, density: float, rng: np.random.Generator, *, fir
         return out
     fps = [footprint(p) for p in existing]
     tops = [p for p in existing if isinstance(p, Box) and not p.yaw and 0.3 <= p.hi[1] <= 1.3
+            and p.kind not in ("bookcase", "sofa", "armchair")
             and (p.hi[0] - p.lo[0]) >= 0.2 and (p.hi[2] - p.lo[2]) >= 0.2]
     covered: dict[int, list[tuple[float, float, float, float]]] = {}
     group = first_group

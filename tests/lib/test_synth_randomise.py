@@ -14,7 +14,15 @@ import pytest
 from monoobs import synth
 from monoobs.cli import main
 from monoobs.synth import PRESETS, CameraEffects, Randomisation, randomise_scene, sample_look
-from monoobs.synth.randomise import HOME_FURNITURE, HOME_OBJECTS, HOME_WALLS, LIMITS, clutter_props
+from monoobs.synth.randomise import (
+    FURNITURE,
+    HOME_FURNITURE,
+    HOME_OBJECTS,
+    HOME_WALLS,
+    LIMITS,
+    _overlap,
+    clutter_props,
+)
 from monoobs.synth.scene import footprint, make_scene
 from monoobs.video import read_image
 
@@ -23,6 +31,10 @@ SMALL = (160, 120)
 
 def _digest(folder: Path) -> str:
     return hashlib.sha256(b"".join(p.read_bytes() for p in sorted(folder.iterdir()))).hexdigest()
+
+
+def _union(fps):
+    return (min(f[0] for f in fps), min(f[1] for f in fps), max(f[2] for f in fps), max(f[3] for f in fps))
 
 
 # -- the spec ----------------------------------------------------------------------------------
@@ -87,11 +99,23 @@ def test_one_range_does_not_shift_the_others():
 def test_clutter_keeps_out_of_the_lane_and_the_openings(kind):
     for seed in range(6):
         scene = make_scene(seed, kind, texel_density=32)
-        look = sample_look(PRESETS["strong"].with_overrides(clutter=(3.0, 3.0)), seed)
+        look = sample_look(PRESETS["strong"].with_overrides(clutter=(3.0, 3.0), furniture=(3.0, 3.0)), seed)
         rs = randomise_scene(scene, look, seed)
-        extra = rs.obstacles[len(scene.obstacles):]
-        assert len(extra) > 10 and all(p.kind == "prop" for p in extra)
+        old = {(p.lo, p.hi, p.group) for p in scene.obstacles}  # materials may be remapped
+        extra = [p for p in rs.obstacles if (p.lo, p.hi, p.group) not in old]
+        props = [p for p in extra if p.kind == "prop"]
+        pieces = [p for p in extra if p.kind in {f[0] for f in FURNITURE}]
+        assert len(props) > 10 and len(props) + len(pieces) == len(extra)
         assert {p.group for p in extra}.isdisjoint({p.group for p in scene.obstacles})
+        if kind == "room" and look.home_palette:
+            assert pieces, seed  # furniture (3) in home rooms
+            # a piece stands where nothing else stands (what stood there was removed)
+            others = [p for p in rs.obstacles if p.kind != "prop"]
+            for g in {p.group for p in pieces}:
+                fp = _union([footprint(p) for p in pieces if p.group == g])
+                assert not any(_overlap(fp, footprint(q), 0.0) for q in others if q.group != g)
+        else:
+            assert not pieces
         poses = synth.camera_path(rs, 750, 25.0, seed)  # 30 s of walk
         cam = np.array([p.position for p in poses])
         for p in extra:
