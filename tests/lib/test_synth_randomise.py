@@ -331,3 +331,15 @@ def test_every_parameter_is_documented():
     for f in fields(Randomisation):
         assert f"{f.name} :" in doc, f.name
         assert f"`{f.name}`" in text, f.name
+
+
+@pytest.mark.parametrize("preset", sorted(PRESETS))
+def test_every_preset_renders_a_room_and_a_corridor(tmp_path, preset):
+    for kind in ("room", "corridor"):
+        m = synth.generate(tmp_path / kind, frames=2, seed=2, size=SMALL, every=1, scene=kind,
+                           randomisation=PRESETS[preset])
+        img = read_image(tmp_path / kind / "images" / "000001.png", color=True)
+        mask = read_image(tmp_path / kind / "masks" / "000001.png")
+        assert img.shape == (120, 160, 3) and 20 < img.mean() < 235 and img.std() > 5
+        assert set(np.unique(mask)) <= {0, 1, 2, 3} and len(np.unique(mask)) >= 2
+        assert Randomisation.from_dict(m.randomisation["spec"]) == PRESETS[preset]
