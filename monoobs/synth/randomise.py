@@ -548,7 +548,73 @@ def home_furniture(scene: Scene, n: int, rng: np.random.Generator, obstacles: li
         out = [p for p in out if p.group not in gone]
         out += _piece(rng, kinds[kind_i], side, fp, group, scene.height, tints)
         group += 1
+    # in the middle of the lap (where the camera's glances mostly go): a sofa or an armchair
+    # turned any way, or a dining table with chairs
+    assert scene.path is not None
+    p = scene.path
+    mx0, mz0, mx1, mz1 = p.x0 + 0.55, p.z0 + 0.55, p.x1 - 0.55, p.z1 - 0.55
+    for _ in range(n // 2):
+        if rng.random() < 0.5:
+            kind = "sofa" if rng.random() < 0.6 else "armchair"
+            _, _, (l0, l1), (d0, d1) = FURNITURE[kinds.index(kind)]
+            length, depth = l0 + (l1 - l0) * rng.random(), d0 + (d1 - d0) * rng.random()
+            side = SIDES_ALL[int(rng.integers(4))]  # where its back is
+            w, d = (depth, length) if side in ("left", "right") else (length, depth)
+            if w > mx1 - mx0 or d > mz1 - mz0:
+                continue
+            x0, z0 = mx0 + (mx1 - mx0 - w) * rng.random(), mz0 + (mz1 - mz0 - d) * rng.random()
+            fp = (x0, z0, x0 + w, z0 + d)
+            parts = _piece(rng, kind, side, fp, group, scene.height, tints)
+        else:
+            w, d = 0.8 + 0.8 * rng.random(), 0.8 + 0.6 * rng.random()
+            if w + 1.0 > mx1 - mx0 or d + 1.0 > mz1 - mz0:
+                continue
+            x0 = mx0 + 0.5 + (mx1 - mx0 - w - 1.0) * rng.random()
+            z0 = mz0 + 0.5 + (mz1 - mz0 - d - 1.0) * rng.random()
+            fp = (x0 - 0.5, z0 - 0.5, x0 + w + 0.5, z0 + d + 0.5)
+            parts = _dining(rng, (x0, z0, x0 + w, z0 + d), group, tints)
+        gone = {q.group for q in out if _overlap(footprint(q), fp, 0.03)}
+        out = [q for q in out if q.group not in gone]
+        out += parts
+        group += 1
     return out
+
+
+SIDES_ALL = ("left", "right", "back", "front")
+
+
+def _dining(rng: np.random.Generator, top: tuple[float, float, float, float], group: int,
+            tints: dict[str, tuple[float, float, float]]) -> list[Box | Cylinder]:
+    """A dining table on ``top`` (its footprint) with two to four chairs pulled up to it."""
+    x0, z0, x1, z1 = top
+    h, leg = 0.72 + 0.05 * rng.random(), 0.05
+    parts: list[Box | Cylinder] = [Box((x0, h - 0.04, z0), (x1, h, z1), "wood", group, "dining")]
+    for lx in (x0 + 0.04, x1 - 0.04 - leg):
+        for lz in (z0 + 0.04, z1 - 0.04 - leg):
+            parts.append(Box((lx, 0.0, lz), (lx + leg, h - 0.04, lz + leg), "wood", group, "dining"))
+    mat = "fabric" if rng.random() < 0.5 else "paint"
+    tints[f"object {group} {mat}"] = _jitter(rng, HOME_FURNITURE[int(rng.integers(len(HOME_FURNITURE)))], 0.06)
+    cw, seat = 0.44, 0.45
+    spots = [("back", (x0 + x1) / 2), ("front", (x0 + x1) / 2), ("left", (z0 + z1) / 2), ("right", (z0 + z1) / 2)]
+    for side, c in spots[: 2 + int(rng.integers(3))]:
+        # the chair's footprint beside the table's edge, its back rest away from the table
+        if side == "back":
+            fx0, fz0 = c - cw / 2, z0 - cw + 0.12
+        elif side == "front":
+            fx0, fz0 = c - cw / 2, z1 - 0.12
+        elif side == "left":
+            fx0, fz0 = x0 - cw + 0.12, c - cw / 2
+        else:
+            fx0, fz0 = x1 - 0.12, c - cw / 2
+        fx1, fz1 = fx0 + cw, fz0 + cw
+        for lx in (fx0, fx1 - 0.03):
+            for lz in (fz0, fz1 - 0.03):
+                parts.append(Box((lx, 0.0, lz), (lx + 0.03, seat, lz + 0.03), "wood", group, "dining"))
+        parts.append(Box((fx0, seat, fz0), (fx1, seat + 0.05, fz1), mat, group, "dining"))
+        lo, hi = {"back": ((fx0, fz0), (fx1, fz0 + 0.04)), "front": ((fx0, fz1 - 0.04), (fx1, fz1)),
+                  "left": ((fx0, fz0), (fx0 + 0.04, fz1)), "right": ((fx1 - 0.04, fz0), (fx1, fz1))}[side]
+        parts.append(Box((lo[0], seat + 0.05, lo[1]), (hi[0], seat + 0.5, hi[1]), mat, group, "dining"))
+    return parts
 
 
 def _small_parts(rng: np.random.Generator, fp: tuple[float, float, float, float], y0: float,

@@ -104,7 +104,7 @@ def test_clutter_keeps_out_of_the_lane_and_the_openings(kind):
         old = {(p.lo, p.hi, p.group) for p in scene.obstacles}  # materials may be remapped
         extra = [p for p in rs.obstacles if (p.lo, p.hi, p.group) not in old]
         props = [p for p in extra if p.kind == "prop"]
-        pieces = [p for p in extra if p.kind in {f[0] for f in FURNITURE}]
+        pieces = [p for p in extra if p.kind in {f[0] for f in FURNITURE} | {"dining"}]
         assert len(props) > 10 and len(props) + len(pieces) == len(extra)
         assert {p.group for p in extra}.isdisjoint({p.group for p in scene.obstacles})
         if kind == "room" and look.home_palette:
