@@ -76,7 +76,7 @@ class Randomisation:
     shot_noise : (lo, hi)
         Signal-dependent noise: the standard deviation is ``sqrt(read^2 + shot^2 * I)``.
     defocus : (lo, hi)
-        Gaussian blur sigma in pixels (at least 0.5, the renderer's anti-aliasing).
+        Gaussian blur sigma in pixels (at least 0.3; the plain renderer's is 0.65).
     motion_blur : (lo, hi)
         Longest motion streak of the video in pixels; each frame draws its streak length
         ``U(0, max)`` (half of the frames have none) and direction.
@@ -93,20 +93,20 @@ class Randomisation:
     clutter: Range = (0.5, 2.0)
     furniture: Range = (0.0, 3.99)
     window: float = 0.5
-    exposure: Range | None = (90.0, 145.0)
+    exposure: Range | None = (95.0, 150.0)
     gain: Range = (0.8, 1.25)
-    contrast: Range = (1.0, 1.7)
+    contrast: Range = (1.1, 1.9)
     flicker: float = 0.03
     gradient: Range = (0.0, 0.45)
     vignette: Range = (0.1, 0.5)
-    white_balance: Range = (-0.1, 0.12)
+    white_balance: Range = (-0.12, 0.08)
     tint: Range = (-0.04, 0.04)
-    saturation: Range = (0.8, 1.35)
+    saturation: Range = (0.7, 1.15)
     gamma: Range = (0.85, 1.2)
     read_noise: Range = (0.8, 4.0)
     shot_noise: Range = (0.0, 0.35)
-    defocus: Range = (0.4, 1.2)
-    motion_blur: Range = (0.0, 6.0)
+    defocus: Range = (0.3, 0.9)
+    motion_blur: Range = (0.0, 4.0)
     jpeg: Range = (35.0, 95.0)
     camera_height: Range | None = (0.6, 1.5)
     pitch_deg: Range | None = (-15.0, 5.0)
@@ -812,7 +812,7 @@ class CameraEffects:
             raise ValueError(f"frame shape {rgb.shape} does not match {w}x{h}")
         lk = self.look
         fp = self.frame_params(frame_index)
-        img = cv2.GaussianBlur(rgb, (0, 0), max(lk.defocus, 0.5))
+        img = cv2.GaussianBlur(rgb, (0, 0), max(lk.defocus, 0.3))
         if fp["streak"] >= 1.0:
             img = cv2.filter2D(img, -1, motion_kernel(fp["streak"], fp["angle"]),
                                borderType=cv2.BORDER_REFLECT)
