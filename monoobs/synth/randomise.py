@@ -11,8 +11,14 @@ photometric effects only ever touch the RGB frame.  Without a randomisation noth
 the generator's frames are byte for byte what they were before this module existed.
 
 Streams: the look of a video from ``PCG64([seed, 4242])``, its clutter from ``[seed, 4244]``, its
-window from ``[seed, 4245]``, its noise bank from ``[seed, 4246, w, h]`` and each frame's draws
+window from ``[seed, 4245]``, its noise bank from ``[seed, 4246, w, h]``, its furniture materials
+and colours from ``[seed, 4247]``, its home furniture from ``[seed, 4249]`` and each frame's draws
 (flicker, motion blur, noise offsets, JPEG quality) from ``[seed, 4243, frame_index + 1]``.
+
+Why one module of ~860 lines: the spec, the look drawn from it and the three places it acts
+(materials and furniture, clutter, camera effects) share one vocabulary of ranges and draws;
+split up, each part would import the spec and the look back and the stream numbers would be
+spread over several files.
 """
 
 from __future__ import annotations
