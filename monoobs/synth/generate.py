@@ -17,7 +17,13 @@ import numpy as np
 from monoobs.evaluate import DEFAULT_EVERY
 from monoobs.labels import LABEL_NAMES
 from monoobs.synth.camera import HFOV_DEG, camera_path
-from monoobs.synth.randomise import CameraEffects, Randomisation, randomise_scene, sample_look
+from monoobs.synth.randomise import (
+    PRESETS,
+    CameraEffects,
+    Randomisation,
+    randomise_scene,
+    sample_look,
+)
 from monoobs.synth.render import Renderer
 from monoobs.synth.scene import SCENE_KINDS, make_scene
 from monoobs.video import write_video
@@ -153,7 +159,7 @@ def check_target(out: Path) -> None:
 def generate(out_dir: str | os.PathLike[str], *, frames: int = 250, seed: int = 0,
              size: tuple[int, int] = (640, 480), every: int = DEFAULT_EVERY, scene: str = "corridor",
              fps: float = 25.0, all_masks: bool = False, building: int | None = None,
-             randomisation: Randomisation | None = None,
+             randomisation: Randomisation | str | None = None,
              progress: Callable[[int, int], None] | None = None) -> Manifest:
     """Render a synthetic indoor video with exact labels into ``out_dir``.
 
@@ -174,8 +180,8 @@ def generate(out_dir: str | os.PathLike[str], *, frames: int = 250, seed: int = 
     building : int, optional
         The building's seed: sets made with the same ``building`` share wall, floor and
         ceiling materials and colours (see :func:`monoobs.synth.scene.make_scene`).
-    randomisation : Randomisation, optional
-        Domain randomisation (:mod:`monoobs.synth.randomise`): one look drawn from its ranges
+    randomisation : Randomisation or str, optional
+        Domain randomisation, or the name of one of ``PRESETS`` (``"home"``, ...) (:mod:`monoobs.synth.randomise`): one look drawn from its ranges
         for this video (seeded by ``seed``), applied to the scene, the camera and every frame;
         the masks stay exact.  ``None`` (default): the frames are exactly as without it.
         With ``building``, the building's palette is kept (the props' materials, the clutter,
@@ -200,8 +206,14 @@ def generate(out_dir: str | os.PathLike[str], *, frames: int = 250, seed: int = 
         raise ValueError(f"seed must be >= 0, got {seed}")
     if building is not None and (int(building) != building or building < 0):
         raise ValueError(f"building must be an integer >= 0, got {building!r}")
+    if isinstance(randomisation, str):
+        if randomisation not in PRESETS:
+            raise ValueError(f"unknown randomisation preset {randomisation!r}; expected one of "
+                             f"{', '.join(PRESETS)}")
+        randomisation = PRESETS[randomisation]
     if randomisation is not None and not isinstance(randomisation, Randomisation):
-        raise ValueError(f"randomisation must be a Randomisation, got {type(randomisation).__name__}")
+        raise ValueError("randomisation must be a Randomisation or a preset name, got "
+                         f"{type(randomisation).__name__}")
     w, h = (int(v) for v in size)
     out = Path(out_dir)
     check_target(out)

@@ -283,7 +283,11 @@ def test_randomised_set_is_reproducible_and_recorded(tmp_path):
 def test_generate_rejects_a_bad_randomisation(tmp_path):
     with pytest.raises(ValueError, match="Randomisation"):
         synth.generate(tmp_path / "x", frames=2, size=SMALL, randomisation={"gain": [1, 2]})  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="unknown randomisation preset 'wild'"):
+        synth.generate(tmp_path / "x", frames=2, size=SMALL, randomisation="wild")
     assert not (tmp_path / "x").exists()
+    m = synth.generate(tmp_path / "y", frames=1, size=SMALL, randomisation="photometric")
+    assert Randomisation.from_dict(m.randomisation["spec"]) == PRESETS["photometric"]
 
 
 # -- the CLI -----------------------------------------------------------------------------------
