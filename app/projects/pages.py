@@ -207,17 +207,19 @@ def remove_member(project_id: Id, request: Request, session: SessionDep, admin: 
 @admin_router.post("/projects/{project_id}/settings")
 def project_settings(project_id: Id, request: Request, session: SessionDep, admin: AdminPageDep,
                      overlap: Text = "", blind: Text = "", every: Text = "",
-                     csrf_token: Text = "") -> Response:
-    """The settings form: the sampling step of later uploads, overlap k and blind mode,
-    validated by the API's :class:`ProjectUpdate` (the same messages as ``PATCH``)."""
+                     prelabel: Text = "", csrf_token: Text = "") -> Response:
+    """The settings form: the sampling step of later uploads, overlap k, blind mode and
+    pre-labelling, validated by the API's :class:`ProjectUpdate` (the same messages as
+    ``PATCH``).  An unchecked box is off, as browsers send nothing for it."""
     check_form_csrf(request, csrf_token)
     project = project_svc.get_visible(session, admin, project_id)
     try:
         body = _validated(ProjectUpdate, {"overlap": overlap.strip() or None,
                                           "every": every.strip() or None,
-                                          "blind": blind in ("on", "1", "true")})
+                                          "blind": blind in ("on", "1", "true"),
+                                          "prelabel": prelabel in ("on", "1", "true")})
         project_svc.update_project(session, project, overlap=body.overlap, blind=body.blind,
-                                   every=body.every)
+                                   every=body.every, prelabel=body.prelabel)
     except AppError as exc:
         return _project_page(request, session, admin, project_id, exc.detail, exc.status)
     return RedirectResponse(f"/admin/projects/{project_id}", status_code=303)

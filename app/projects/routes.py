@@ -54,7 +54,8 @@ def update_project(project_id: Id, body: ProjectUpdate, session: SessionDep,
                    admin: AdminDep) -> ProjectOut:
     project = project_svc.get_visible(session, admin, project_id)
     project = project_svc.update_project(session, project, overlap=body.overlap,
-                                         blind=body.blind, every=body.every)
+                                         blind=body.blind, every=body.every,
+                                         prelabel=body.prelabel)
     return ProjectOut.model_validate(project)
 
 

@@ -29,6 +29,8 @@ class ProjectUpdate(BaseModel):
     every: Annotated[int, Field(ge=1, le=100_000)] | None = None
     overlap: Annotated[int, Field(ge=1, le=100)] | None = None
     blind: bool | None = None
+    #: annotators may start a frame from a model's predictions (docs/review.md)
+    prelabel: bool | None = None
 
 
 class ProjectOut(BaseModel):
@@ -40,6 +42,7 @@ class ProjectOut(BaseModel):
     every: int
     overlap: int
     blind: bool
+    prelabel: bool
     created_at: UTCDateTime
 
 

@@ -57,7 +57,11 @@ def create_project(session: Session, name: str, *, label_set: list[str] | None =
 
 
 def update_project(session: Session, project: Project, *, overlap: int | None = None,
-                   blind: bool | None = None, every: int | None = None) -> Project:
+                   blind: bool | None = None, every: int | None = None,
+                   prelabel: bool | None = None) -> Project:
+    """Change the settings that are safe to change once labels exist (``None``: unchanged):
+    the sampling step of later uploads, overlap k (rebalanced here), blind mode and whether
+    annotators may start from predictions.  Cell size and label set are fixed."""
     with write_transaction(session):
         project = session.merge(project)
         if overlap is not None:
@@ -66,6 +70,8 @@ def update_project(session: Session, project: Project, *, overlap: int | None = 
             project.overlap = overlap
         if blind is not None:
             project.blind = blind
+        if prelabel is not None:
+            project.prelabel = prelabel
         if every is not None:
             if not 1 <= every <= 100_000:
                 raise Invalid(f"every must be in 1..100000, got {every}")

@@ -148,8 +148,8 @@ def test_export_csv_and_json(ctx, project, video):
     r = ctx.client.get(f"/api/projects/{project['id']}/export.csv", headers=H)
     assert r.status_code == 200 and r.headers["content-type"].startswith("text/csv")
     rows = list(csv.DictReader(io.StringIO(r.text)))
-    assert list(rows[0]) == ["project", "video", "frame_index", "row", "col", "annotator",
-                             "label", "time", "source"]
+    assert list(rows[0]) == ["project", "video", "video_name", "frame_index", "row", "col",
+                             "annotator", "label", "time", "source"]
     assert {x["source"] for x in rows} == {"annotator"}
     assert len(rows) == 6
     assert {(x["annotator"], x["row"], x["col"], x["label"]) for x in rows} >= {

@@ -52,3 +52,20 @@ def test_the_form_changes_every_for_later_uploads(ctx, project, small_video):
     r = ctx.client.post(f"/api/projects/{pid}/videos", headers=project["admin"]["headers"],
                         files={"file": ("walk.mp4", small_video.read_bytes(), "video/mp4")})
     assert r.status_code == 201 and r.json()["every"] == 7 and r.json()["n_frames"] == 5
+
+
+def test_prelabel_is_editable_in_the_form_and_the_api(ctx, project):
+    pid, H = project["id"], project["admin"]["headers"]
+    assert ctx.client.get(f"/api/projects/{pid}", headers=H).json()["prelabel"] is True
+    token = _login(ctx.client, "admin", "admin-password")
+    r = ctx.client.post(f"/admin/projects/{pid}/settings",  # the box unchecked: off
+                        data={"csrf_token": token, "every": "10", "overlap": "1",
+                              "blind": "on"}, follow_redirects=False)
+    assert r.status_code == 303
+    with ctx.session() as s:
+        assert s.get(Project, pid).prelabel is False
+    assert 'name="prelabel" ' in ctx.client.get(f"/admin/projects/{pid}").text
+    r = ctx.client.patch(f"/api/projects/{pid}", json={"prelabel": True}, headers=H)
+    assert r.status_code == 200 and r.json()["prelabel"] is True
+    r = ctx.client.patch(f"/api/projects/{pid}", json={"prelabel": "maybe"}, headers=H)
+    assert r.status_code == 422 and r.json()["detail"].startswith("prelabel: ")
