@@ -110,3 +110,31 @@ def test_page_and_api_uploads_refuse_the_same_bad_every(ctx, project, small_vide
         assert 'data-testid="flash"' in shown and str(escape(message)) in shown
     assert ctx.count(Video) == 0 and ctx.count(Frame) == 0
     assert [p.name for p in ctx.settings.tmp_dir.iterdir()] == []
+
+
+def test_page_deletions_need_the_typed_name(ctx, project, video):
+    from app.models import Project
+
+    token = _login(ctx.client, "admin", "admin-password")
+    pid, vid = project["id"], video["video"]["id"]
+    r = ctx.client.post(f"/admin/projects/{pid}/videos/{vid}/delete",
+                        data={"csrf_token": token, "confirm": "clip"}, follow_redirects=False)
+    assert r.status_code == 303 and r.headers["location"] == f"/admin/projects/{pid}"
+    assert "nothing was deleted" in ctx.client.get(r.headers["location"]).text
+    assert ctx.count(Video) == 1
+    r = ctx.client.post(f"/admin/projects/{pid}/delete",
+                        data={"csrf_token": token, "confirm": "p2"}, follow_redirects=False)
+    assert r.status_code == 303 and ctx.count(Project) == 1
+    assert ctx.client.post(f"/admin/projects/{pid}/delete",  # no CSRF token: refused
+                           data={"confirm": "p1"}).status_code == 403
+    r = ctx.client.post(f"/admin/projects/{pid}/delete",
+                        data={"csrf_token": token, "confirm": "p1"}, follow_redirects=False)
+    assert r.status_code == 303 and r.headers["location"] == "/admin/projects"
+    assert str(escape("Deleted project 'p1': 1 videos, 3 frames")) in \
+        ctx.client.get("/admin/projects").text
+    assert ctx.count(Project) == 0 and ctx.count(Video) == 0 and ctx.count(Frame) == 0
+    assert not any(ctx.settings.frames_dir.iterdir())
+    # an annotator cannot use the forms
+    ann = _login(ctx.client, "ann1", "ann1-password")
+    assert ctx.client.post(f"/admin/projects/{pid}/delete",
+                           data={"csrf_token": ann, "confirm": "p1"}).status_code == 403
