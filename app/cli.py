@@ -1,5 +1,6 @@
 """The web app's commands in ``monoobs``: ``serve``, ``db upgrade|backup|restore``, ``user add|passwd|deactivate|activate``,
-``token create|list|revoke``, ``project ...``.
+``token create|list|revoke``, ``project ...`` (``create``, ``add-member``, ``add-video``,
+``import-set``, ``delete``, ``export-masks``).
 
 The library's CLI finds this module through the entry point ``monoobs.commands`` (``app =
 "app.cli:register"`` in ``pyproject.toml``), so ``monoobs`` itself never imports ``app``.
@@ -151,6 +152,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     pi.add_argument("--annotator", required=True, help="whose labels the masks become")
     _data_arg(pi)
     pi.set_defaults(func=run_project_import_set)
+
+    pd = proj.add_parser("delete", help="delete a project with its videos, labels, jobs, models "
+                                         "and files (accounts stay)",
+                         description="Delete project NAME: its videos (frames, labels, label "
+                                     "history, assignments, gold labels, predictions), jobs, "
+                                     "models and memberships in one transaction, then their "
+                                     "files.  Refused while one of its jobs is queued or "
+                                     "running.  Needs --yes.")
+    pd.add_argument("project")
+    pd.add_argument("--video", type=int, metavar="ID", default=None,
+                    help="delete only this video of the project")
+    pd.add_argument("--yes", action="store_true", help="really delete (nothing is undone)")
+    _data_arg(pd)
+    pd.set_defaults(func=run_project_delete)
 
     pe = proj.add_parser("export-masks", help="write labels as a labelled set (images/, masks/) "
                                               "for monoobs train")
@@ -464,6 +479,34 @@ def run_project_import_set(args: argparse.Namespace) -> int:
     print(f"imported {v.frame_count} frames of {args.set_dir} as video {v.id}, "
           f"labels by {args.annotator!r}")
     return 0
+
+
+def run_project_delete(args: argparse.Namespace) -> int:
+    """``monoobs project delete NAME [--video ID] --yes``."""
+    from app.projects import service as project_svc
+    from app.videos import deletion
+
+    if not args.yes:
+        raise CLIError("deleting cannot be undone: pass --yes")
+    with _opened(args) as (settings, session):
+        project = _run_service(project_svc.get_by_name, session, args.project)
+        if args.video is not None:
+            from app.models import Video
+
+            video = session.get(Video, args.video)
+            if video is None or video.project_id != project.id:
+                raise CLIError(f"project {args.project!r} has no video {args.video}")
+            result = _run_service(deletion.delete_video, session, settings, args.video)
+            what = f"video {args.video} of {args.project!r}"
+        else:
+            result = _run_service(deletion.delete_project, session, settings, project.id)
+            what = f"project {args.project!r}"
+    counts = ", ".join(f"{n} {table}" for table, n in result.rows.items() if n)
+    print(f"deleted {what}: {counts}; {len(result.files) - len(result.file_errors)} files or "
+          f"folders removed")
+    for error in result.file_errors:
+        print(f"could not remove {error}", file=sys.stderr)
+    return 1 if result.file_errors else 0
 
 
 def run_project_export_masks(args: argparse.Namespace) -> int:
