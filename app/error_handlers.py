@@ -8,6 +8,7 @@ from urllib.parse import quote
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, RedirectResponse, Response
+from sqlalchemy.exc import IntegrityError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from app.errors import AppError
@@ -57,6 +58,16 @@ def install_error_handlers(app: FastAPI) -> None:
         type_ = _HTTP_TYPES.get(exc.status_code, "http_error")
         detail = exc.detail if isinstance(exc.detail, str) else type_
         return _respond(request, exc.status_code, type_, detail, getattr(exc, "headers", None))
+
+    @app.exception_handler(IntegrityError)
+    async def _conflict(request: Request, exc: IntegrityError) -> Response:
+        # a row the request refers to went away between its checks and its write (a video or
+        # project deleted while an autosave was in flight): the write was rolled back whole
+        log.warning("integrity conflict on %s %s: %s", request.method, request.url.path,
+                    str(exc.orig).splitlines()[0] if exc.orig else exc)
+        return _respond(request, 409, "conflict",
+                        "the request conflicts with a concurrent change (an item it refers to was "
+                        "deleted or changed meanwhile); nothing was saved: reload and try again")
 
     @app.exception_handler(Exception)
     async def _unexpected(request: Request, exc: Exception) -> Response:
