@@ -15,6 +15,7 @@ the first step, before :class:`monoobs.classify.CellClassifier`, with ``y`` give
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Sequence
+from functools import lru_cache
 from typing import Any
 
 import cv2
@@ -87,6 +88,33 @@ def to_gray_float(frame: np.ndarray, *, cell_size: int = 80, edge: EdgePolicy = 
     return np.ascontiguousarray(f, dtype=np.float32)
 
 
+def _gray_and_levels(frame: np.ndarray, *, cell_size: int, edge: EdgePolicy,
+                     levels: bool) -> tuple[np.ndarray, np.ndarray | None]:
+    """``(to_gray_float(frame), its 8-bit grey levels or None)``.
+
+    The levels are what the flow and histogram families quantise the float frame to
+    (round half to even, saturate at 0 and 255).  For an 8-bit frame (a decoded video) they
+    are its own grey values, exactly: no conversion back from float32 is needed.  With
+    ``levels=False`` (no family wants them) the second item is ``None``.
+    """
+    f = np.asarray(frame)
+    if f.dtype == np.uint8 and (f.ndim == 2 or (f.ndim == 3 and f.shape[2] in (3, 4))):
+        g = f if f.ndim == 2 else cv2.cvtColor(np.ascontiguousarray(f[:, :, :3]),
+                                               cv2.COLOR_RGB2GRAY)
+        q = np.ascontiguousarray(crop_to_grid(g, cell_size=cell_size, edge=edge))
+        return q.astype(np.float32), (q if levels else None)
+    gray = to_gray_float(frame, cell_size=cell_size, edge=edge)
+    if not levels:
+        return gray, None
+    from monoobs.features.histogram import _levels
+
+    return gray, np.ascontiguousarray(_levels(gray))
+
+
+#: families that only see a frame's 8-bit grey levels (they quantise it first)
+_LEVEL_FAMILIES = frozenset({"flow", "entropy", "hist_pca", "bss"})
+
+
 def _brightness(frame: np.ndarray, *, cell_size: int) -> np.ndarray:
     from monoobs.grid import cell_view
 
@@ -95,6 +123,7 @@ def _brightness(frame: np.ndarray, *, cell_size: int) -> np.ndarray:
     return np.stack([flat.mean(axis=1), flat.std(axis=1)], axis=1)
 
 
+@lru_cache(maxsize=1)
 def _family_functions() -> dict[str, Callable[..., np.ndarray]]:
     """Family name -> ``f(frame, prev, cell_size) -> (n_cells, k)`` raw block."""
     from monoobs.features import flow, gradient, hessian, histogram, moments, texture
@@ -144,7 +173,8 @@ def raw_cell_features(frame: np.ndarray, prev: np.ndarray | None = None, *,
     cell_size, edge
         The grid (``monoobs.grid``).
     timings : dict, optional
-        If given, seconds spent per family are added to it (for benchmarks).
+        If given, CPU seconds of this thread spent per family are added to it (for
+        benchmarks: CPU time, not wall time, so a busy machine does not inflate them).
 
     Returns
     -------
@@ -152,30 +182,37 @@ def raw_cell_features(frame: np.ndarray, prev: np.ndarray | None = None, *,
     """
     import time
 
-    f = to_gray_float(frame, cell_size=cell_size, edge=edge)
-    p = None
+    want_levels = not _LEVEL_FAMILIES.isdisjoint(families)
+    f, q = _gray_and_levels(frame, cell_size=cell_size, edge=edge, levels=want_levels)
+    p = qp = None
     if prev is not None:
-        p = to_gray_float(prev, cell_size=cell_size, edge=edge)
+        p, qp = _gray_and_levels(prev, cell_size=cell_size, edge=edge,
+                                 levels="flow" in families)
         if p.shape != f.shape:
             raise ValueError(f"previous frame is {p.shape[::-1]} but the frame is {f.shape[::-1]}")
     fns = _family_functions()
     out: dict[str, np.ndarray] = {}
     # work shared between families: one gradient for e1 + eHOG, one histogram pass for
-    # entropy, histogram PCA and BSS (the same values as the separate calls, bit for bit)
-    shared = _shared_blocks(f, families, cell_size, timings)
+    # entropy, histogram PCA and BSS (the same values as the separate calls, bit for bit);
+    # the flow and histogram families get the 8-bit levels they would quantise the frame to
+    shared = _shared_blocks(f, q, families, cell_size, timings)
     for fam in families:
         if fam in shared:
             out[fam] = shared[fam]
             continue
-        t0 = time.perf_counter()
-        block = np.asarray(fns[fam](f, p, cell_size), dtype=np.float64)
+        t0 = time.thread_time()
+        if fam in _LEVEL_FAMILIES:
+            block = np.asarray(fns[fam](q, qp if p is not None else None, cell_size),
+                               dtype=np.float64)
+        else:
+            block = np.asarray(fns[fam](f, p, cell_size), dtype=np.float64)
         if timings is not None:
-            timings[fam] = timings.get(fam, 0.0) + time.perf_counter() - t0
+            timings[fam] = timings.get(fam, 0.0) + time.thread_time() - t0
         out[fam] = block
     return out
 
 
-def _shared_blocks(f: np.ndarray, families: Sequence[str], cell_size: int,
+def _shared_blocks(f: np.ndarray, q: np.ndarray | None, families: Sequence[str], cell_size: int,
                    timings: dict[str, float] | None) -> dict[str, np.ndarray]:
     import time
 
@@ -183,20 +220,20 @@ def _shared_blocks(f: np.ndarray, families: Sequence[str], cell_size: int,
 
     out: dict[str, np.ndarray] = {}
     if "e1" in families and "ehog" in families:
-        t0 = time.perf_counter()
+        t0 = time.thread_time()
         e1, ehog = gradient.energy_descriptors(f, cell_size=cell_size)
         out["e1"], out["ehog"] = np.asarray(e1, np.float64), np.asarray(ehog, np.float64)
         if timings is not None:
-            half = (time.perf_counter() - t0) / 2
+            half = (time.thread_time() - t0) / 2
             timings["e1"] = timings.get("e1", 0.0) + half
             timings["ehog"] = timings.get("ehog", 0.0) + half
     hist_fams = [x for x in ("entropy", "hist_pca", "bss") if x in families]
     if len(hist_fams) > 1:
-        t0 = time.perf_counter()
-        counts = histogram.cell_histograms(f, cell_size=cell_size)
-        t_hist = time.perf_counter() - t0
+        t0 = time.thread_time()
+        counts = histogram.cell_histograms(q if q is not None else f, cell_size=cell_size)
+        t_hist = time.thread_time() - t0
         for fam in hist_fams:
-            t1 = time.perf_counter()
+            t1 = time.thread_time()
             if fam == "entropy":
                 out[fam] = np.asarray(histogram.entropy_from_histograms(counts), np.float64).reshape(len(counts), -1)
             elif fam == "hist_pca":
@@ -204,7 +241,7 @@ def _shared_blocks(f: np.ndarray, families: Sequence[str], cell_size: int,
             else:
                 out[fam] = np.asarray(histogram.bss_from_histograms(counts), np.float64)
             if timings is not None:
-                timings[fam] = timings.get(fam, 0.0) + time.perf_counter() - t1 + t_hist / len(hist_fams)
+                timings[fam] = timings.get(fam, 0.0) + time.thread_time() - t1 + t_hist / len(hist_fams)
     return out
 
 
