@@ -219,7 +219,17 @@ def _shared_blocks(f: np.ndarray, q: np.ndarray | None, families: Sequence[str],
     from monoobs.features import gradient, histogram
 
     out: dict[str, np.ndarray] = {}
-    if "e1" in families and "ehog" in families:
+    if "e1" in families and "ehog" in families and "hog" in families:
+        # one frame gradient and one orientation binning for the three gradient families
+        t0 = time.thread_time()
+        hog, e1, ehog = gradient.gradient_descriptors(f, cell_size=cell_size)
+        out["hog"] = hog
+        out["e1"], out["ehog"] = np.asarray(e1, np.float64), np.asarray(ehog, np.float64)
+        if timings is not None:
+            third = (time.thread_time() - t0) / 3
+            for fam in ("hog", "e1", "ehog"):
+                timings[fam] = timings.get(fam, 0.0) + third
+    elif "e1" in families and "ehog" in families:
         t0 = time.thread_time()
         e1, ehog = gradient.energy_descriptors(f, cell_size=cell_size)
         out["e1"], out["ehog"] = np.asarray(e1, np.float64), np.asarray(ehog, np.float64)

@@ -62,6 +62,7 @@ __all__ = [
     "ehog_descriptors",
     "ehog_names",
     "energy_descriptors",
+    "gradient_descriptors",
 ]
 
 _BLOCK_NORMS = ("L1", "L1-sqrt", "L2", "L2-Hys")
@@ -123,15 +124,35 @@ def _orientation_histograms(g_row: np.ndarray, g_col: np.ndarray, slot: np.ndarr
     """Gradient magnitude summed per (slot, orientation bin): ``(n_slots, orientations)``.
 
     ``slot`` (same shape as the gradients, ``intp``) holds ``slot_index * (2 n + 1)`` for each
-    pixel.  Angles come from :func:`cv2.phase` in degrees over 0..360 (accurate to
-    0.01 degree); ``angle * n / 180`` then indexes ``2 n + 1`` half-turn bins that are folded
-    to ``n`` after counting (0..180 and 180..360 are the same orientations).  Pixels whose
-    angle lies within :func:`_edge_tolerance` of a bin edge (and is not the exact 0 / 180 of a
-    gradient without row component) are re-binned from float64 ``atan2`` exactly as skimage
-    does.
+    pixel; the bins and votes are :func:`_bins_and_votes`'.
     """
+    b, weight = _bins_and_votes(g_row, g_col, orientations)
+    b += slot.ravel()
+    return _count(b, weight, n_slots, orientations)
+
+
+def _count(b: np.ndarray, weight: np.ndarray, n_slots: int, orientations: int) -> np.ndarray:
+    """Votes summed per slot and half-turn bin, folded to ``(n_slots, orientations)``."""
     n = orientations
     width = 2 * n + 1
+    hist = np.bincount(b, weights=weight, minlength=n_slots * width).reshape(n_slots, width)
+    out = hist[:, :n] + hist[:, n : 2 * n]
+    out[:, 0] += hist[:, 2 * n]
+    return out
+
+
+def _bins_and_votes(g_row: np.ndarray, g_col: np.ndarray,
+                    orientations: int) -> tuple[np.ndarray, np.ndarray]:
+    """Each pixel's half-turn bin (``intp``, 0..2n) and vote (float32 magnitude), flat.
+
+    Angles come from :func:`cv2.phase` in degrees over 0..360 (accurate to 0.01 degree);
+    ``angle * n / 180`` then indexes ``2 n + 1`` half-turn bins that :func:`_count` folds to
+    ``n`` (0..180 and 180..360 are the same orientations).  Pixels whose angle lies within
+    :func:`_edge_tolerance` of a bin edge (and is not the exact 0 / 180 of a gradient without
+    row component) are re-binned from float64 ``atan2`` exactly as skimage does; a pixel
+    skimage leaves out of every bin votes 0.
+    """
+    n = orientations
     shape = g_row.shape
     gc2 = g_col.reshape(-1, shape[-1])
     gr2 = g_row.reshape(-1, shape[-1])
@@ -156,11 +177,7 @@ def _orientation_histograms(g_row: np.ndarray, g_col: np.ndarray, slot: np.ndarr
         weight[near[outside]] = 0
         exact[outside] = 0
         b[near] = exact
-    b += slot.ravel()
-    hist = np.bincount(b, weights=weight, minlength=n_slots * width).reshape(n_slots, width)
-    out = hist[:, :n] + hist[:, n : 2 * n]
-    out[:, 0] += hist[:, 2 * n]
-    return out
+    return b, weight
 
 
 _D1 = np.array([-0.5, 0.0, 0.5], np.float32)  # correlation kernel of (a[i+1] - a[i-1]) / 2
@@ -358,13 +375,34 @@ def hog_features(frame: np.ndarray, *, cell_size: int = DEFAULT_CELL_SIZE, orien
     .. [2] scikit-image, ``skimage/feature/_hog.py`` and ``_hoghistogram.pyx``.
     """
     frame = _check_frame(frame, cell_size)
-    _, n_blocks = _hog_shape(cell_size, orientations, pixels_per_cell, cells_per_block)
+    _hog_shape(cell_size, orientations, pixels_per_cell, cells_per_block)
     if block_norm not in _BLOCK_NORMS:
         raise ValueError(f"block_norm must be one of {_BLOCK_NORMS}, got {block_norm!r}")
 
     # Stages 2-3 (gradient, orientation histogram per HOG cell), per grid cell.
-    cells = cell_stack(frame, cell_size=cell_size)
-    hist = _hog_histograms(cells, orientations, pixels_per_cell)
+    hist = _hog_cell_histograms(frame, cell_size, orientations, pixels_per_cell)
+    return _hog_from_histograms(hist, cells_per_block, block_norm)
+
+
+def _hog_cell_histograms(frame: np.ndarray, cell_size: int, orientations: int,
+                         pixels_per_cell: int) -> np.ndarray:
+    """``(n_cells, k, k, n)`` un-normalised HOG-cell histograms of every grid cell."""
+    if cell_size % pixels_per_cell == 0 and min(frame.shape) >= 3:
+        # from the frame gradient, band by band (the same values as per cell)
+        hog = _energy(frame, cell_size, 1, orientations, pixels_per_cell, with_e1=False,
+                      with_ehog=False, with_hog=True)[2]
+        assert hog is not None
+        return hog
+    return _hog_histograms(cell_stack(frame, cell_size=cell_size), orientations,
+                           pixels_per_cell)
+
+
+def _hog_from_histograms(hist: np.ndarray, cells_per_block: int,
+                         block_norm: str) -> np.ndarray:
+    """HOG stages 4-5 on ``(n_cells, k, k, n)`` histograms: block normalisation, one flat
+    descriptor per grid cell."""
+    n_cells, orientations = hist.shape[0], hist.shape[-1]
+    n_blocks = hist.shape[1] - cells_per_block + 1
 
     # Stage 4: contrast-normalise overlapping blocks of b x b HOG cells.
     b = cells_per_block
@@ -374,7 +412,7 @@ def hog_features(frame: np.ndarray, *, cell_size: int = DEFAULT_CELL_SIZE, orien
     out = _normalize_blocks(blocks, block_norm)
 
     # Stage 5: one flat descriptor per grid cell.
-    return out.reshape(cells.shape[0], n_blocks * n_blocks * b * b * orientations)
+    return out.reshape(n_cells, n_blocks * n_blocks * b * b * orientations)
 
 
 def hog_names(*, cell_size: int = DEFAULT_CELL_SIZE, orientations: int = 9,
@@ -530,7 +568,9 @@ def ehog_descriptors(frame: np.ndarray, *, cell_size: int = DEFAULT_CELL_SIZE, p
     .. [1] Avidan, S. and Shamir, A., "Seam Carving for Content-Aware Image Resizing",
            ACM SIGGRAPH 2007, :DOI:`10.1145/1275808.1276390`.
     """
-    return _energy(frame, cell_size, pool, orientations, pixels_per_cell, with_e1=False)[1]
+    out = _energy(frame, cell_size, pool, orientations, pixels_per_cell, with_e1=False)[1]
+    assert out is not None
+    return out
 
 
 def energy_descriptors(frame: np.ndarray, *, cell_size: int = DEFAULT_CELL_SIZE, pool: int = 8,
@@ -550,14 +590,63 @@ def energy_descriptors(frame: np.ndarray, *, cell_size: int = DEFAULT_CELL_SIZE,
     ValueError
         As :func:`ehog_descriptors`.
     """
-    e1, ehog = _energy(frame, cell_size, pool, orientations, pixels_per_cell, with_e1=True)
-    assert e1 is not None
+    e1, ehog, _ = _energy(frame, cell_size, pool, orientations, pixels_per_cell, with_e1=True)
+    assert e1 is not None and ehog is not None
     return e1, ehog
 
 
+def gradient_descriptors(frame: np.ndarray, *, cell_size: int = DEFAULT_CELL_SIZE,
+                         pool: int = 8, orientations: int = 9, pixels_per_cell: int = 20,
+                         cells_per_block: int = 2,
+                         block_norm: str = "L2-Hys") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`hog_features`, :func:`e1_descriptors` and :func:`ehog_descriptors` of a frame
+    from one frame gradient and one orientation binning (HOG and eHOG share their
+    ``pixels_per_cell`` tiles and ``orientations``).
+
+    The same values as the three separate calls, bit for bit, for little more than the cost
+    of :func:`energy_descriptors`: inside a cell skimage's per-cell gradient is twice the
+    frame gradient, so only the pixels on a cell's border are binned a second time.
+
+    Returns
+    -------
+    hog : ndarray of float64, shape (n_cells, k)
+    e1, ehog : ndarray of float64, shape (n_cells, pool**2)
+
+    Raises
+    ------
+    ValueError
+        As :func:`hog_features` and :func:`ehog_descriptors`.
+    """
+    frame = _check_frame(frame, cell_size)
+    _hog_shape(cell_size, orientations, pixels_per_cell, cells_per_block)
+    if block_norm not in _BLOCK_NORMS:
+        raise ValueError(f"block_norm must be one of {_BLOCK_NORMS}, got {block_norm!r}")
+    if min(frame.shape) < 3:
+        e1, ehog = energy_descriptors(frame, cell_size=cell_size, pool=pool,
+                                      orientations=orientations,
+                                      pixels_per_cell=pixels_per_cell)
+        return (hog_features(frame, cell_size=cell_size, orientations=orientations,
+                             pixels_per_cell=pixels_per_cell, cells_per_block=cells_per_block,
+                             block_norm=block_norm), e1, ehog)
+    e1_, ehog_, hist = _energy(frame, cell_size, pool, orientations, pixels_per_cell,
+                               with_e1=True, with_hog=True)
+    assert e1_ is not None and ehog_ is not None and hist is not None
+    return _hog_from_histograms(hist, cells_per_block, block_norm), e1_, ehog_
+
+
 def _energy(frame: np.ndarray, cell_size: int, pool: int, orientations: int,
-            pixels_per_cell: int, *, with_e1: bool) -> tuple[np.ndarray | None, np.ndarray]:
-    """``(e1 descriptors or None, eHOG descriptors)``, band by band."""
+            pixels_per_cell: int, *, with_e1: bool, with_ehog: bool = True,
+            with_hog: bool = False) -> tuple[np.ndarray | None, np.ndarray | None,
+                                             np.ndarray | None]:
+    """``(e1 descriptors, eHOG descriptors, HOG histograms)`` (each ``None`` unless asked
+    for), band by band, from one frame gradient and one orientation binning.
+
+    The HOG histograms are :func:`_hog_histograms` of every cell, ``(n_cells, k, k, n)`` with
+    ``k = cell_size // pixels_per_cell``: skimage's per-cell gradient is twice the frame
+    gradient everywhere except on a cell's first and last row and column (where the component
+    across the cell border is 0), so the frame's bins and votes are reused and only those
+    border pixels are binned again (:func:`_hog_tiles`).
+    """
     frame = _check_frame(frame, cell_size)
     _check_pool(cell_size, pool)
     _check_positive(orientations=orientations, pixels_per_cell=pixels_per_cell)
@@ -569,18 +658,27 @@ def _energy(frame: np.ndarray, cell_size: int, pool: int, orientations: int,
     tc = w // p
     bs = cell_size // pool
     q = math.gcd(bs, p)
-    out_e1, out = [], []
+    out_e1, out, out_hog = [], [], []
     for y0, y1 in _bands(h, w, cell_size):  # bands of whole cell rows, each vectorised
         tr = (y1 - y0) // p
         # e1 and the frame gradient it comes from
         g_row, g_col = _gradient_rows(frame, y0, y1)
-        e1 = np.abs(g_row)
-        e1 += np.abs(g_col)
+        if with_e1 or with_ehog:
+            e1 = np.abs(g_row)
+            e1 += np.abs(g_col)
         if with_e1:
             out_e1.append(_cell_rows(_box_means(e1, bs), pool))  # as e1_descriptors
-        # orientation histogram of every p x p tile, in one bincount
+        if not (with_ehog or with_hog):
+            continue
+        # orientation bin and vote of every pixel, slotted by p x p tile
+        b, vote = _bins_and_votes(g_row, g_col, orientations)
         slots = _tile_slots(y1 - y0, w, p, orientations)
-        hmax = _orientation_histograms(g_row, g_col, slots, tr * tc, orientations).max(axis=1)
+        b += slots.ravel()
+        if with_hog:
+            out_hog.append(_hog_tiles(b, vote, g_row, g_col, slots, cell_size, p, orientations))
+        if not with_ehog:
+            continue
+        hmax = _count(b, vote, tr * tc, orientations).max(axis=1)
         # e1 over its tile's largest bin; a tile without gradient gives 0.  The divisor is
         # constant on a tile, so divide the means over squares of q = gcd(block, tile) pixels
         # (blocks and tiles are both unions of such squares), then average them into blocks.
@@ -590,7 +688,59 @@ def _energy(frame: np.ndarray, cell_size: int, pool: int, orientations: int,
         k = p // q
         means.reshape(tr, k, tc, k)[:] /= denom.reshape(tr, 1, tc, 1)
         out.append(_cell_rows(_box_means(means, bs // q), pool))
-    return (np.concatenate(out_e1) if with_e1 else None), np.concatenate(out)
+    return ((np.concatenate(out_e1) if with_e1 else None),
+            (np.concatenate(out) if with_ehog else None),
+            (np.concatenate(out_hog) if with_hog else None))
+
+
+@lru_cache(maxsize=8)
+def _cell_border(h: int, w: int, cell_size: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Flat indices of the pixels of an ``(h, w)`` band on a cell's first or last row or
+    column, and for each whether it is on such a row / such a column."""
+    r = np.arange(h) % cell_size
+    c = np.arange(w) % cell_size
+    on_row = (r == 0) | (r == cell_size - 1)
+    on_col = (c == 0) | (c == cell_size - 1)
+    mask = on_row[:, None] | on_col[None, :]
+    idx = np.flatnonzero(mask)
+    rows, cols = np.divmod(idx, w)
+    out = (idx, on_row[rows], on_col[cols])
+    for a in out:
+        a.setflags(write=False)
+    return out
+
+
+def _hog_tiles(b: np.ndarray, vote: np.ndarray, g_row: np.ndarray, g_col: np.ndarray,
+               slots: np.ndarray, cell_size: int, p: int, orientations: int) -> np.ndarray:
+    """:func:`_hog_histograms` of one band of cells from the frame gradient's slotted bins
+    ``b`` and votes (the same values, bit for bit: same gradients, same summation order).
+
+    Inside a cell skimage's gradient ``I[x+1] - I[x-1]`` is exactly twice the frame's
+    ``(I[x+1] - I[x-1]) / 2``: same angle, twice the magnitude.  On a cell's border row
+    (column) its row (column) component is 0 instead: those pixels are binned again.
+    """
+    bh, w = g_row.shape
+    idx, on_row, on_col = _cell_border(bh, w, cell_size)
+    gr = g_row.ravel()[idx]
+    gr *= 2
+    gr[on_row] = 0
+    gc = g_col.ravel()[idx]
+    gc *= 2
+    gc[on_col] = 0
+    b_edge, v_edge = _bins_and_votes(gr[None], gc[None], orientations)
+    bins = b.copy()
+    bins[idx] = b_edge + slots.ravel()[idx]
+    votes = vote * 2
+    votes[idx] = v_edge
+    tr, tc = bh // p, w // p
+    hist = _count(bins, votes, tr * tc, orientations)
+    k = cell_size // p
+    rows, cols = bh // cell_size, w // cell_size
+    hist = hist.reshape(rows, k, cols, k, orientations).transpose(0, 2, 1, 3, 4)
+    out = hist.reshape(rows * cols, k, k, orientations)
+    # skimage stores the mean vote per pixel of the HOG cell
+    out /= p * p
+    return out
 
 
 @lru_cache(maxsize=8)

@@ -296,3 +296,29 @@ def test_energy_descriptors_are_e1_and_ehog_bit_for_bit(frames):
     np.testing.assert_array_equal(ehog, grad.ehog_descriptors(f, **kw))
     with pytest.raises(ValueError, match="pixels_per_cell=30 must divide"):
         grad.energy_descriptors(f, pixels_per_cell=30)
+
+
+def test_gradient_descriptors_are_the_three_calls_bit_for_bit(frames):
+    """One gradient and one binning for HOG, e1 and eHOG: the separate calls' values."""
+    for f in list(frames.values())[:4]:
+        hog, e1, ehog = grad.gradient_descriptors(f)
+        np.testing.assert_array_equal(hog, grad.hog_features(f))
+        np.testing.assert_array_equal(e1, grad.e1_descriptors(f))
+        np.testing.assert_array_equal(ehog, grad.ehog_descriptors(f))
+    f = frames["nyuv2-sample/nyuv2-sample"]
+    kw = dict(orientations=6, pixels_per_cell=10)
+    hog, e1, ehog = grad.gradient_descriptors(f, pool=4, cells_per_block=3, **kw)
+    np.testing.assert_array_equal(hog, grad.hog_features(f, cells_per_block=3, **kw))
+    np.testing.assert_array_equal(ehog, grad.ehog_descriptors(f, pool=4, **kw))
+
+
+@pytest.mark.parametrize("p, n", [(20, 9), (16, 8), (10, 7)])
+def test_hog_from_the_frame_gradient_equals_the_per_cell_histograms(frames, p, n):
+    """The band path (frame gradient, cell borders re-binned) against skimage's per-cell
+    gradient, bit for bit, on real frames and on non-integer float frames."""
+    rng = np.random.default_rng(3)
+    noisy = (frames["tum/case1_curr"] + rng.uniform(-0.5, 0.5, (480, 640))).astype(np.float32)
+    for f in (frames["tum/case2_curr"], noisy):
+        got = grad._hog_cell_histograms(f, 80, n, p)
+        want = grad._hog_histograms(cell_stack(f, cell_size=80), n, p)
+        np.testing.assert_array_equal(got, want)
