@@ -58,7 +58,7 @@ from typing import Any
 import numpy as np
 
 __all__ = ["Cancelled", "FramePrediction", "Smoothing", "classify_cells", "iter_features",
-           "model_digest",
+           "iter_raw_blocks", "model_digest",
            "predict_video", "process_pool"]
 
 Progress = Callable[[int, int], None]
@@ -219,6 +219,15 @@ def _worker_init(digest: str | None = None, blob: bytes | None = None, *,
         _cache_get(digest, blob)
 
 
+#: what a worker imports to run a chunk (the fork server of :func:`process_pool` preloads it)
+_WORKER_MODULES = ("numpy", "cv2", "scipy.signal", "sklearn.decomposition", "sklearn.svm",
+                   "threadpoolctl", "monoobs.extract", "monoobs.features.flow",
+                   "monoobs.features.gradient", "monoobs.features.hessian",
+                   "monoobs.features.histogram", "monoobs.features.moments",
+                   "monoobs.features.texture", "monoobs.grid", "monoobs.classify",
+                   "monoobs.predict")
+
+
 def _pool_init(digest: str | None, blob: bytes | None) -> None:
     _worker_init(digest, blob, opencv_threads=True)
 
@@ -246,6 +255,11 @@ def process_pool(workers: int, model: Any = None, *,
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
     ctx = multiprocessing.get_context(start_method)
+    if start_method == "forkserver":
+        # the fork server imports the feature stack once and each worker forks from it
+        # ready (about a second of start-up CPU per worker otherwise); no effect if this
+        # process's fork server is already running
+        ctx.set_forkserver_preload(list(_WORKER_MODULES))
     if model is None:
         return ProcessPoolExecutor(workers, mp_context=ctx, initializer=_pool_init,
                                    initargs=(None, None))
@@ -649,6 +663,49 @@ def iter_features(frames: Iterable[tuple[int, np.ndarray, np.ndarray | None]], e
     finally:
         if prefetch is not None:
             prefetch.close()
+
+
+class _RawBlocks:
+    """A stand-in "extractor" whose ``transform_frame`` gives a frame's raw per-family
+    blocks (:func:`monoobs.extract.raw_cell_features`) instead of projected rows: what
+    :func:`iter_raw_blocks` runs on the workers (small to pickle: names and numbers only)."""
+
+    def __init__(self, families: Sequence[str], cell_size: int, edge: str) -> None:
+        self.families, self.cell_size, self.edge = tuple(families), int(cell_size), edge
+
+    def transform_frame(self, frame: np.ndarray, prev: np.ndarray | None) -> Any:
+        from monoobs.extract import raw_cell_features
+
+        return raw_cell_features(frame, prev, families=self.families, cell_size=self.cell_size,
+                                 edge=self.edge)  # type: ignore[arg-type]
+
+
+def iter_raw_blocks(frames: Iterable[tuple[int, np.ndarray, np.ndarray | None]],
+                    families: Sequence[str], *, cell_size: int = 80, edge: str = "drop",
+                    executor: Executor | None = None, chunk_size: int = 8,
+                    max_in_flight: int | None = None,
+                    what: str = "frames") -> Generator[tuple[int, dict[str, np.ndarray]], None, None]:
+    """Raw per-family blocks of a stream of frames, in order, frame-parallel on
+    ``executor`` (what an extractor's PCA bases are fitted on, before it is fitted).
+
+    Parameters
+    ----------
+    frames : iterable of (index, frame, previous frame or None)
+    families : sequence of str
+        Family names (:func:`monoobs.extract.resolve_families`).
+    cell_size, edge
+        The grid.
+    executor, chunk_size, max_in_flight, what
+        As for :func:`iter_features`.
+
+    Yields
+    ------
+    (index, dict of family -> ndarray (n_cells, k))
+    """
+    # the rows iter_features yields are _RawBlocks' dicts here, not arrays
+    yield from iter_features(  # type: ignore[misc]
+        frames, _RawBlocks(families, cell_size, edge), executor=executor,
+        chunk_size=chunk_size, max_in_flight=max_in_flight, what=what)
 
 
 def _note(exc: BaseException, chunk: Chunk, path: Any) -> BaseException:

@@ -35,17 +35,19 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "of them when INPUT has fewer): memory is bounded by N frames of raw "
                         "blocks (~1.1 MB each at 640x480), rows are written as they come")
     p.add_argument("--workers", type=int, default=1,
-                   help="frame-parallel processes after the fit (default 1: this process)")
+                   help="frame-parallel processes, for the fit frames too (default 1: this "
+                        "process)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    import itertools
     from collections import deque
 
-    from monoobs.extract import FeatureExtractor, raw_cell_features, resolve_families
+    from monoobs.extract import FeatureExtractor, resolve_families
     from monoobs.io import FeatureTableWriter, count_input, item_meta, iter_input
-    from monoobs.predict import iter_features, process_pool
+    from monoobs.predict import iter_features, iter_raw_blocks, process_pool
 
     if args.every < 1:
         raise CLIError(f"--every must be >= 1, got {args.every}")
@@ -62,52 +64,54 @@ def run(args: argparse.Namespace) -> int:
     total = count_input(args.input, every=args.every)
     items = iter_input(args.input, every=args.every, cell_size=args.cell_size, edge=args.edge)
     n_frames = 0
-    with tqdm(total=total, desc="features", unit="frame", disable=args.quiet) as bar:
-        # 1. the first --fit-frames frames: raw blocks kept, the PCA bases fitted on them
-        parts: dict[str, list[np.ndarray]] = {f: [] for f in families}
-        head: list[tuple[str, dict[str, np.ndarray]]] = []
-        for item in items:
-            raw = raw_cell_features(item.frame, item.prev, families=families,
-                                    cell_size=args.cell_size, edge=args.edge)
-            for f in families:
-                parts[f].append(raw[f])
-            head.append((item.source, item_meta(item, cell_size=args.cell_size, edge=args.edge)))
-            bar.update(1)
-            if len(head) == args.fit_frames:
-                break
-        if not head:
-            raise CLIError(f"{args.input}: no frames to featurise")
-        blocks = {f: np.concatenate(v, axis=0) for f, v in parts.items()}
-        del parts
-        X0 = ext.fit_raw(blocks).transform_raw(blocks)
-        del blocks
-        with FeatureTableWriter(args.out, list(ext.get_feature_names_out())) as writer:
-            start = 0
-            for source, meta in head:
-                n = len(meta["frame"])
-                writer.append(X0[start:start + n], source, meta)
-                start += n
-            n_frames = len(head)
-            del X0, head
-            # 2. the rest, streamed: each frame's rows are written as they come
-            pending: deque[tuple[str, dict[str, np.ndarray]]] = deque()
+    # the pool first: a fork-based pool must fork before the decoder thread exists
+    pool = process_pool(args.workers) if args.workers > 1 else None
+    try:
+        with tqdm(total=total, desc="features", unit="frame", disable=args.quiet) as bar:
+            # 1. the first --fit-frames frames: raw blocks kept (computed on the workers too),
+            #    the PCA bases fitted on them
+            head_items = list(itertools.islice(items, args.fit_frames))
+            if not head_items:
+                raise CLIError(f"{args.input}: no frames to featurise")
+            parts: dict[str, list[np.ndarray]] = {f: [] for f in families}
+            head = [(i.source, item_meta(i, cell_size=args.cell_size, edge=args.edge))
+                    for i in head_items]
+            for _, raw in iter_raw_blocks(((i.index, i.frame, i.prev) for i in head_items),
+                                          families, cell_size=args.cell_size, edge=args.edge,
+                                          executor=pool, what=str(args.input)):
+                for f in families:
+                    parts[f].append(raw[f])
+                bar.update(1)
+            del head_items
+            blocks = {f: np.concatenate(v, axis=0) for f, v in parts.items()}
+            del parts
+            X0 = ext.fit_raw(blocks).transform_raw(blocks)
+            del blocks
+            with FeatureTableWriter(args.out, list(ext.get_feature_names_out())) as writer:
+                start = 0
+                for source, meta in head:
+                    n = len(meta["frame"])
+                    writer.append(X0[start:start + n], source, meta)
+                    start += n
+                n_frames = len(head)
+                del X0, head
+                # 2. the rest, streamed: each frame's rows are written as they come
+                pending: deque[tuple[str, dict[str, np.ndarray]]] = deque()
 
-            def frames():
-                for item in items:
-                    pending.append((item.source, item_meta(item, cell_size=args.cell_size,
-                                                           edge=args.edge)))
-                    yield item.index, item.frame, item.prev
+                def frames():
+                    for item in items:
+                        pending.append((item.source, item_meta(item, cell_size=args.cell_size,
+                                                               edge=args.edge)))
+                        yield item.index, item.frame, item.prev
 
-            pool = process_pool(args.workers) if args.workers > 1 else None
-            try:
                 for _, X in iter_features(frames(), ext, executor=pool, what=str(args.input)):
                     source, meta = pending.popleft()
                     writer.append(X, source, meta)
                     n_frames += 1
                     bar.update(1)
-            finally:
-                if pool is not None:
-                    pool.shutdown(cancel_futures=True)
-            out = writer.commit()
+                out = writer.commit()
+    finally:
+        if pool is not None:
+            pool.shutdown(cancel_futures=True)
     print(f"{out}: {writer.n_rows} cells x {ext.n_features_out_} features from {n_frames} frames")
     return 0
