@@ -89,20 +89,21 @@ def to_gray_float(frame: np.ndarray, *, cell_size: int = 80, edge: EdgePolicy = 
 
 
 def _gray_and_levels(frame: np.ndarray, *, cell_size: int, edge: EdgePolicy,
-                     levels: bool) -> tuple[np.ndarray, np.ndarray | None]:
+                     levels: bool, gray: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
     """``(to_gray_float(frame), its 8-bit grey levels or None)``.
 
     The levels are what the flow and histogram families quantise the float frame to
     (round half to even, saturate at 0 and 255).  For an 8-bit frame (a decoded video) they
     are its own grey values, exactly: no conversion back from float32 is needed.  With
-    ``levels=False`` (no family wants them) the second item is ``None``.
+    ``levels=False`` (no family wants them) the second item is ``None``; with ``gray=False``
+    (only the levels are used: a previous frame) an 8-bit frame's first item is its levels.
     """
     f = np.asarray(frame)
     if f.dtype == np.uint8 and (f.ndim == 2 or (f.ndim == 3 and f.shape[2] in (3, 4))):
         g = f if f.ndim == 2 else cv2.cvtColor(np.ascontiguousarray(f[:, :, :3]),
                                                cv2.COLOR_RGB2GRAY)
         q = np.ascontiguousarray(crop_to_grid(g, cell_size=cell_size, edge=edge))
-        return q.astype(np.float32), (q if levels else None)
+        return (q.astype(np.float32) if gray else q), (q if levels else None)
     gray = to_gray_float(frame, cell_size=cell_size, edge=edge)
     if not levels:
         return gray, None
@@ -186,8 +187,9 @@ def raw_cell_features(frame: np.ndarray, prev: np.ndarray | None = None, *,
     f, q = _gray_and_levels(frame, cell_size=cell_size, edge=edge, levels=want_levels)
     p = qp = None
     if prev is not None:
+        # only flow looks at the previous frame, and only at its levels
         p, qp = _gray_and_levels(prev, cell_size=cell_size, edge=edge,
-                                 levels="flow" in families)
+                                 levels="flow" in families, gray=False)
         if p.shape != f.shape:
             raise ValueError(f"previous frame is {p.shape[::-1]} but the frame is {f.shape[::-1]}")
     fns = _family_functions()

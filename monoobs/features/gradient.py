@@ -674,11 +674,13 @@ def _energy(frame: np.ndarray, cell_size: int, pool: int, orientations: int,
         b, vote = _bins_and_votes(g_row, g_col, orientations)
         slots = _tile_slots(y1 - y0, w, p, orientations)
         b += slots.ravel()
+        hist = _count(b, vote, tr * tc, orientations)  # (tiles, n) of the frame gradient
         if with_hog:
-            out_hog.append(_hog_tiles(b, vote, g_row, g_col, slots, cell_size, p, orientations))
+            out_hog.append(_hog_tiles(hist, b, vote, g_row, g_col, slots, cell_size, p,
+                                      orientations))
         if not with_ehog:
             continue
-        hmax = _count(b, vote, tr * tc, orientations).max(axis=1)
+        hmax = hist.max(axis=1)
         # e1 over its tile's largest bin; a tile without gradient gives 0.  The divisor is
         # constant on a tile, so divide the means over squares of q = gcd(block, tile) pixels
         # (blocks and tiles are both unions of such squares), then average them into blocks.
@@ -710,14 +712,19 @@ def _cell_border(h: int, w: int, cell_size: int) -> tuple[np.ndarray, np.ndarray
     return out
 
 
-def _hog_tiles(b: np.ndarray, vote: np.ndarray, g_row: np.ndarray, g_col: np.ndarray,
-               slots: np.ndarray, cell_size: int, p: int, orientations: int) -> np.ndarray:
-    """:func:`_hog_histograms` of one band of cells from the frame gradient's slotted bins
-    ``b`` and votes (the same values, bit for bit: same gradients, same summation order).
+def _hog_tiles(hist: np.ndarray, b: np.ndarray, vote: np.ndarray, g_row: np.ndarray,
+               g_col: np.ndarray, slots: np.ndarray, cell_size: int, p: int,
+               orientations: int) -> np.ndarray:
+    """:func:`_hog_histograms` of one band of cells from the frame gradient's tile histograms
+    ``hist`` (and its slotted bins ``b`` and votes).
 
     Inside a cell skimage's gradient ``I[x+1] - I[x-1]`` is exactly twice the frame's
     ``(I[x+1] - I[x-1]) / 2``: same angle, twice the magnitude.  On a cell's border row
-    (column) its row (column) component is 0 instead: those pixels are binned again.
+    (column) its row (column) component is 0 instead.  So a tile's HOG histogram is twice the
+    frame's, minus twice the border pixels' frame votes, plus their own votes: only the ~5%
+    of pixels on cell borders are binned again.  On 8-bit frames every sum involved is exact
+    in float64 (float32 votes of at most 2**9, 400 per tile), so the values are the per-cell
+    computation's bit for bit; on other float frames they agree to rounding (1e-15 relative).
     """
     bh, w = g_row.shape
     idx, on_row, on_col = _cell_border(bh, w, cell_size)
@@ -728,16 +735,16 @@ def _hog_tiles(b: np.ndarray, vote: np.ndarray, g_row: np.ndarray, g_col: np.nda
     gc *= 2
     gc[on_col] = 0
     b_edge, v_edge = _bins_and_votes(gr[None], gc[None], orientations)
-    bins = b.copy()
-    bins[idx] = b_edge + slots.ravel()[idx]
-    votes = vote * 2
-    votes[idx] = v_edge
+    b_edge += slots.ravel()[idx]
     tr, tc = bh // p, w // p
-    hist = _count(bins, votes, tr * tc, orientations)
+    frame_edge = _count(b[idx], vote[idx], tr * tc, orientations)
+    tiles = hist - frame_edge
+    tiles *= 2
+    tiles += _count(b_edge, v_edge, tr * tc, orientations)
     k = cell_size // p
     rows, cols = bh // cell_size, w // cell_size
-    hist = hist.reshape(rows, k, cols, k, orientations).transpose(0, 2, 1, 3, 4)
-    out = hist.reshape(rows * cols, k, k, orientations)
+    tiles = tiles.reshape(rows, k, cols, k, orientations).transpose(0, 2, 1, 3, 4)
+    out = tiles.reshape(rows * cols, k, k, orientations)
     # skimage stores the mean vote per pixel of the HOG cell
     out /= p * p
     return out

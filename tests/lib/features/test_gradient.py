@@ -314,11 +314,15 @@ def test_gradient_descriptors_are_the_three_calls_bit_for_bit(frames):
 
 @pytest.mark.parametrize("p, n", [(20, 9), (16, 8), (10, 7)])
 def test_hog_from_the_frame_gradient_equals_the_per_cell_histograms(frames, p, n):
-    """The band path (frame gradient, cell borders re-binned) against skimage's per-cell
-    gradient, bit for bit, on real frames and on non-integer float frames."""
-    rng = np.random.default_rng(3)
-    noisy = (frames["tum/case1_curr"] + rng.uniform(-0.5, 0.5, (480, 640))).astype(np.float32)
-    for f in (frames["tum/case2_curr"], noisy):
+    """The band path (frame gradient's tile histograms, cell borders re-binned) against
+    skimage's per-cell gradient: bit for bit on 8-bit frames (every float64 sum is exact
+    there), to summation rounding on non-integer float frames."""
+    for f in (frames["tum/case2_curr"], frames["nyuv2-sample/nyuv2-sample"]):
         got = grad._hog_cell_histograms(f, 80, n, p)
         want = grad._hog_histograms(cell_stack(f, cell_size=80), n, p)
         np.testing.assert_array_equal(got, want)
+    rng = np.random.default_rng(3)
+    noisy = (frames["tum/case1_curr"] + rng.uniform(-0.5, 0.5, (480, 640))).astype(np.float32)
+    got = grad._hog_cell_histograms(noisy, 80, n, p)
+    want = grad._hog_histograms(cell_stack(noisy, cell_size=80), n, p)
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
