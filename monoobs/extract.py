@@ -104,12 +104,12 @@ def _gray_and_levels(frame: np.ndarray, *, cell_size: int, edge: EdgePolicy,
                                                cv2.COLOR_RGB2GRAY)
         q = np.ascontiguousarray(crop_to_grid(g, cell_size=cell_size, edge=edge))
         return (q.astype(np.float32) if gray else q), (q if levels else None)
-    gray = to_gray_float(frame, cell_size=cell_size, edge=edge)
+    g32 = to_gray_float(frame, cell_size=cell_size, edge=edge)
     if not levels:
-        return gray, None
+        return g32, None
     from monoobs.features.histogram import _levels
 
-    return gray, np.ascontiguousarray(_levels(gray))
+    return g32, np.ascontiguousarray(_levels(g32))
 
 
 #: families that only see a frame's 8-bit grey levels (they quantise it first)
