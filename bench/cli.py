@@ -63,23 +63,56 @@ def train(tmp: Path) -> Path:
     return out
 
 
-def run_cli(argv: list[str]) -> tuple[float, float]:
-    """Wall seconds and peak RSS (MB) of ``monoobs ARGV`` in its own process."""
+def _tree_cpu(session: int, seen: dict[int, float]) -> None:
+    """Record the CPU seconds (user + system) of every live process of ``session``."""
+    tick = os.sysconf("SC_CLK_TCK")
+    for d in os.listdir("/proc"):
+        if not d.isdigit():
+            continue
+        try:
+            with open(f"/proc/{d}/stat") as fh:
+                fields = fh.read().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[3]) == session:  # field 6 of stat: the session id
+            seen[int(d)] = (int(fields[11]) + int(fields[12])) / tick  # utime + stime
+
+
+def run_cli(argv: list[str]) -> tuple[float, float, float]:
+    """Wall seconds, peak RSS (MB, the main process) and CPU seconds of the whole process
+    tree (main, fork server, workers: sampled from /proc every 0.1 s, each process's last
+    sample counted) of ``monoobs ARGV`` in its own session."""
+    import threading
+
     t0 = time.perf_counter()
     p = subprocess.Popen([sys.executable, "-m", "monoobs", *argv], stdout=subprocess.DEVNULL,
-                         stderr=subprocess.PIPE)
+                         stderr=subprocess.PIPE, start_new_session=True)
+    seen: dict[int, float] = {}
+    done = threading.Event()
+
+    def sample() -> None:
+        while not done.wait(0.1):
+            _tree_cpu(p.pid, seen)
+
+    sampler = threading.Thread(target=sample, daemon=True)
+    sampler.start()
     _, status, usage = os.wait4(p.pid, 0)
     dt = time.perf_counter() - t0
+    done.set()
+    sampler.join()
+    # the main process's own figure is exact; the others' last samples
+    seen[p.pid] = usage.ru_utime + usage.ru_stime
     err = p.stderr.read().decode() if p.stderr else ""
     p.returncode = os.waitstatus_to_exitcode(status)
     if p.returncode != 0:
         raise SystemExit(f"monoobs {' '.join(argv)} failed ({p.returncode}): {err.strip()}")
-    return dt, usage.ru_maxrss / 1024
+    return dt, usage.ru_maxrss / 1024, sum(seen.values())
 
 
 def profile(model_path: Path, video: Path, n: int) -> tuple[float, float]:
-    """Per-stage ms/frame of the prediction path on one core; returns (features-only fps,
-    whole-path fps)."""
+    """Per-stage CPU ms/frame (this thread's CPU time: a busy machine inflates it less than
+    wall time) of the prediction path on one core; returns (features-only fps, whole-path
+    fps) from them."""
     from threadpoolctl import threadpool_limits
 
     from monoobs.cli.models import _csv_rows
@@ -95,43 +128,45 @@ def profile(model_path: Path, video: Path, n: int) -> tuple[float, float]:
     smoother = _WindowSmoother(Smoothing(), [int(c) for c in clf.classes_], clf.unknown_threshold)
     count = 0
     with threadpool_limits(1):
-        t0 = time.perf_counter()
+        t0 = time.thread_time()
         for fr, prev in VideoReader(video).pairs(every=1, stop=n):
-            t1 = time.perf_counter()
+            t1 = time.thread_time()
             X = ext.transform_frame(fr.image, prev)
-            t2 = time.perf_counter()
+            t2 = time.thread_time()
             d = clf.decision_function(X)
             lab = clf.labels_from_decision(d).reshape(6, 8)
-            t3 = time.perf_counter()
+            t3 = time.thread_time()
             ready = smoother.push((fr.index, lab, d.reshape(6, 8, -1), 0.0))
-            t4 = time.perf_counter()
+            t4 = time.thread_time()
             for p in ready:
                 _csv_rows(p.index, p.labels, p.scores, PREDICTION_NAMES)
-            t5 = time.perf_counter()
+            t5 = time.thread_time()
             for k, a, b in (("decode", t0, t1), ("features", t1, t2), ("decision", t2, t3),
                             ("smooth", t3, t4), ("csv", t4, t5)):
                 t[k] += b - a
             count += 1
-            t0 = time.perf_counter()
+            t0 = time.thread_time()
     ms = {k: 1000 * v / count for k, v in t.items()}
     total = sum(ms.values())
-    print(f"  one-core profile of the prediction path ({count} frames, "
+    print(f"  one-core profile of the prediction path, CPU ms/frame ({count} frames, "
           f"{getattr(clf, 'support_vectors_', np.zeros((0,))).shape[0]} support vectors): "
           + " + ".join(f"{k} {v:.2f}" for k, v in ms.items())
           + f" = {total:.1f} ms/frame ({1000 / total:.1f} frames/s)")
     return 1000 / ms["features"], 1000 / total
 
 
-def reference_fps(video: Path, n: int) -> float:
+def reference_fps(video: Path, n: int) -> tuple[float, float]:
+    """The naive per-cell reference on ``n`` frames: (frames/s, CPU ms/frame)."""
     from features import reference_frame  # bench/features.py
 
     from monoobs.video import VideoReader
 
     pairs = [(f.image, p) for f, p in VideoReader(video).pairs(every=1, start=1, stop=n + 1)]
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for f, p in pairs:
         reference_frame(f, p)
-    return len(pairs) / (time.perf_counter() - t0)
+    return (len(pairs) / (time.perf_counter() - t0),
+            1000 * (time.process_time() - c0) / len(pairs))
 
 
 def main() -> None:
@@ -155,8 +190,9 @@ def main() -> None:
         videos = {m: looped_video(tmp / f"v{m}.mp4", m) for m in marks}
         video = videos[frames]
         model = train(tmp)
-        ref = reference_fps(video, ref_n)
-        print(f"  naive per-cell reference: {ref:.2f} frames/s on one core ({ref_n} frames)")
+        ref, ref_cpu = reference_fps(video, ref_n)
+        print(f"  naive per-cell reference: {ref:.2f} frames/s on one core ({ref_n} frames; "
+              f"CPU {ref_cpu:.0f} ms/frame)")
         feat_fps, path_fps = profile(model, video, min(frames, 200))
         print(f"  library features alone, one core: {feat_fps:.1f} frames/s (x{feat_fps / ref:.0f}); "
               f"prediction path in-process, one core: {path_fps:.1f} frames/s (x{path_fps / ref:.0f})")
@@ -168,11 +204,13 @@ def main() -> None:
                         if cmd == "features" else
                         ["predict", str(model), str(video), "--every", "1", "--smooth", "--out",
                          str(out)])
-                dt, rss = run_cli([*argv, "--workers", str(w), "--quiet"])
+                dt, rss, cpu = run_cli([*argv, "--workers", str(w), "--quiet"])
                 fps = frames / dt
                 rows.append((cmd, w, fps, rss))
                 print(f"  monoobs {cmd} --workers {w}: {frames} frames in {dt:.1f} s = "
-                      f"{fps:.1f} frames/s (x{fps / ref:.0f} the reference), peak RSS {rss:.0f} MB",
+                      f"{fps:.1f} frames/s (x{fps / ref:.0f} the reference), peak RSS {rss:.0f} MB; "
+                      f"CPU {1000 * cpu / frames:.1f} ms/frame over all its processes "
+                      f"(x{ref_cpu * frames / (1000 * cpu):.0f} the reference's)",
                       flush=True)
                 out.unlink(missing_ok=True)
         print("  peak RSS by video length (--workers 1; the main process, workers not counted):")

@@ -373,7 +373,7 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
         for fam in self.families_:
             block = raw[fam]
             if fam in self.pca_:
-                block = self.pca_[fam].transform(block)
+                block = _project(self.pca_[fam], block, fam)
             cols.append(np.asarray(block, dtype=np.float64))
         out = np.concatenate(cols, axis=1)
         return np.nan_to_num(out, nan=0.0, posinf=0.0, neginf=0.0)
@@ -418,6 +418,29 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
         tags.requires_fit = True
         tags.non_deterministic = False
         return tags
+
+
+def _project(pca: PCA, block: np.ndarray, fam: str) -> np.ndarray:
+    """``pca.transform(block)`` without scikit-learn's per-call validation (a third of a
+    millisecond per frame on the hot path): the same arithmetic as its ``_transform``,
+    ``X @ components.T - mean @ components.T``, hence the same values bit for bit
+    (``tests/lib/test_extract.py``).  Whitened bases go through ``transform`` itself.
+
+    Raises
+    ------
+    ValueError
+        For a block that is not 2-D with the basis's width, or holds NaN or infinity (as
+        scikit-learn would).
+    """
+    x = np.asarray(block, dtype=np.float64)
+    comps = pca.components_
+    if pca.whiten or x.ndim != 2 or x.shape[1] != comps.shape[1]:
+        return np.asarray(pca.transform(x))
+    if not np.isfinite(x).all():
+        raise ValueError(f"{fam}: the raw block holds NaN or infinite values")
+    out = x @ comps.T
+    out -= pca.mean_.reshape(1, -1) @ comps.T
+    return out
 
 
 def _fix_pca_signs(pca: PCA) -> None:

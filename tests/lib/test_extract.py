@@ -116,3 +116,17 @@ def test_every_real_frame_is_finite_and_deterministic(data_dir):
         assert np.isfinite(a).all()
     frame, prev = inputs[-1]
     np.testing.assert_array_equal(ext.transform_frame(frame, prev), ext.transform_frame(frame, prev))
+
+
+def test_the_projection_is_pca_transform_bit_for_bit(tum_pairs):
+    from monoobs.extract import _project, raw_cell_features
+
+    prev, curr = tum_pairs[1]
+    ext = FeatureExtractor("all").fit([(curr, prev), prev, curr])
+    raw = raw_cell_features(curr, prev)
+    for fam, pca in ext.pca_.items():
+        np.testing.assert_array_equal(_project(pca, raw[fam], fam), pca.transform(raw[fam]))
+    bad = raw["e1"].copy()
+    bad[0, 0] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        _project(ext.pca_["e1"], bad, "e1")
