@@ -718,18 +718,26 @@ def _raw_results(source: Iterator[Chunk], ext: Any, clf: Any, executor: Executor
                  cancel: CancelCheck | None, max_in_flight: int | None,
                  path: Any) -> Iterator[RawResult]:
     if executor is None:
+        import cv2
         from threadpoolctl import threadpool_limits
 
-        # one thread: the caller's process is one worker, frames are the parallel unit
-        with threadpool_limits(1):
-            for chunk in source:
-                try:
-                    results = _classify_frames(ext, clf, chunk)
-                except Exception as exc:
-                    raise _note(exc, chunk, path) from None
-                yield from results
-                if _cancelled(cancel):
-                    return
+        # one thread: the caller's process is one worker, frames are the parallel unit (BLAS
+        # and OpenCV's own thread pools only add hand-offs on frame-sized work, and compete
+        # with the decoder thread); OpenCV's setting is restored afterwards
+        cv_threads = cv2.getNumThreads()
+        cv2.setNumThreads(1)
+        try:
+            with threadpool_limits(1):
+                for chunk in source:
+                    try:
+                        results = _classify_frames(ext, clf, chunk)
+                    except Exception as exc:
+                        raise _note(exc, chunk, path) from None
+                    yield from results
+                    if _cancelled(cancel):
+                        return
+        finally:
+            cv2.setNumThreads(cv_threads)
         return
     ship = _Shipment(executor, (ext, clf))
     submit = ship.client.submit if ship.client is not None else executor.submit
