@@ -194,8 +194,11 @@ def main() -> None:
         print(f"  naive per-cell reference: {ref:.2f} frames/s on one core ({ref_n} frames; "
               f"CPU {ref_cpu:.0f} ms/frame)")
         feat_fps, path_fps = profile(model, video, min(frames, 200))
-        print(f"  library features alone, one core: {feat_fps:.1f} frames/s (x{feat_fps / ref:.0f}); "
-              f"prediction path in-process, one core: {path_fps:.1f} frames/s (x{path_fps / ref:.0f})")
+        # CPU figures against the reference's CPU time (wall against wall below)
+        print(f"  library features alone, one core: {feat_fps:.1f} frames/s of CPU "
+              f"(x{feat_fps * ref_cpu / 1000:.0f} the reference's CPU); prediction path "
+              f"in-process, one core: {path_fps:.1f} frames/s of CPU "
+              f"(x{path_fps * ref_cpu / 1000:.0f})")
         rows = []
         for cmd in ("features", "predict"):
             for w in workers:

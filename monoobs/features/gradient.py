@@ -17,6 +17,13 @@ Two gradient operators are used, each for a reason:
   the derivative (a ramp of slope ``a`` gives ``a`` everywhere, border included) and has no
   artificial zeros on cell borders.
 
+The two are one computation: inside a cell skimage's ``I[x+1] - I[x-1]`` is exactly twice the
+frame's ``(I[x+1] - I[x-1]) / 2`` (same angle, twice the magnitude), so
+:func:`hog_features` and :func:`gradient_descriptors` take HOG's tile histograms from the
+frame gradient's (which eHOG needs anyway) and bin again only the pixels on a cell's first and
+last row and column, where skimage's component across the border is 0.  On 8-bit frames the
+values are the per-cell computation's bit for bit (every float64 sum involved is exact).
+
 Orientation binning (HOG and eHOG)
 ----------------------------------
 Unsigned orientations ``atan2(g_row, g_col)`` in degrees modulo 180 fall in ``orientations``
