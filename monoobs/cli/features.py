@@ -70,19 +70,22 @@ def run(args: argparse.Namespace) -> int:
         with tqdm(total=total, desc="features", unit="frame", disable=args.quiet) as bar:
             # 1. the first --fit-frames frames: raw blocks kept (computed on the workers too),
             #    the PCA bases fitted on them
-            head_items = list(itertools.islice(items, args.fit_frames))
-            if not head_items:
-                raise CLIError(f"{args.input}: no frames to featurise")
             parts: dict[str, list[np.ndarray]] = {f: [] for f in families}
-            head = [(i.source, item_meta(i, cell_size=args.cell_size, edge=args.edge))
-                    for i in head_items]
-            for _, raw in iter_raw_blocks(((i.index, i.frame, i.prev) for i in head_items),
-                                          families, cell_size=args.cell_size, edge=args.edge,
-                                          executor=pool, what=str(args.input)):
+            head: list[tuple[str, dict[str, np.ndarray]]] = []
+
+            def head_frames():  # the frames are not kept, only their raw blocks
+                for item in itertools.islice(items, args.fit_frames):
+                    head.append((item.source, item_meta(item, cell_size=args.cell_size,
+                                                        edge=args.edge)))
+                    yield item.index, item.frame, item.prev
+
+            for _, raw in iter_raw_blocks(head_frames(), families, cell_size=args.cell_size,
+                                          edge=args.edge, executor=pool, what=str(args.input)):
                 for f in families:
                     parts[f].append(raw[f])
                 bar.update(1)
-            del head_items
+            if not head:
+                raise CLIError(f"{args.input}: no frames to featurise")
             blocks = {f: np.concatenate(v, axis=0) for f, v in parts.items()}
             del parts
             X0 = ext.fit_raw(blocks).transform_raw(blocks)
@@ -94,7 +97,8 @@ def run(args: argparse.Namespace) -> int:
                     writer.append(X0[start:start + n], source, meta)
                     start += n
                 n_frames = len(head)
-                del X0, head
+                del X0
+                head.clear()
                 # 2. the rest, streamed: each frame's rows are written as they come
                 pending: deque[tuple[str, dict[str, np.ndarray]]] = deque()
 
