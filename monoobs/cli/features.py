@@ -86,8 +86,9 @@ def run(args: argparse.Namespace) -> int:
                 bar.update(1)
             if not head:
                 raise CLIError(f"{args.input}: no frames to featurise")
-            blocks = {f: np.concatenate(v, axis=0) for f, v in parts.items()}
-            del parts
+            # family by family, each list freed as it is joined: the peak is the blocks plus
+            # one family's list, not twice the blocks
+            blocks = {f: np.concatenate(parts.pop(f), axis=0) for f in families}
             X0 = ext.fit_raw(blocks).transform_raw(blocks)
             del blocks
             with FeatureTableWriter(args.out, list(ext.get_feature_names_out())) as writer:
