@@ -51,6 +51,7 @@ import time
 from collections import OrderedDict, deque
 from collections.abc import Callable, Generator, Iterable, Iterator, Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -714,30 +715,51 @@ def _note(exc: BaseException, chunk: Chunk, path: Any) -> BaseException:
     return exc
 
 
+_CV_LOCK = threading.Lock()
+_CV_USERS = 0
+_CV_SAVED = 0
+
+
+@contextmanager
+def _opencv_single_threaded() -> Iterator[None]:
+    """OpenCV on one thread while any in-process prediction runs in this process; the
+    setting found before the first one is restored when the last one ends (several may run
+    at once, e.g. jobs in a server's threads)."""
+    global _CV_USERS, _CV_SAVED
+    import cv2
+
+    with _CV_LOCK:
+        if _CV_USERS == 0:
+            _CV_SAVED = cv2.getNumThreads()
+            cv2.setNumThreads(1)
+        _CV_USERS += 1
+    try:
+        yield
+    finally:
+        with _CV_LOCK:
+            _CV_USERS -= 1
+            if _CV_USERS == 0:
+                cv2.setNumThreads(_CV_SAVED)
+
+
 def _raw_results(source: Iterator[Chunk], ext: Any, clf: Any, executor: Executor | None,
                  cancel: CancelCheck | None, max_in_flight: int | None,
                  path: Any) -> Iterator[RawResult]:
     if executor is None:
-        import cv2
         from threadpoolctl import threadpool_limits
 
         # one thread: the caller's process is one worker, frames are the parallel unit (BLAS
         # and OpenCV's own thread pools only add hand-offs on frame-sized work, and compete
         # with the decoder thread); OpenCV's setting is restored afterwards
-        cv_threads = cv2.getNumThreads()
-        cv2.setNumThreads(1)
-        try:
-            with threadpool_limits(1):
-                for chunk in source:
-                    try:
-                        results = _classify_frames(ext, clf, chunk)
-                    except Exception as exc:
-                        raise _note(exc, chunk, path) from None
-                    yield from results
-                    if _cancelled(cancel):
-                        return
-        finally:
-            cv2.setNumThreads(cv_threads)
+        with _opencv_single_threaded(), threadpool_limits(1):
+            for chunk in source:
+                try:
+                    results = _classify_frames(ext, clf, chunk)
+                except Exception as exc:
+                    raise _note(exc, chunk, path) from None
+                yield from results
+                if _cancelled(cancel):
+                    return
         return
     ship = _Shipment(executor, (ext, clf))
     submit = ship.client.submit if ship.client is not None else executor.submit

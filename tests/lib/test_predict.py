@@ -221,3 +221,24 @@ def test_memory_is_flat_over_a_long_video(model, tmp_path):
         assert p.labels.shape == (3, 4)
     assert count == n
     assert rss[n] - rss[100] < 20, rss
+
+
+def test_in_process_runs_opencv_single_threaded_and_restores_it(video, model):
+    """Two in-process predictions at once (as two jobs in a server's threads): OpenCV is on
+    one thread while either runs, and the setting found first is back when both are done."""
+    import cv2
+
+    before = cv2.getNumThreads()
+    cv2.setNumThreads(3)
+    try:
+        a = predict_video(video, model, every=10)
+        b = predict_video(video, model, every=10)
+        next(a)
+        next(b)
+        assert cv2.getNumThreads() == 1
+        list(a)
+        assert cv2.getNumThreads() == 1  # b still runs
+        list(b)
+        assert cv2.getNumThreads() == 3
+    finally:
+        cv2.setNumThreads(before)
