@@ -15,6 +15,7 @@ the first step, before :class:`monoobs.classify.CellClassifier`, with ``y`` give
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Sequence
+from functools import lru_cache
 from typing import Any
 
 import cv2
@@ -87,6 +88,34 @@ def to_gray_float(frame: np.ndarray, *, cell_size: int = 80, edge: EdgePolicy = 
     return np.ascontiguousarray(f, dtype=np.float32)
 
 
+def _gray_and_levels(frame: np.ndarray, *, cell_size: int, edge: EdgePolicy,
+                     levels: bool, gray: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
+    """``(to_gray_float(frame), its 8-bit grey levels or None)``.
+
+    The levels are what the flow and histogram families quantise the float frame to
+    (round half to even, saturate at 0 and 255).  For an 8-bit frame (a decoded video) they
+    are its own grey values, exactly: no conversion back from float32 is needed.  With
+    ``levels=False`` (no family wants them) the second item is ``None``; with ``gray=False``
+    (only the levels are used: a previous frame) an 8-bit frame's first item is its levels.
+    """
+    f = np.asarray(frame)
+    if f.dtype == np.uint8 and (f.ndim == 2 or (f.ndim == 3 and f.shape[2] in (3, 4))):
+        g = f if f.ndim == 2 else cv2.cvtColor(np.ascontiguousarray(f[:, :, :3]),
+                                               cv2.COLOR_RGB2GRAY)
+        q = np.ascontiguousarray(crop_to_grid(g, cell_size=cell_size, edge=edge))
+        return (q.astype(np.float32) if gray else q), (q if levels else None)
+    g32 = to_gray_float(frame, cell_size=cell_size, edge=edge)
+    if not levels:
+        return g32, None
+    from monoobs.features.histogram import _levels
+
+    return g32, np.ascontiguousarray(_levels(g32))
+
+
+#: families that only see a frame's 8-bit grey levels (they quantise it first)
+_LEVEL_FAMILIES = frozenset({"flow", "entropy", "hist_pca", "bss"})
+
+
 def _brightness(frame: np.ndarray, *, cell_size: int) -> np.ndarray:
     from monoobs.grid import cell_view
 
@@ -95,6 +124,7 @@ def _brightness(frame: np.ndarray, *, cell_size: int) -> np.ndarray:
     return np.stack([flat.mean(axis=1), flat.std(axis=1)], axis=1)
 
 
+@lru_cache(maxsize=1)
 def _family_functions() -> dict[str, Callable[..., np.ndarray]]:
     """Family name -> ``f(frame, prev, cell_size) -> (n_cells, k)`` raw block."""
     from monoobs.features import flow, gradient, hessian, histogram, moments, texture
@@ -144,7 +174,8 @@ def raw_cell_features(frame: np.ndarray, prev: np.ndarray | None = None, *,
     cell_size, edge
         The grid (``monoobs.grid``).
     timings : dict, optional
-        If given, seconds spent per family are added to it (for benchmarks).
+        If given, CPU seconds of this thread spent per family are added to it (for
+        benchmarks: CPU time, not wall time, so a busy machine does not inflate them).
 
     Returns
     -------
@@ -152,51 +183,69 @@ def raw_cell_features(frame: np.ndarray, prev: np.ndarray | None = None, *,
     """
     import time
 
-    f = to_gray_float(frame, cell_size=cell_size, edge=edge)
-    p = None
+    want_levels = not _LEVEL_FAMILIES.isdisjoint(families)
+    f, q = _gray_and_levels(frame, cell_size=cell_size, edge=edge, levels=want_levels)
+    p = qp = None
     if prev is not None:
-        p = to_gray_float(prev, cell_size=cell_size, edge=edge)
+        # only flow looks at the previous frame, and only at its levels
+        p, qp = _gray_and_levels(prev, cell_size=cell_size, edge=edge,
+                                 levels="flow" in families, gray=False)
         if p.shape != f.shape:
             raise ValueError(f"previous frame is {p.shape[::-1]} but the frame is {f.shape[::-1]}")
     fns = _family_functions()
     out: dict[str, np.ndarray] = {}
     # work shared between families: one gradient for e1 + eHOG, one histogram pass for
-    # entropy, histogram PCA and BSS (the same values as the separate calls, bit for bit)
-    shared = _shared_blocks(f, families, cell_size, timings)
+    # entropy, histogram PCA and BSS (the same values as the separate calls, bit for bit);
+    # the flow and histogram families get the 8-bit levels they would quantise the frame to
+    shared = _shared_blocks(f, q, families, cell_size, timings)
     for fam in families:
         if fam in shared:
             out[fam] = shared[fam]
             continue
-        t0 = time.perf_counter()
-        block = np.asarray(fns[fam](f, p, cell_size), dtype=np.float64)
+        t0 = time.thread_time()
+        if fam in _LEVEL_FAMILIES:
+            block = np.asarray(fns[fam](q, qp if p is not None else None, cell_size),
+                               dtype=np.float64)
+        else:
+            block = np.asarray(fns[fam](f, p, cell_size), dtype=np.float64)
         if timings is not None:
-            timings[fam] = timings.get(fam, 0.0) + time.perf_counter() - t0
+            timings[fam] = timings.get(fam, 0.0) + time.thread_time() - t0
         out[fam] = block
     return out
 
 
-def _shared_blocks(f: np.ndarray, families: Sequence[str], cell_size: int,
+def _shared_blocks(f: np.ndarray, q: np.ndarray | None, families: Sequence[str], cell_size: int,
                    timings: dict[str, float] | None) -> dict[str, np.ndarray]:
     import time
 
     from monoobs.features import gradient, histogram
 
     out: dict[str, np.ndarray] = {}
-    if "e1" in families and "ehog" in families:
-        t0 = time.perf_counter()
+    if "e1" in families and "ehog" in families and "hog" in families:
+        # one frame gradient and one orientation binning for the three gradient families
+        t0 = time.thread_time()
+        hog, e1, ehog = gradient.gradient_descriptors(f, cell_size=cell_size)
+        out["hog"] = hog
+        out["e1"], out["ehog"] = np.asarray(e1, np.float64), np.asarray(ehog, np.float64)
+        if timings is not None:
+            third = (time.thread_time() - t0) / 3
+            for fam in ("hog", "e1", "ehog"):
+                timings[fam] = timings.get(fam, 0.0) + third
+    elif "e1" in families and "ehog" in families:
+        t0 = time.thread_time()
         e1, ehog = gradient.energy_descriptors(f, cell_size=cell_size)
         out["e1"], out["ehog"] = np.asarray(e1, np.float64), np.asarray(ehog, np.float64)
         if timings is not None:
-            half = (time.perf_counter() - t0) / 2
+            half = (time.thread_time() - t0) / 2
             timings["e1"] = timings.get("e1", 0.0) + half
             timings["ehog"] = timings.get("ehog", 0.0) + half
     hist_fams = [x for x in ("entropy", "hist_pca", "bss") if x in families]
     if len(hist_fams) > 1:
-        t0 = time.perf_counter()
-        counts = histogram.cell_histograms(f, cell_size=cell_size)
-        t_hist = time.perf_counter() - t0
+        t0 = time.thread_time()
+        counts = histogram.cell_histograms(q if q is not None else f, cell_size=cell_size)
+        t_hist = time.thread_time() - t0
         for fam in hist_fams:
-            t1 = time.perf_counter()
+            t1 = time.thread_time()
             if fam == "entropy":
                 out[fam] = np.asarray(histogram.entropy_from_histograms(counts), np.float64).reshape(len(counts), -1)
             elif fam == "hist_pca":
@@ -204,7 +253,7 @@ def _shared_blocks(f: np.ndarray, families: Sequence[str], cell_size: int,
             else:
                 out[fam] = np.asarray(histogram.bss_from_histograms(counts), np.float64)
             if timings is not None:
-                timings[fam] = timings.get(fam, 0.0) + time.perf_counter() - t1 + t_hist / len(hist_fams)
+                timings[fam] = timings.get(fam, 0.0) + time.thread_time() - t1 + t_hist / len(hist_fams)
     return out
 
 
@@ -324,7 +373,7 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
         for fam in self.families_:
             block = raw[fam]
             if fam in self.pca_:
-                block = self.pca_[fam].transform(block)
+                block = _project(self.pca_[fam], block, fam)
             cols.append(np.asarray(block, dtype=np.float64))
         out = np.concatenate(cols, axis=1)
         return np.nan_to_num(out, nan=0.0, posinf=0.0, neginf=0.0)
@@ -369,6 +418,29 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
         tags.requires_fit = True
         tags.non_deterministic = False
         return tags
+
+
+def _project(pca: PCA, block: np.ndarray, fam: str) -> np.ndarray:
+    """``pca.transform(block)`` without scikit-learn's per-call validation (a third of a
+    millisecond per frame on the hot path): the same arithmetic as its ``_transform``,
+    ``X @ components.T - mean @ components.T``, hence the same values bit for bit
+    (``tests/lib/test_extract.py``).  Whitened bases go through ``transform`` itself.
+
+    Raises
+    ------
+    ValueError
+        For a block that is not 2-D with the basis's width, or holds NaN or infinity (as
+        scikit-learn would).
+    """
+    x = np.asarray(block, dtype=np.float64)
+    comps = pca.components_
+    if pca.whiten or x.ndim != 2 or x.shape[1] != comps.shape[1]:
+        return np.asarray(pca.transform(x))
+    if not np.isfinite(x).all():
+        raise ValueError(f"{fam}: the raw block holds NaN or infinite values")
+    out = x @ comps.T
+    out -= pca.mean_.reshape(1, -1) @ comps.T
+    return out
 
 
 def _fix_pca_signs(pca: PCA) -> None:
