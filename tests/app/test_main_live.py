@@ -164,7 +164,7 @@ def test_serve_on_postgresql_via_database_url(tmp_path, small_video):
             r = c.put(f"/api/frames/{fid}/labels",
                       json={"cells": [{"row": 1, "col": 2, "label": "object"}]})
             assert r.status_code == 200 and r.json()["saved"] == 1
-            assert "pg,1,0,1,2,admin,object" in c.get(f"/api/projects/{pid}/export.csv").text
+            assert "pg,1,clip.mp4,0,1,2,admin,object" in c.get(f"/api/projects/{pid}/export.csv").text
             assert not (data / "monoobs.sqlite3").exists()
         finally:
             stop(server)
