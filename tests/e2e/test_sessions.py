@@ -52,3 +52,19 @@ def test_logout_revokes_the_session_and_the_old_cookie_is_refused(site, make_con
     # the shared session of the same user in the other tests is untouched
     with site.api(site.bob) as api:
         assert api.get("/api/me").status_code == 200
+
+
+def test_back_after_logout_does_not_show_the_page_again(site, make_context):
+    # pages are sent with Cache-Control: no-store, so Back after logging out asks the server,
+    # which sends the log-in form instead of the page the user left (issue #14, point 9)
+    ctx = make_context(None)
+    page = ctx.new_page()
+    _log_in(page, site.bob)
+    page.goto(site.frames[0].annotate_url)
+    expect(page.get_by_test_id("nav-user")).to_contain_text(site.bob.name)
+    page.get_by_test_id("logout").click()
+    expect(page).to_have_url(re.compile(r"/login$"))
+    page.go_back()
+    expect(page.get_by_test_id("nav-login")).to_be_visible()
+    expect(page.get_by_test_id("nav-user")).to_have_count(0)
+    assert "/login" in page.url
