@@ -122,7 +122,8 @@ def _scratch(name: str, shape: tuple[int, ...]) -> np.ndarray:
 
 _D1 = np.array([-0.5, 0.0, 0.5], np.float32)  # correlation kernel of (a[i+1] - a[i-1]) / 2
 _D2 = np.array([0.25, 0.0, -0.5, 0.0, 0.25], np.float32)  # the same applied twice
-_ONE = np.ones(1, np.float32)
+_D2_COL = np.ascontiguousarray(_D2[:, None])  # along rows (axis 0)
+_D2_ROW = np.ascontiguousarray(_D2[None, :])  # along columns (axis 1)
 
 
 def _elements(smooth: np.ndarray, y0: int = 0, y1: int | None = None, *,
@@ -145,8 +146,9 @@ def _elements(smooth: np.ndarray, y0: int = 0, y1: int | None = None, *,
     band = slice(y0 - a, y1 - a)
     border = cv2.BORDER_REFLECT  # results on the slab's edge are overwritten or unused
     out = [_scratch(name, slab.shape) if scratch else None for name in ("rr", "cc", "rc")]
-    h_rr = cv2.sepFilter2D(slab, cv2.CV_32F, _ONE, _D2, out[0], borderType=border)[band]
-    h_cc = cv2.sepFilter2D(slab, cv2.CV_32F, _D2, _ONE, out[1], borderType=border)[band]
+    # one-dimensional kernels: a single filter2D pass each (sepFilter2D would add a 1-tap pass)
+    h_rr = cv2.filter2D(slab, cv2.CV_32F, _D2_COL, out[0], borderType=border)[band]
+    h_cc = cv2.filter2D(slab, cv2.CV_32F, _D2_ROW, out[1], borderType=border)[band]
     h_rc = cv2.sepFilter2D(slab, cv2.CV_32F, _D1, _D1, out[2], borderType=border)[band]
     if y0 == 0:
         h_rr[:2] = _gradient(_gradient(smooth[:4], 0), 0)[:2]
@@ -266,7 +268,7 @@ def _band_stats(h_rr: np.ndarray, h_rc: np.ndarray, h_cc: np.ndarray, rows: int,
     np.subtract(half_trace, root, out=l2)
     abs_t = np.abs(half_trace, out=half_trace)
     np.add(abs_t, root, out=abs_major)
-    np.abs(np.subtract(abs_t, root, out=abs_minor), out=abs_minor)
+    cv2.absdiff(abs_t, root, abs_minor)  # | |t| - root |, one pass (exact, as numpy's)
 
     # Per cell: sum and sum of squares of each 80-pixel row segment in float32 (einsum: no
     # temporaries, and unlike BLAS the same summation order in every thread), then over the
