@@ -11,8 +11,9 @@ Computed once on the whole frame, as :func:`skimage.feature.hessian_matrix` with
 ``use_gaussian_derivatives=False, mode="reflect", order="rc"``: Gaussian smoothing with
 ``sigma`` (scipy's kernel, truncated at 4 sigma, reflected border ``dcba|abcd``), then
 ``numpy.gradient`` twice (central differences, one-sided on the frame border).  Both are
-:func:`cv2.sepFilter2D` in float32 (the border rows / columns of ``numpy.gradient`` fixed up
-exactly): about ten times faster than scipy, equal to skimage to float32 rounding.
+:func:`cv2.sepFilter2D` / :func:`cv2.filter2D` in float32 (the border rows / columns of
+``numpy.gradient`` fixed up exactly): about ten times faster than scipy, equal to skimage to
+float32 rounding.
 
 Per pixel (skimage's conventions, eigenvalues in decreasing order)::
 
@@ -130,7 +131,8 @@ def _elements(smooth: np.ndarray, y0: int = 0, y1: int | None = None, *,
               scratch: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Rows ``y0:y1`` of ``numpy.gradient`` twice of the smoothed frame: ``Hrr, Hrc, Hcc``.
 
-    Inside, the composed central differences are single :func:`cv2.sepFilter2D` calls on the
+    Inside, the composed central differences are single :func:`cv2.filter2D` (``Hrr``,
+    ``Hcc``: 5-tap 1-D kernels) or :func:`cv2.sepFilter2D` (``Hrc``) calls on the
     band plus two rows of halo each side; the two rows / columns next to the frame border,
     where ``numpy.gradient`` is one-sided, are recomputed from four-row (four-column) slabs
     whose own far edge is never used.  With ``scratch=True`` the results live in this
