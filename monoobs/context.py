@@ -36,15 +36,20 @@ from sklearn.utils.validation import check_is_fitted
 # the frame iterator of monoobs.extract, under a public name here until extract.py exports one
 from monoobs.extract import FeatureExtractor, FrameInput, iter_inputs, raw_cell_features
 from monoobs.grid import DEFAULT_CELL_SIZE, grid_shape
+from monoobs.normalise import NORMALISE_KINDS, frame_normalise
 
-#: the context blocks, in output order
+#: the context blocks of ``"all"``, in output order
 CONTEXT_PARTS: tuple[str, ...] = ("frame", "neighbour", "position")
-_PREFIX = {"frame": "ctx_frame__", "neighbour": "ctx_nbr__"}
+#: every part, in output order: the blocks above, then the per-frame normalised copies of
+#: :mod:`monoobs.normalise` (``zscore``, ``rank``, ``mean``; named, never part of ``"all"``)
+ALL_PARTS: tuple[str, ...] = CONTEXT_PARTS + NORMALISE_KINDS
+_PREFIX = {"frame": "ctx_frame__", "neighbour": "ctx_nbr__", "zscore": "ctx_z__",
+           "rank": "ctx_rank__", "mean": "ctx_mean__"}
 
 
 def resolve_parts(parts: str | Sequence[str]) -> tuple[str, ...]:
-    """Context parts from ``"all"``, a comma-separated string or a list (order of
-    :data:`CONTEXT_PARTS` kept).
+    """Context parts from ``"all"`` (:data:`CONTEXT_PARTS`), a comma-separated string or a
+    list of :data:`ALL_PARTS` (their order kept).
 
     Raises
     ------
@@ -55,12 +60,12 @@ def resolve_parts(parts: str | Sequence[str]) -> tuple[str, ...]:
         names = list(CONTEXT_PARTS) if parts == "all" else [p.strip() for p in parts.split(",") if p.strip()]
     else:
         names = list(parts)
-    bad = [p for p in names if p not in CONTEXT_PARTS]
+    bad = [p for p in names if p not in ALL_PARTS]
     if bad:
-        raise ValueError(f"unknown context parts {bad}; expected some of {', '.join(CONTEXT_PARTS)}")
+        raise ValueError(f"unknown context parts {bad}; expected some of {', '.join(ALL_PARTS)}")
     if not names:
         raise ValueError("no context part selected")
-    return tuple(p for p in CONTEXT_PARTS if p in names)
+    return tuple(p for p in ALL_PARTS if p in names)
 
 
 def context_names(base_names: Sequence[str], parts: str | Sequence[str] = CONTEXT_PARTS) -> list[str]:
@@ -92,7 +97,8 @@ def context_features(X: ArrayLike, rows: ArrayLike, cols: ArrayLike, frame_ids: 
     groups : array, shape (n_cells,), optional
         Video / set of each cell (frames of different videos never mix).
     parts : "all", str or sequence of str
-        Blocks among :data:`CONTEXT_PARTS`, output in that order.
+        Blocks among :data:`ALL_PARTS`, output in that order (``zscore``, ``rank``, ``mean``:
+        :func:`monoobs.normalise.frame_normalise` of ``X`` within each frame).
     grid : (n_rows, n_cols), optional
         Grid shape for the position block (default: the largest row / column + 1 of each
         frame's cells).
@@ -177,6 +183,9 @@ def context_features(X: ArrayLike, rows: ArrayLike, cols: ArrayLike, frame_ids: 
         half = (gc - 1) / 2.0
         c = np.divide(np.abs(cols - half), half, out=np.zeros(n), where=half > 0)
         out.append(np.stack([r, c], axis=1))
+    for kind in NORMALISE_KINDS:
+        if kind in sel:
+            out.append(frame_normalise(X, fi, kind=kind))
     return np.concatenate(out, axis=1)
 
 

@@ -130,6 +130,15 @@ class Evaluation:
     def accuracy_4(self) -> float | None:
         return _ratio(np.trace(self.confusion_4[:, :4]), self.n)
 
+    @property
+    def best_constant_pct(self) -> float | None:
+        """Percent misclassification of the best single answer on these cells (all wall or
+        all object, whichever is right more often): the strongest trivial baseline, chosen
+        knowing the test cells."""
+        true = self.confusion_2.sum(axis=1)
+        r = _ratio(float(true.min()), self.n)
+        return None if r is None else 100.0 * r
+
     def summary(self) -> dict[str, Any]:
         """JSON-able metrics (no per-frame rows)."""
         return {
@@ -137,6 +146,7 @@ class Evaluation:
             "misclassification_pct": self.misclassification_pct,
             "unknown_pct": self.unknown_pct,
             "majority_baseline_pct": self.majority_baseline_pct,
+            "best_constant_pct": self.best_constant_pct,
             "paper_baseline_pct": PAPER_BASELINE_PCT,
             "object_recall": self.object_recall,
             "object_precision": self.object_precision,

@@ -18,16 +18,22 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from monoobs.dataset import read_labelled_set
-from monoobs.evaluate import DEFAULT_EVERY, Evaluation, results_table, table_markdown
+from monoobs.evaluate import DEFAULT_EVERY, Evaluation, evaluate, results_table, table_markdown
 from monoobs.extract import FeatureExtractor
 from monoobs.features import FAMILIES
+from monoobs.labels import OBJECT, UNLABELLED
 from monoobs.training import (
     BOOSTING_GRID,
+    CellTable,
     cell_table,
     evaluate_table,
     make_classifier,
+    predict_table,
     train_model,
+    train_spec,
     training_majority,
 )
 
@@ -203,3 +209,65 @@ def run_experiment(train_dirs: Sequence[Path], test_dirs: Sequence[Path], *, eve
         out["smoothed"] = st
         out["smoothed_markdown"] = table_markdown(st)
     return out
+
+
+def _concat_tables(a: CellTable, b: CellTable) -> CellTable:
+    """Rows of ``a`` then ``b`` (the same feature families)."""
+    missing = sorted(set(a.raw) ^ set(b.raw))
+    if missing:
+        raise ValueError(f"the two cell tables hold different families: {missing}")
+
+    def cat(x: np.ndarray | None, y: np.ndarray | None) -> np.ndarray | None:
+        return None if x is None or y is None else np.concatenate([x, y])
+
+    return CellTable({k: np.concatenate([a.raw[k], b.raw[k]]) for k in a.raw},
+                     np.concatenate([a.y, b.y]), np.concatenate([a.frames, b.frames]),
+                     np.concatenate([a.rows, b.rows]), np.concatenate([a.cols, b.cols]),
+                     np.concatenate([a.groups, b.groups]), {**a.is_video, **b.is_video},
+                     cat(a.object_fraction, b.object_fraction), cat(a.background, b.background))
+
+
+def best_constant_pct(y: np.ndarray) -> float | None:
+    """Percent misclassification of the best single answer (all wall or all object) on the
+    labelled cells ``y``: the share of the minority class."""
+    y = np.asarray(y)
+    y = y[y != UNLABELLED]
+    if not len(y):
+        return None
+    obj = float(np.mean(y == OBJECT))
+    return 100.0 * min(obj, 1.0 - obj)
+
+
+def leave_one_frame_out(real: CellTable, spec: Mapping[str, Any], *,
+                        extra: CellTable | None = None, smooth: bool = False,
+                        progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Leave-one-room-out over still frames: each frame of ``real`` (one group per frame,
+    :func:`monoobs.training.frame_groups`) is scored by a model trained on the other frames
+    plus ``extra`` (e.g. synthetic video), with the recipe ``spec``
+    (:func:`monoobs.training.train_spec`).
+
+    Returns ``{"frames": {group: Evaluation}, "pooled": Evaluation, "best_constant_pct":
+    {group: pct, "pooled": pct}, "seconds"}``; the evaluations score every labelled cell.
+    """
+    say = progress or (lambda s: None)
+    names = list(dict.fromkeys(real.groups.tolist()))
+    if len(names) < 2:
+        raise ValueError("leave-one-frame-out needs at least 2 frames (one group per frame)")
+    frames: dict[str, Evaluation] = {}
+    const: dict[str, float | None] = {}
+    t0 = time.perf_counter()
+    for name in names:
+        held = real.groups == name
+        train = real.subset(~held)
+        if extra is not None:
+            train = _concat_tables(train, extra)
+        test = real.subset(held)
+        model = train_spec(train, spec)
+        pred = predict_table(model, test, smooth=smooth)
+        frames[str(name)] = evaluate(test.y, pred)
+        const[str(name)] = best_constant_pct(test.y)
+        say(f"  {name}: {frames[str(name)].misclassification_pct:.1f}%")
+    pooled = Evaluation.pool(list(frames.values()))
+    const["pooled"] = best_constant_pct(real.y)
+    return {"frames": frames, "pooled": pooled, "best_constant_pct": const,
+            "seconds": time.perf_counter() - t0}

@@ -28,20 +28,27 @@ from monoobs.dataset import LabelledSet
 from monoobs.evaluate import DEFAULT_EVERY, Evaluation, evaluate, scored_frames
 from monoobs.extract import FeatureExtractor, resolve_families
 from monoobs.grid import DEFAULT_CELL_SIZE, cell_shares, mask_cell_counts, object_rule
-from monoobs.labels import UNLABELLED, WALL, collapse_wall_object
+from monoobs.labels import OBJECT, UNLABELLED, WALL, collapse_wall_object
 from monoobs.smooth import smooth_scores
 
 __all__ = [
     "BOOSTING_GRID",
     "CLASSIFIER_KINDS",
+    "choose_object_threshold",
+    "frame_groups",
+    "oof_object_margins",
     "CONTEXT_SUFFIX",
+    "DEFAULT_RECIPE",
+    "PAPER_RECIPE",
     "CellTable",
     "cell_table",
+    "domain_weights",
     "evaluate_table",
     "load_cell_model",
     "make_classifier",
     "model_size",
     "predict_table",
+    "recipe_families",
     "resolve_grid",
     "save_cell_model",
     "scored_overlays",
@@ -50,6 +57,7 @@ __all__ = [
     "split_feature_spec",
     "table_features",
     "train_model",
+    "train_spec",
     "training_majority",
     "tune_smoothing_weights",
 ]
@@ -197,7 +205,9 @@ def train_model(table: CellTable, *, features: str | Sequence[str] = "all",
                 context: str | Sequence[str] | None = None,
                 tune_smoothing: bool = False,
                 smoothing_grid: Mapping[str, Sequence[float]] | None = None,
-                context_candidates: Sequence[str | None] | None = None) -> Pipeline:
+                context_candidates: Sequence[str | None] | None = None,
+                min_object_recall: float | None = None,
+                still_weight: float | None = None) -> Pipeline:
     """Fit the PCA bases and the classifier on a cell table; returns the fitted pipeline.
 
     ``features`` selects the families used (a subset of those computed in ``table``); a
@@ -213,6 +223,15 @@ def train_model(table: CellTable, *, features: str | Sequence[str] = "all",
     ``[None, "position", "all"]``) the context parts are chosen first, by the grouped CV score
     of ``classifier`` as given (:func:`select_context`); the choice and the scores are kept in
     the classifier's ``search_results["context"]`` (a parameter, so ``clone`` keeps it).
+
+    ``still_weight`` (a classifier whose ``fit`` takes ``sample_weight``): the cells of
+    still-image sets (not videos) together weigh ``still_weight`` times the cells of the video
+    sets, e.g. 1.0 makes a few hundred real cells count as much as thousands of synthetic ones.
+    ``min_object_recall`` (a classifier with an ``object_threshold`` parameter): the operating
+    point, chosen on out-of-fold object margins of the training cells
+    (:func:`oof_object_margins`, folds grouped by set; the still-image sets' cells when there
+    are any, else all) by :func:`choose_object_threshold`, then stored in the classifier (so in
+    the model file) and applied by every prediction.
     """
     base, ctx_from_name = split_feature_spec(features)
     context_scores = None
@@ -238,6 +257,7 @@ def train_model(table: CellTable, *, features: str | Sequence[str] = "all",
     if not keep.any():
         raise ValueError("no labelled cells to train on")
     clf = classifier if classifier is not None else CellClassifier()
+    weights = None if still_weight is None else domain_weights(table, still_weight)
     if param_grid:
         grid = resolve_grid(param_grid, X.shape[1])
         search = grouped_search(X[keep], table.y[keep], table.groups[keep], grid,
@@ -246,7 +266,21 @@ def train_model(table: CellTable, *, features: str | Sequence[str] = "all",
         clf.set_params(search_results={"best_params": _jsonable_params(search.best_params_),
                                        "best_score": float(search.best_score_)})
     else:
-        clf.fit(X[keep], table.y[keep])
+        fit_kw = {} if weights is None else {"sample_weight": weights[keep]}
+        clf.fit(X[keep], table.y[keep], **fit_kw)
+    if min_object_recall is not None:
+        margins = oof_object_margins(clf, X[keep], table.y[keep], table.groups[keep],
+                                     sample_weight=None if weights is None else weights[keep])
+        stills = np.array([not table.is_video.get(str(g), False) for g in table.groups[keep]])
+        on = stills if stills.any() else np.ones(len(stills), dtype=bool)
+        t = choose_object_threshold(margins[on], table.y[keep][on],
+                                    min_recall=min_object_recall)
+        clf.set_params(object_threshold=t)
+        res = dict(clf.search_results or {})
+        res["operating_point"] = {"min_object_recall": float(min_object_recall),
+                                  "object_threshold": t, "cells": int(on.sum()),
+                                  "on": "still-image sets" if stills.any() else "all sets"}
+        clf.set_params(search_results=res)
     if context_scores is not None:
         res = dict(clf.search_results or {})
         res["context"] = {"chosen": context, "cv_scores": context_scores}
@@ -255,6 +289,157 @@ def train_model(table: CellTable, *, features: str | Sequence[str] = "all",
     if tune_smoothing:
         clf.set_params(smoothing=tune_smoothing_weights(model, table, X=X, grid=smoothing_grid))
     return model
+
+
+def domain_weights(table: CellTable, still_weight: float) -> np.ndarray:
+    """Per-row weights: every labelled cell of a video set weighs 1, every labelled cell of a
+    still-image set ``still_weight * n_video / n_still`` (so the stills together weigh
+    ``still_weight`` times the videos); all 1 when either kind is missing."""
+    if not still_weight > 0:
+        raise ValueError(f"still_weight must be > 0, got {still_weight!r}")
+    labelled = table.y != UNLABELLED
+    video = np.array([table.is_video.get(str(g), False) for g in table.groups])
+    n_video, n_still = int((labelled & video).sum()), int((labelled & ~video).sum())
+    w = np.ones(len(table.y))
+    if n_video and n_still:
+        w[~video] = still_weight * n_video / n_still
+    return w
+
+
+def oof_object_margins(classifier: VoteClassifier, X: np.ndarray, y: np.ndarray,
+                       groups: np.ndarray, *, n_splits: int = 3,
+                       sample_weight: np.ndarray | None = None) -> np.ndarray:
+    """Out-of-fold object margins (:meth:`VoteClassifier.object_margin`) of labelled rows.
+
+    Each row's margin comes from a clone of ``classifier`` (its ``object_threshold`` reset to
+    0) fitted on the folds without the row's group (``GroupKFold``, at most ``n_splits``).
+
+    Raises
+    ------
+    ValueError
+        Fewer than 2 groups.
+    """
+    from sklearn.base import clone
+    from sklearn.model_selection import GroupKFold
+
+    groups = np.asarray(groups)
+    n_groups = len(np.unique(groups))
+    if n_groups < 2:
+        raise ValueError("choosing the operating point needs at least 2 sets / videos")
+    out = np.empty(len(y))
+    for fit_idx, held_idx in GroupKFold(min(n_splits, n_groups)).split(X, y, groups):
+        est = clone(classifier).set_params(object_threshold=0.0)
+        kw = {} if sample_weight is None else {"sample_weight": sample_weight[fit_idx]}
+        est.fit(X[fit_idx], y[fit_idx], **kw)
+        out[held_idx] = est.object_margin(est.decision_function(X[held_idx]))
+    return out
+
+
+def choose_object_threshold(margins: np.ndarray, y: np.ndarray, *,
+                            min_recall: float = 0.9) -> float:
+    """A threshold ``t`` on object margins that keeps object recall >= ``min_recall`` and
+    calls as few walls objects as it can.
+
+    Objects are the cells labelled OBJECT (the others are wall, floor or ceiling); a cell is
+    called object when ``margin > t``.  With the object margins sorted ascending
+    ``m_0 <= m_1 <= ...``, at most ``k = floor(n_objects * (1 - min_recall))`` objects may be
+    missed, so ``t < m_k``; the higher ``t``, the fewer walls are called objects.  ``t`` is the
+    midpoint of the gap ``(m_{k-1}, m_k)`` (not its top: the margins are out-of-fold estimates,
+    the midpoint leaves room on both sides), or ``m_0 - 1e-6`` when no object may be missed.
+    ``t`` may be positive (fewer objects than the plain vote) or negative (more).
+
+    Parameters
+    ----------
+    margins : ndarray, shape (n,)
+    y : ndarray of int, shape (n,)
+        Cell labels 0..3 (255 rows are not objects and do not count).
+    min_recall : float in (0, 1]
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    ValueError
+        No object cells, or ``min_recall`` outside (0, 1].
+    """
+    if not 0.0 < min_recall <= 1.0:
+        raise ValueError(f"min_recall must be in (0, 1], got {min_recall!r}")
+    margins, y = np.asarray(margins, dtype=np.float64), np.asarray(y)
+    obj = np.sort(margins[y == OBJECT])
+    if not len(obj):
+        raise ValueError("no object cells to choose an operating point on")
+    k = int(np.floor(len(obj) * (1.0 - min_recall) + 1e-9))
+    if k == 0:
+        return float(obj[0] - 1e-6)
+    return float(0.5 * (obj[k - 1] + obj[k]))
+
+
+def frame_groups(table: CellTable) -> CellTable:
+    """The same cells with every still image its own group (``"set/frame"``): for
+    leave-one-frame-out protocols over still-image sets of several rooms; video sets keep
+    their set name."""
+    groups = np.array([g if table.is_video.get(str(g), False) else f"{g}/{f}"
+                       for g, f in zip(table.groups.tolist(), table.frames.tolist(), strict=True)],
+                      dtype=object)
+    is_video = {str(g): table.is_video.get(str(g), False) for g in table.groups.tolist()}
+    is_video.update({str(g): False for g in groups.tolist() if "/" in str(g)})
+    return CellTable(table.raw, table.y, table.frames, table.rows, table.cols, groups, is_video,
+                     table.object_fraction, table.background)
+
+
+#: the paper's scheme as ``monoobs train --paper`` trains it: the ten families, per-class
+#: sigmoid SVMs (libsvm-like defaults: C 1, gamma "scale", coef0 0), max vote, unknown
+PAPER_RECIPE: dict[str, Any] = {"name": "paper", "features": "all",
+                                "clf": {"model": "svm", "kernel": "sigmoid", "C": 1.0,
+                                        "gamma": "scale", "coef0": 0.0}}
+
+
+#: the default recipe of ``monoobs train`` (no options), chosen on the leave-one-room-out
+#: protocol over real frames and the unseen-building synthetic protocol (docs/results.md,
+#: docs/results-notes.md): boosted trees over the ten families, the cell's position and the
+#: families z-scored within each frame (inside the model's feature step, so one frame at a
+#: time at prediction), still-image (real) cells weighted as much as all video cells
+#: together, and the operating point (object recall >= 0.90 on out-of-fold margins)
+DEFAULT_RECIPE: dict[str, Any] = {
+    "name": "default-1",
+    "features": "all",
+    "context_parts": "position,zscore",
+    "clf": {"model": "boosting", "max_iter": 100, "max_leaf_nodes": 15, "learning_rate": 0.1,
+            "unknown_threshold": None},
+    "still_weight": 1.0,
+    "min_object_recall": 0.9,
+}
+
+
+def recipe_families(spec: Mapping[str, Any]) -> str | Sequence[str]:
+    """The feature families a recipe's cell table must hold (its ``features`` without a
+    ``+context`` suffix)."""
+    return split_feature_spec(spec.get("features", "all"))[0]
+
+
+def train_spec(table: CellTable, spec: Mapping[str, Any]) -> Pipeline:
+    """:func:`train_model` from a recipe dict.
+
+    Parameters
+    ----------
+    table : the training cells
+    spec : ``{"features", "clf": classifier parameters (:func:`make_classifier`), "grid",
+        "context_parts", "context_candidates", "tune_smoothing", "min_object_recall",
+        "still_weight"}``, every key optional (``"name"`` and other keys are ignored)
+
+    Returns
+    -------
+    Pipeline
+    """
+    return train_model(table, features=spec.get("features", "all"),
+                       classifier=make_classifier(spec.get("clf")),
+                       param_grid=spec.get("grid"), context=spec.get("context_parts"),
+                       context_candidates=spec.get("context_candidates"),
+                       tune_smoothing=bool(spec.get("tune_smoothing", False)),
+                       min_object_recall=spec.get("min_object_recall"),
+                       still_weight=spec.get("still_weight"))
 
 
 def select_context(table: CellTable, features: str | Sequence[str],

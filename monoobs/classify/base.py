@@ -27,6 +27,7 @@ from sklearn.utils.validation import check_is_fitted, validate_data
 
 from monoobs.labels import (
     ANNOTATION_LABELS,
+    OBJECT,
     UNKNOWN,
     UNLABELLED,
     collapse_wall_object,
@@ -82,6 +83,7 @@ class VoteClassifier(ClassifierMixin, BaseEstimator):
     class_weight: None | str | Mapping
     search_results: Mapping[str, Any] | None
     smoothing: Mapping[str, Any] | None
+    object_threshold: float
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         # model files written before the training record became parameters carried it as
@@ -89,6 +91,7 @@ class VoteClassifier(ClassifierMixin, BaseEstimator):
         state = dict(state)
         state.setdefault("search_results", state.pop("search_results_", None))
         state.setdefault("smoothing", state.pop("smoothing_", None))
+        state.setdefault("object_threshold", 0.0)  # files from before the operating point
         super().__setstate__(state)
 
     # -- validation ---------------------------------------------------------------------------
@@ -182,6 +185,36 @@ class VoteClassifier(ClassifierMixin, BaseEstimator):
         return {"n_rows": int(len(y)), "n_unlabelled_dropped": n_dropped,
                 "class_counts": counts,
                 "n_groups": None if groups is None else int(len(np.unique(groups))), **extra}
+
+    # -- the operating point ------------------------------------------------------------------
+    def _shift_object(self, decision: np.ndarray) -> np.ndarray:
+        """Apply the ``object_threshold`` operating point to decision values.
+
+        The object's *margin* is ``m = d_object - max_{k != object} d_k``; the max vote calls a
+        cell object when ``m > 0``.  With ``object_threshold = t`` the object column moves down
+        by ``t / 2`` and every other column up by ``t / 2``, so the vote calls a cell object
+        exactly when ``m > t`` (``t < 0``: more objects, higher object recall).  Symmetric, so
+        a two-class model's unknown band does not widen.  ``t = 0`` (or a model without an
+        object class) returns the values unchanged.
+        """
+        t = float(getattr(self, "object_threshold", 0.0) or 0.0)
+        classes = getattr(self, "classes_", None)
+        if t == 0.0 or classes is None or self.mode == "labels" or OBJECT not in classes:
+            return decision
+        out = np.array(decision, dtype=np.float64, copy=True)
+        is_obj = np.asarray(classes) == OBJECT
+        out[:, is_obj] -= t / 2.0
+        out[:, ~is_obj] += t / 2.0
+        return out
+
+    def object_margin(self, decision: np.ndarray) -> np.ndarray:
+        """The object's margin ``d_object - max_{k != object} d_k`` of raw decision values
+        (before :meth:`_shift_object`); the quantity ``object_threshold`` is a threshold on."""
+        decision = np.asarray(decision, dtype=np.float64)
+        is_obj = np.asarray(self.classes_) == OBJECT
+        if not is_obj.any():
+            raise ValueError("the classifier has no object class")
+        return decision[:, is_obj][:, 0] - decision[:, ~is_obj].max(axis=1)
 
     # -- prediction ---------------------------------------------------------------------------
     def decision_function(self, X) -> np.ndarray:

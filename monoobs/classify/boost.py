@@ -62,6 +62,12 @@ class BoostedCellClassifier(VoteClassifier):
         (:func:`monoobs.training.tune_smoothing_weights`), read by
         :func:`monoobs.training.smoothing_weights` when predictions are smoothed; ``None``: the
         defaults of :func:`monoobs.smooth.smooth_scores`.
+    object_threshold : float, default=0.0
+        The operating point: a cell is object when its object margin
+        ``d_object - max_{k != object} d_k`` exceeds this
+        (:meth:`~monoobs.classify.base.VoteClassifier._shift_object`, applied inside
+        :meth:`decision_function`, so every prediction path uses it); chosen by
+        :func:`monoobs.training.choose_object_threshold` at training.
 
     Attributes
     ----------
@@ -79,7 +85,7 @@ class BoostedCellClassifier(VoteClassifier):
                  l2_regularization: float = 0.0, class_weight: None | str | Mapping = None,
                  mode: str = "wall_object", unknown_threshold: float | None = 0.0,
                  random_state: int = 0, search_results: Mapping[str, Any] | None = None,
-                 smoothing: Mapping[str, Any] | None = None):
+                 smoothing: Mapping[str, Any] | None = None, object_threshold: float = 0.0):
         self.learning_rate = learning_rate
         self.max_iter = max_iter
         self.max_leaf_nodes = max_leaf_nodes
@@ -91,6 +97,7 @@ class BoostedCellClassifier(VoteClassifier):
         self.random_state = random_state
         self.search_results = search_results
         self.smoothing = smoothing
+        self.object_threshold = object_threshold
 
     def _check_params(self) -> None:
         self._check_vote_params()
@@ -103,6 +110,8 @@ class BoostedCellClassifier(VoteClassifier):
         if not isinstance(self.random_state, Integral) or isinstance(self.random_state, bool):
             raise ValueError(f"random_state must be an integer (the models are deterministic), "
                              f"got {self.random_state!r}")
+        if not isinstance(self.object_threshold, Real) or not np.isfinite(self.object_threshold):
+            raise ValueError(f"object_threshold must be a finite number, got {self.object_threshold!r}")
         if not isinstance(self.l2_regularization, Real) or self.l2_regularization < 0:
             raise ValueError(f"l2_regularization must be a number >= 0, got {self.l2_regularization!r}")
 
@@ -113,7 +122,7 @@ class BoostedCellClassifier(VoteClassifier):
             l2_regularization=float(self.l2_regularization), early_stopping=False,
             random_state=int(self.random_state))
 
-    def fit(self, X, y, groups=None):
+    def fit(self, X, y, groups=None, sample_weight=None):
         """Fit the per-class boosted models on the labelled rows of ``X``.
 
         Parameters
@@ -124,17 +133,31 @@ class BoostedCellClassifier(VoteClassifier):
         groups : array-like, shape (n_cells,), optional
             Video / set id per row; only counted in ``training_summary_`` (the same call as
             :class:`~monoobs.classify.CellClassifier`).
+        sample_weight : array-like, shape (n_cells,), optional
+            Weight of each row (e.g. real cells against synthetic ones), multiplied with the
+            class weights.
 
         Returns
         -------
         self
         """
+        sw = None
+        if sample_weight is not None:
+            sw = np.asarray(sample_weight, dtype=np.float64).ravel()
+            y_all = np.asarray(y)
+            if sw.shape != (len(y_all),):
+                raise ValueError(f"sample_weight has {sw.size} rows but y has {len(y_all)}")
+            if not np.all(np.isfinite(sw)) or (sw < 0).any():
+                raise ValueError("sample_weight must be finite and >= 0")
+            sw = sw[y_all != 255] if y_all.dtype.kind in "iuf" else sw
         X, y, groups, n_dropped = self._prepare_fit(X, y, groups)
         targets = self.classes_[1:] if len(self.classes_) == 2 else self.classes_
         self.estimators_ = []
         for c in targets:
             yb = (y == c).astype(np.int64)
             w = self._weights(y, yb)
+            if sw is not None:
+                w = sw if w is None else w * sw
             self.estimators_.append(self._hgb().fit(X, yb, sample_weight=w))
         self.n_iter_ = np.array([e.n_iter_ for e in self.estimators_])
         self.training_summary_ = self._summary(
@@ -158,7 +181,7 @@ class BoostedCellClassifier(VoteClassifier):
         d = np.column_stack([e.decision_function(X) for e in self.estimators_])
         if len(self.classes_) == 2:
             d = np.column_stack([-d[:, 0], d[:, 0]])
-        return d
+        return self._shift_object(d)
 
     def predict_proba(self, X) -> np.ndarray:
         """Class probabilities ``(n_cells, n_classes)``: each model's ``p_k``, normalised over

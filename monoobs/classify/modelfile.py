@@ -292,6 +292,8 @@ def save_cell_model(model: Pipeline, path: str | os.PathLike[str], *, table: Lab
         "context": list(getattr(ext, "context_parts_", ()) or []) or None,
         "smoothing": {k: v for k, v in (getattr(clf, "smoothing", None) or {}).items()
                       if k != "trials"} or None,
+        "object_threshold": (float(clf.object_threshold)
+                             if getattr(clf, "object_threshold", None) is not None else None),
         **dict(extra or {}),
     }
     return save_model(model, path, metadata=meta, feature_names=list(ext.get_feature_names_out()))

@@ -39,24 +39,29 @@ def _gamma(v: str) -> str | float:
 
 def register(sub: argparse._SubParsersAction) -> None:
     t = sub.add_parser("train", help="train a cell classifier on labelled sets",
-                       description="Train the paper's per-class SVMs (max vote, unknown) on the "
-                                   "cells of one or more labelled sets (images/, masks/).")
+                       description="Train a cell classifier on the cells of one or more labelled "
+                                   "sets (images/, masks/). With no options: the default recipe "
+                                   "(docs/classify.md, 'The default recipe'); --paper: the paper's "
+                                   "per-class sigmoid SVMs (max vote, unknown); the classifier "
+                                   "options below train that scheme with other settings.")
     t.add_argument("sets", nargs="+", metavar="SET", help="labelled set folders")
-    t.add_argument("--features", default="all",
+    t.add_argument("--out", required=True, metavar="MODEL", help="model file to write")
+    t.add_argument("--paper", action="store_true",
+                   help="the paper's scheme: per-class sigmoid SVMs, max vote, unknown")
+    t.add_argument("--features", default=None,
                    help="all, fd, bss, brightness or families (comma-separated); a '+context' "
                         "suffix adds the monoobs.context features (position, frame, neighbours)")
-    t.add_argument("--out", required=True, metavar="MODEL", help="model file to write")
-    t.add_argument("--classifier", default="svm", choices=("svm", "boosting"),
-                   help="svm: the paper's per-class SVMs (default); boosting: per-class "
+    t.add_argument("--classifier", default=None, choices=("svm", "boosting"),
+                   help="svm: the paper's per-class SVMs; boosting: per-class "
                         "gradient-boosted trees in the same max-vote scheme")
-    t.add_argument("--kernel", default="sigmoid", choices=("sigmoid", "rbf", "linear"))
-    t.add_argument("--C", type=float, default=1.0)
-    t.add_argument("--gamma", type=_gamma, default="scale")
-    t.add_argument("--coef0", type=float, default=0.0)
-    t.add_argument("--class-weight", choices=("none", "balanced"), default="none")
-    t.add_argument("--mode", choices=("wall_object", "four"), default="wall_object",
+    t.add_argument("--kernel", default=None, choices=("sigmoid", "rbf", "linear"))
+    t.add_argument("--C", type=float, default=None)
+    t.add_argument("--gamma", type=_gamma, default=None)
+    t.add_argument("--coef0", type=float, default=None)
+    t.add_argument("--class-weight", choices=("none", "balanced"), default=None)
+    t.add_argument("--mode", choices=("wall_object", "four"), default=None,
                    help="two classes as in the paper, or wall/floor/ceiling/object")
-    t.add_argument("--unknown-threshold", type=float, default=0.0,
+    t.add_argument("--unknown-threshold", type=float, default=None,
                    help="a cell no model claims with a decision value above this is unknown")
     t.add_argument("--search", action="store_true",
                    help="choose C and gamma (boosting: learning rate and leaves) by "
@@ -157,38 +162,82 @@ def _load(path: str):
     return load_cell_model(path)
 
 
+#: the options of the paper's scheme (``--paper`` and its variants); any of them given
+#: selects that code path instead of the default recipe
+_SCHEME_OPTIONS = ("features", "classifier", "kernel", "C", "gamma", "coef0", "class_weight",
+                   "mode", "unknown_threshold")
+
+
 def run_train(args: argparse.Namespace) -> int:
     from monoobs.experiment import DEFAULT_GRID
     from monoobs.extract import FeatureExtractor, resolve_families
     from monoobs.training import (
         BOOSTING_GRID,
+        DEFAULT_RECIPE,
+        PAPER_RECIPE,
         make_classifier,
+        recipe_families,
         save_cell_model,
         split_feature_spec,
         train_model,
+        train_spec,
     )
 
-    base_features, _ = split_feature_spec(args.features)
-    resolve_families(base_features)
+    custom = [o for o in _SCHEME_OPTIONS if getattr(args, o) is not None] + \
+        (["search"] if args.search else [])
     out = _output_file(args.out, "--out")
     if args.search and len(args.sets) < 2:
         raise CLIError("--search needs at least 2 sets (folds are grouped by set)")
+    if not args.paper and not custom:
+        # the default recipe (docs/classify.md): fixed hyper-parameters, the operating point
+        # chosen by grouped CV when there are >= 2 sets
+        recipe = dict(DEFAULT_RECIPE)
+        if len(args.sets) < 2:
+            recipe["min_object_recall"] = None
+        sets = _read_sets(args.sets)
+        table = _table(sets, FeatureExtractor(recipe_families(recipe)), args.quiet)
+        if not args.quiet:
+            print(f"training the default recipe on {int((table.y != 255).sum())} labelled "
+                  "cells ...", file=sys.stderr)
+        try:
+            model = train_spec(table, recipe)
+        except ValueError as exc:
+            raise CLIRuntimeError(f"cannot train on {', '.join(args.sets)}: {exc}") from None
+        save_cell_model(model, out, table=table, sets=[s.name for s in sets],
+                        extra={"recipe": recipe})
+        ext, clf = model.named_steps["features"], model.named_steps["classifier"]
+        print(f"{out}: default recipe ({recipe['name']}) on {ext.n_features_out_} features "
+              f"from {len(sets)} set(s), object threshold {clf.object_threshold:.3g}")
+        return 0
+    features = args.features or "all"
+    base_features, _ = split_feature_spec(features)
+    resolve_families(base_features)
     sets = _read_sets(args.sets)
     table = _table(sets, FeatureExtractor(base_features), args.quiet)
-    common = {"class_weight": None if args.class_weight == "none" else "balanced",
-              "mode": args.mode, "unknown_threshold": args.unknown_threshold}
-    if args.classifier == "boosting":
+    svm = PAPER_RECIPE["clf"]
+    common = {"class_weight": None if args.class_weight in (None, "none") else "balanced",
+              "mode": args.mode or "wall_object",
+              "unknown_threshold": 0.0 if args.unknown_threshold is None else args.unknown_threshold}
+    kind = args.classifier or "svm"
+    if kind == "boosting":
         clf = make_classifier({"model": "boosting", **common})
         what = "boosted-tree models"
+        params: dict[str, Any] = {"model": "boosting", **common}
     else:
-        clf = make_classifier({"kernel": args.kernel, "C": args.C, "gamma": args.gamma,
-                               "coef0": args.coef0, **common})
-        what = f"{args.kernel} SVMs"
-    grid = (BOOSTING_GRID if args.classifier == "boosting" else DEFAULT_GRID) if args.search else None
+        params = {"model": "svm", "kernel": args.kernel or svm["kernel"],
+                  "C": svm["C"] if args.C is None else args.C,
+                  "gamma": svm["gamma"] if args.gamma is None else args.gamma,
+                  "coef0": svm["coef0"] if args.coef0 is None else args.coef0, **common}
+        clf = make_classifier(params)
+        what = f"{params['kernel']} SVMs"
+    grid = (BOOSTING_GRID if kind == "boosting" else DEFAULT_GRID) if args.search else None
     if not args.quiet:
         print(f"training on {int((table.y != 255).sum())} labelled cells ...", file=sys.stderr)
-    model = train_model(table, features=args.features, classifier=clf, param_grid=grid)
-    save_cell_model(model, out, table=table, sets=[s.name for s in sets])
+    model = train_model(table, features=features, classifier=clf, param_grid=grid)
+    name = "paper" if not custom else "custom"
+    save_cell_model(model, out, table=table, sets=[s.name for s in sets],
+                    extra={"recipe": {"name": name, "features": features, "clf": params,
+                                      "grid": grid}})
     ext = model.named_steps["features"]
     print(f"{out}: {what} on {ext.n_features_out_} features "
           f"({', '.join(ext.families_)}) from {len(sets)} set(s)")
@@ -338,6 +387,9 @@ def run_evaluate(args: argparse.Namespace) -> int:
         raise CLIRuntimeError(f"nothing to score: no labelled cells on the scored frames of "
                        f"{', '.join(s.name for s in sets)} (--every {args.every})")
     name = Path(args.model).stem
+    from monoobs.evaluate import Evaluation
+
+    pooled_ev = Evaluation.pool(list(evals.values()))
     res = results_table({g: {name: ev} for g, ev in evals.items()}, experiments=[name])
     pooled = res["pooled"]["results"][name]
     if args.report:
@@ -354,9 +406,13 @@ def run_evaluate(args: argparse.Namespace) -> int:
                # or, for a model file without training counts, the scored cells' own majority
                "majority_baseline_of": "training" if majority is not None else "test",
                "paper_baseline_pct": PAPER_BASELINE_PCT,
+               "best_constant_pct": pooled_ev.best_constant_pct,
                "object_recall": pooled["object_recall"],
                "object_precision": pooled.get("object_precision"),
+               "wall_recall": pooled_ev.wall_recall,
+               "accuracy_4": pooled_ev.accuracy_4,
                "unknown_pct": pooled["unknown_pct"],
+               "recipe": (header.get("metadata") or {}).get("recipe"),
                "sets": [{"set": r["dataset"], "n": r["n"],
                          "majority_baseline_pct": r["majority_baseline_pct"],
                          **r["results"][name]} for r in res["rows"]]}
