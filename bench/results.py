@@ -74,6 +74,9 @@ def main() -> None:
                     help="more training videos (other seeds) for the training-diversity section")
     ap.add_argument("--extra-train-every", type=int, default=24)
     ap.add_argument("--mrmr", action="store_true", help="also the mRMR / cost section (slow)")
+    ap.add_argument("--real", action="store_true",
+                    help="only section 0 (leave one room out on the real frames), spliced into "
+                         "--out in place of the old section 0")
     ap.add_argument("--out", default=str(ROOT / "docs" / "results.md"))
     ap.add_argument("--json", default=None,
                     help="where the per-frame data goes (default WORK/results.json; not in git)")
@@ -88,6 +91,22 @@ def main() -> None:
         lines.append(s)
 
     work = Path(args.work)
+    if args.real:
+        sec: list[str] = []
+
+        def say_real(s: str = "") -> None:
+            print(s, flush=True)
+            sec.append(s)
+
+        real_json: dict = {}
+        real_rooms_section(say_real, real_json, work, real_recipes())
+        splice_section(Path(args.out), sec)
+        json_path = Path(args.json) if args.json else work / "results-real.json"
+        json_path.parent.mkdir(parents=True, exist_ok=True)
+        json_path.write_text(json.dumps(real_json, indent=1, default=_json))
+        print(f"\nwritten section 0 of {args.out} and {json_path} in "
+              f"{(time.time() - t_start) / 60:.1f} min")
+        return
     b_train_dirs, b_test_dirs = synth_sets(work / f"building-{args.building}", n_videos=args.videos,
                                            n_train=2, frames=args.frames, every=args.every,
                                            train_every=args.train_every, seed=1,
@@ -114,6 +133,11 @@ def main() -> None:
         f"Machine: {os.cpu_count()} cores. Run took {{elapsed}}. Findings and their reading: "
         "[results-notes.md](results-notes.md).")
     say("")
+    try:
+        real_rooms_section(say, out_json, work, real_recipes())
+    except FileNotFoundError as exc:
+        say(f"(section 0 skipped: {exc})")
+        say("")
     say("## 1. The paper's experiment on synthetic video")
     say("")
     say(f"{args.videos} synthetic videos of {args.frames} frames at 25 fps (640x480, corridors and "
@@ -350,6 +374,135 @@ def main() -> None:
     json_path.parent.mkdir(parents=True, exist_ok=True)
     json_path.write_text(json.dumps(out_json, indent=1, default=_json))
     print(f"\nwritten {args.out} and {json_path} in {elapsed / 60:.1f} min")
+
+
+#: the real labelled sets of the leave-one-room-out protocol (10 frames, 10 rooms)
+REAL_SETS = ("nyuv2-test-4", "nyuv2-sample", "ade20k-sample", "nyuv2-test-extra")
+#: cache format of the real-room tables (bump when the features or the tables change)
+_REAL_CACHE = 1
+
+
+def _cached_table(path: Path, key: dict, build):
+    """A pickled cell table at ``path`` when its key matches, else ``build()`` (then cached)."""
+    import pickle
+
+    if path.is_file():
+        try:
+            got = pickle.loads(path.read_bytes())
+            if got.get("key") == key:
+                return got["table"]
+        except Exception:  # noqa: BLE001 - a stale or broken cache is rebuilt
+            pass
+    table = build()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_bytes(pickle.dumps({"key": key, "table": table}))
+    return table
+
+
+def real_rooms_tables(work: Path, *, frames: int = 400, train_every: int = 8,
+                      synth_every: int = 16):
+    """(real frames, one group per frame; synthetic training cells): the inputs of the
+    leave-one-room-out protocol, cached under ``work`` (features of 10 real frames and of the two
+    unseen-building training videos, every ``synth_every``-th frame)."""
+    from monoobs.training import frame_groups
+
+    real_dirs = [DATA / n for n in REAL_SETS if (DATA / n).is_dir()]
+    missing = [n for n in REAL_SETS if not (DATA / n).is_dir()]
+    if missing:
+        raise FileNotFoundError(f"real labelled sets missing from {DATA}: {', '.join(missing)}")
+    key = {"v": _REAL_CACHE, "sets": [str(p) for p in real_dirs],
+           "mtimes": [max(f.stat().st_mtime for f in p.rglob("*")) for p in real_dirs]}
+    real = _cached_table(work / "cache" / "real-rooms.pkl", key, lambda: frame_groups(
+        cell_table([read_labelled_set(p) for p in real_dirs], FeatureExtractor(ALL_FAMILIES))))
+    u_train, _ = synth_sets(work / "unseen", n_videos=9, n_train=2, frames=frames, every=50,
+                            train_every=train_every, seed=1)
+    skey = {"v": _REAL_CACHE, "videos": [str(p) for p in u_train], "frames": frames,
+            "train_every": train_every, "synth_every": synth_every}
+
+    def build_synth():
+        t = cell_table([read_labelled_set(p) for p in u_train], FeatureExtractor(ALL_FAMILIES))
+        return t.subset(t.frames % synth_every == 0)
+
+    synth = _cached_table(work / "cache" / "real-rooms-synth.pkl", skey, build_synth)
+    return real, synth
+
+
+def real_rooms_section(say, out_json: dict, work: Path, recipes: dict[str, dict]) -> None:
+    """Section 0: leave one room out over the 10 real frames (+ synthetic training video)."""
+    from monoobs.evaluate import Evaluation
+    from monoobs.experiment import leave_one_frame_out
+
+    real, synth = real_rooms_tables(work)
+    n_real = int((real.y != UNLABELLED).sum())
+    n_syn = int((synth.y != UNLABELLED).sum())
+    names = list(dict.fromkeys(real.groups.tolist()))
+    say("## 0. Real rooms: leave one room out")
+    say("")
+    say(f"The {len(names)} real labelled frames of `../shared/data` ({', '.join(REAL_SETS)}; "
+        f"{len(names)} rooms, {n_real} labelled cells; crops keep their partial edge cells "
+        "out, as `edge=\"drop\"`). Each frame in turn is the test set; the model is trained on "
+        f"the other {len(names) - 1} frames plus synthetic video ({n_syn} labelled cells of the "
+        "two unseen-building training videos of section 3, every 16th frame), with the recipe "
+        "as `monoobs train` runs it (the operating point, where the recipe has one, chosen by "
+        "grouped CV inside the training set: the test frame is never seen). Every labelled "
+        "cell is scored; flow takes its no-previous-frame value (stills). Best constant% is "
+        "the better of all-wall and all-object on the test cells (chosen knowing them: the "
+        "strongest trivial baseline). Targets (issue 16): <= 15 % misclassification, object "
+        "recall >= 0.90, wall recall >= 0.70, 4-class accuracy >= 0.85.")
+    say("")
+    results = {}
+    for label, spec in recipes.items():
+        t0 = time.time()
+        r = leave_one_frame_out(real, spec, extra=synth)
+        results[label] = r
+        print(f"  {label}: LORO {r['pooled'].misclassification_pct:.1f}% in "
+              f"{time.time() - t0:.0f}s", flush=True)
+    const = next(iter(results.values()))["best_constant_pct"]
+    say("| recipe | miscl.% | best constant% | object recall | wall recall | 4-class acc. | unknown % | LORO time (s) |")
+    say("|---|---:|---:|---:|---:|---:|---:|---:|")
+    for label, r in results.items():
+        p: Evaluation = r["pooled"]
+        say(f"| {label} | {_pct(p.misclassification_pct)} | {_pct(const['pooled'])} | "
+            f"{_ratio(p.object_recall)} | {_ratio(p.wall_recall)} | {_ratio(p.accuracy_4)} | "
+            f"{_pct(p.unknown_pct)} | {r['seconds']:.0f} |")
+    say("| target | <= 15.0 | | >= 0.90 | >= 0.70 | >= 0.85 | | |")
+    say("")
+    say("Per frame (percent misclassification; cells = labelled cells of the frame):")
+    say("")
+    say("| frame | cells | best constant% | " + " | ".join(f"{k}%" for k in results) + " |")
+    say("|---|---:|---:|" + "---:|" * len(results))
+    for g in names:
+        ev0 = next(iter(results.values()))["frames"][g]
+        say(f"| {g} | {ev0.n} | {_pct(const[g])} | "
+            + " | ".join(_pct(r["frames"][g].misclassification_pct) for r in results.values())
+            + " |")
+    say("")
+    out_json["real_rooms"] = {
+        label: {"pooled": r["pooled"].summary(), "seconds": r["seconds"],
+                "frames": {g: e.summary() for g, e in r["frames"].items()},
+                "best_constant_pct": r["best_constant_pct"]}
+        for label, r in results.items()}
+
+
+def real_recipes() -> dict[str, dict]:
+    """The recipes compared in section 0: the default recipe and the paper's scheme."""
+    from monoobs.training import DEFAULT_RECIPE, PAPER_RECIPE
+
+    return {f"default recipe ({DEFAULT_RECIPE['name']})": dict(DEFAULT_RECIPE),
+            "paper (sigmoid SVMs, libsvm defaults)": dict(PAPER_RECIPE)}
+
+
+def splice_section(doc: Path, lines: list[str], heading: str = "## 0.") -> None:
+    """Replace the section of ``doc`` that starts with ``heading`` (up to the next ``## ``) by
+    ``lines``, or insert them before the first other section."""
+    text = doc.read_text().splitlines() if doc.is_file() else ["# Results", ""]
+    start = next((i for i, t in enumerate(text) if t.startswith(heading)), None)
+    if start is None:
+        start = end = next((i for i, t in enumerate(text) if t.startswith("## ")), len(text))
+    else:
+        end = next((i for i in range(start + 1, len(text)) if text[i].startswith("## ")),
+                   len(text))
+    doc.write_text("\n".join(text[:start] + lines + text[end:]) + "\n")
 
 
 def _merge_tables(a: dict, b: dict) -> dict:

@@ -1,0 +1,159 @@
+"""The default recipe's parts: the operating point (chosen, stored, reproduced from a file),
+still/video weights, ``monoobs train`` (default vs ``--paper``) and ``evaluate --json``."""
+
+import json
+
+import numpy as np
+import pytest
+
+from monoobs.classify import BoostedCellClassifier, CellClassifier
+from monoobs.cli import main
+from monoobs.dataset import read_labelled_set
+from monoobs.evaluate import evaluate
+from monoobs.extract import FeatureExtractor
+from monoobs.labels import OBJECT, WALL
+from monoobs.training import (
+    cell_table,
+    choose_object_threshold,
+    domain_weights,
+    evaluate_table,
+    frame_groups,
+    load_cell_model,
+    oof_object_margins,
+    predict_table,
+    save_cell_model,
+    table_features,
+    train_model,
+)
+
+FEATS = ["brightness", "entropy", "hessian"]
+
+
+@pytest.fixture(scope="module")
+def root(tmp_path_factory):
+    from monoobs import synth
+
+    root = tmp_path_factory.mktemp("recipe_sets")
+    synth.generate(root / "a", frames=41, seed=3, size=(320, 240), every=5)
+    synth.generate(root / "b", frames=41, seed=4, size=(320, 240), every=10, scene="room")
+    synth.generate(root / "c", frames=21, seed=5, size=(320, 240), every=10)
+    return root
+
+
+@pytest.fixture(scope="module")
+def table(root):
+    return cell_table([read_labelled_set(root / n) for n in "abc"], FeatureExtractor(FEATS))
+
+
+def test_choose_object_threshold_by_hand():
+    # objects' margins sorted: -3, -1, 0, 2, 4, 5, 6, 7, 8, 9 (10 objects); 0.9 recall may
+    # miss floor(10 * 0.1) = 1 object: t is the midpoint of (-3, -1) = -2
+    m = np.array([5, -3, 0, 2, 4, -1, 6, 7, 8, 9, 10, -5], dtype=float)
+    y = np.array([3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 0, 1])
+    assert choose_object_threshold(m, y, min_recall=0.9) == pytest.approx(-2.0)
+    # 0.8 may miss 2: midpoint of (-1, 0)
+    assert choose_object_threshold(m, y, min_recall=0.8) == pytest.approx(-0.5)
+    # recall 1: just below the lowest object margin
+    t = choose_object_threshold(m, y, min_recall=1.0)
+    assert -3.0 - 1e-3 < t < -3.0
+    with pytest.raises(ValueError, match="no object"):
+        choose_object_threshold(m, np.zeros(len(m), int))
+    with pytest.raises(ValueError, match="min_recall"):
+        choose_object_threshold(m, y, min_recall=0.0)
+
+
+def test_object_threshold_shifts_the_vote_by_the_margin(table):
+    X = table_features(FeatureExtractor(FEATS).fit_raw(table.raw), table)
+    clf = BoostedCellClassifier(max_iter=20).fit(X, table.y)
+    d = clf.decision_function(X)
+    margin = clf.object_margin(d)  # d_obj - d_wall = 2 d_obj for the mirrored pair
+    np.testing.assert_allclose(margin, d[:, 1] - d[:, 0])
+    t = float(np.median(margin))
+    shifted = clf.set_params(object_threshold=t)
+    pred = shifted.predict(X)
+    np.testing.assert_array_equal(pred == OBJECT, margin > t)
+    np.testing.assert_allclose(shifted.object_margin(shifted.decision_function(X)), margin - t)
+
+
+def test_domain_weights_by_hand(table):
+    stills = frame_groups(table.subset(table.groups == "c"))
+    stills.is_video = {g: False for g in stills.is_video}
+    from monoobs.experiment import _concat_tables
+
+    both = _concat_tables(table.subset(table.groups != "c"), stills)
+    lab = both.y != 255
+    video = np.isin(both.groups, ["a", "b"])
+    w = domain_weights(both, 1.0)
+    # all stills together weigh as much as all video cells
+    assert w[lab & ~video].sum() == pytest.approx((lab & video).sum())
+    assert np.all(w[video] == 1.0)
+
+
+def test_operating_point_is_stored_and_reproduced_from_the_file(table, tmp_path):
+    spec = dict(features=FEATS, context="position,zscore", min_object_recall=0.9,
+                classifier=BoostedCellClassifier(max_iter=20, unknown_threshold=None))
+    model = train_model(table, **spec)
+    clf = model.named_steps["classifier"]
+    # the same threshold from the out-of-fold margins, recomputed here
+    ext = model.named_steps["features"]
+    X = table_features(ext, table)
+    keep = table.y != 255
+    margins = oof_object_margins(BoostedCellClassifier(max_iter=20, unknown_threshold=None),
+                                 X[keep], table.y[keep], table.groups[keep])
+    assert clf.object_threshold == pytest.approx(
+        choose_object_threshold(margins, table.y[keep], min_recall=0.9))
+    assert clf.search_results["operating_point"]["object_threshold"] == clf.object_threshold
+    # out of fold, object recall >= 0.9 at that threshold
+    assert np.mean(margins[table.y[keep] == OBJECT] > clf.object_threshold) >= 0.9
+    path = save_cell_model(model, tmp_path / "m.model", table=table, sets=["a", "b", "c"])
+    back = load_cell_model(path)
+    assert back.named_steps["classifier"].object_threshold == clf.object_threshold
+    np.testing.assert_array_equal(predict_table(back, table), predict_table(model, table))
+    # the threshold changes predictions: a plain vote gives fewer objects
+    plain = predict_table(model.set_params(classifier__object_threshold=0.0), table)
+    assert (plain == OBJECT).sum() <= (predict_table(back, table) == OBJECT).sum()
+
+
+def test_train_paper_reproduces_the_old_sigmoid_path(root, table, tmp_path, capsys):
+    out = tmp_path / "paper.model"
+    sets = [str(root / n) for n in "ab"]
+    assert main(["train", *sets, "--paper", "--out", str(out), "--quiet"]) == 0
+    capsys.readouterr()
+    # the old code path: the ten families, CellClassifier() with its defaults
+    tab = cell_table([read_labelled_set(p) for p in sets], FeatureExtractor("all"))
+    test = cell_table([read_labelled_set(root / "c")], FeatureExtractor("all"))
+    old = train_model(tab, features="all", classifier=CellClassifier())
+    new = load_cell_model(out)
+    np.testing.assert_array_equal(predict_table(new, test), predict_table(old, test))
+    want = evaluate_table(old, test, every=10)["c"].misclassification_pct
+    assert main(["evaluate", str(out), str(root / "c"), "--json", "--every", "10"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["misclassification_pct"] == pytest.approx(want)
+    assert res["recipe"]["name"] == "paper"
+
+
+def test_default_train_records_the_recipe_and_evaluate_json_keys(root, tmp_path, capsys,
+                                                                 monkeypatch):
+    from monoobs import training
+
+    # a small default recipe (three cheap families, few trees) through the real CLI path
+    small = {**training.DEFAULT_RECIPE, "features": ",".join(FEATS),
+             "clf": {**training.DEFAULT_RECIPE["clf"], "max_iter": 20}}
+    monkeypatch.setattr(training, "DEFAULT_RECIPE", small)
+    out = tmp_path / "d.model"
+    assert main(["train", str(root / "a"), str(root / "b"), "--out", str(out), "--quiet"]) == 0
+    assert "default recipe" in capsys.readouterr().out
+    from monoobs.classify import read_model_header
+
+    meta = read_model_header(out)["metadata"]
+    assert meta["recipe"]["name"] == small["name"]
+    assert meta["object_threshold"] == load_cell_model(out).named_steps["classifier"].object_threshold
+    assert main(["evaluate", str(out), str(root / "c"), "--json", "--every", "10"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    for key in ("wall_recall", "accuracy_4", "best_constant_pct", "object_recall"):
+        assert key in res and 0 <= res[key] <= (100 if key.endswith("pct") else 1)
+    # best constant: the minority share of the scored cells, computed from the masks here
+    y = cell_table([read_labelled_set(root / "c")], FeatureExtractor("brightness")).y
+    ev = evaluate(y, np.full(len(y), WALL))
+    assert res["best_constant_pct"] == pytest.approx(min(ev.misclassification_pct,
+                                                         100 - ev.misclassification_pct))
