@@ -5,6 +5,11 @@ the tables and writes ``docs/results.md`` (kept in git) and the per-frame data b
 ``results.json``, into ``--work`` (default ``/tmp/monoobs-results``; not kept in git: it is
 hundreds of KB rewritten by every run).
 
+0. Real rooms: leave one room out over the 10 real labelled frames of ``../shared/data`` (each
+   frame the test set once; trained on the other 9 + synthetic video), the default recipe of
+   ``monoobs train`` against the paper's scheme and the best constant answer.  ``--real`` runs
+   only this section (a few minutes; the features are cached under ``--work``) and splices it
+   into ``--out`` in place of the old section 0.
 1. The paper's protocol (section IV) on synthetic videos of one building (as the paper's nine
    videos were shot in one building's corridors): train on 2, test on the other 7, every 50th
    frame; Brightness / FD / BSS / All, with and without MRF smoothing, and the recommended
@@ -453,7 +458,8 @@ def real_rooms_section(say, out_json: dict, work: Path, recipes: dict[str, dict]
     results = {}
     for label, spec in recipes.items():
         t0 = time.time()
-        r = leave_one_frame_out(real, spec, extra=synth)
+        r = leave_one_frame_out(real, spec, extra=synth,
+                                progress=lambda m: print(m, flush=True))
         results[label] = r
         print(f"  {label}: LORO {r['pooled'].misclassification_pct:.1f}% in "
               f"{time.time() - t0:.0f}s", flush=True)

@@ -162,7 +162,9 @@ def run_experiment(train_dirs: Sequence[Path], test_dirs: Sequence[Path], *, eve
     evals_s: dict[str, dict[str, Evaluation]] = {s.name: {} for s in test_sets}
     chosen: dict[str, Any] = {}
     fit_s: dict[str, float] = {}
-    specs = {name: {"grid": param_grid, **_spec(v)} for name, v in experiments.items()}
+    # the paper rows' MRF weights are tuned on held-out training scores, as in docs/results.md
+    specs = {name: {"grid": param_grid, "tune_smoothing": True, **_spec(v)}
+             for name, v in experiments.items()}
     specs.update({name: dict(v) for name, v in (extra or {}).items()})
     for name, spec in specs.items():
         say(f"training {name}")

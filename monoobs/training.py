@@ -397,16 +397,15 @@ PAPER_RECIPE: dict[str, Any] = {"name": "paper", "features": "all",
 
 
 #: the default recipe of ``monoobs train`` (no options), chosen on the leave-one-room-out
-#: protocol over real frames and the unseen-building synthetic protocol (docs/results.md,
-#: docs/results-notes.md): boosted trees over the ten families, the cell's position and the
-#: families z-scored within each frame (inside the model's feature step, so one frame at a
-#: time at prediction), still-image (real) cells weighted as much as all video cells
-#: together, and the operating point (object recall >= 0.90 on out-of-fold margins)
+#: protocol over real frames (docs/results.md section 0, docs/results-notes.md): small
+#: boosted trees over the ten families and the cell's position (inside the model's feature
+#: step), still-image (real) cells weighted as much as all video cells together, no unknown
+#: label, and the operating point (object recall >= 0.90 on out-of-fold margins)
 DEFAULT_RECIPE: dict[str, Any] = {
     "name": "default-1",
     "features": "all",
-    "context_parts": "position,zscore",
-    "clf": {"model": "boosting", "max_iter": 100, "max_leaf_nodes": 15, "learning_rate": 0.1,
+    "context_parts": "position",
+    "clf": {"model": "boosting", "max_iter": 50, "max_leaf_nodes": 15, "learning_rate": 0.2,
             "unknown_threshold": None},
     "still_weight": 1.0,
     "min_object_recall": 0.9,

@@ -107,15 +107,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     x.add_argument("--out", default="experiment", help="working folder (default ./experiment)")
     x.add_argument("--videos", type=_positive, default=9)
     x.add_argument("--train", type=_positive, default=2)
-    x.add_argument("--frames", type=_positive, default=300)
+    x.add_argument("--frames", type=_positive, default=400)
     x.add_argument("--every", type=_positive, default=DEFAULT_EVERY)
-    x.add_argument("--train-every", type=_positive, default=10)
+    x.add_argument("--train-every", type=_positive, default=8)
     x.add_argument("--seed", type=int, default=1)
     x.add_argument("--building", default="1", metavar="B|none",
                    help="all videos in building B (shared wall/floor/ceiling palette and props, "
                         "as the paper's videos were shot in one building; default 1), or 'none': "
                         "every video its own palette (unseen buildings)")
-    x.add_argument("--search", action="store_true", help="grouped CV over C and gamma")
+    x.add_argument("--search", action=argparse.BooleanOptionalAction, default=True,
+                   help="grouped CV over gamma, coef0 and C of the paper rows (default on, as "
+                        "docs/results.md; --no-search: libsvm-like defaults, much worse)")
     x.add_argument("--quiet", action="store_true")
     x.set_defaults(func=run_experiment)
 

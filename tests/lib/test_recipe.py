@@ -157,3 +157,52 @@ def test_default_train_records_the_recipe_and_evaluate_json_keys(root, tmp_path,
     ev = evaluate(y, np.full(len(y), WALL))
     assert res["best_constant_pct"] == pytest.approx(min(ev.misclassification_pct,
                                                          100 - ev.misclassification_pct))
+
+
+def test_experiment_defaults_are_the_documented_protocol(tmp_path, monkeypatch):
+    """`monoobs experiment` with no options runs docs/results.md section 1: building 1, 9 videos
+    of 400 frames, training every 8th frame, the grouped-CV grid on (bench/results.py's
+    defaults, read from its own parser)."""
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    import monoobs.experiment as experiment
+
+    seen = {}
+
+    def fake_sets(root, **kw):
+        seen["sets"] = kw
+        return [tmp_path / "a"], [tmp_path / "b"]
+
+    def fake_run(train, test, **kw):
+        seen["run"] = kw
+        raise SystemExit(0)
+
+    monkeypatch.setattr(experiment, "synth_sets", fake_sets)
+    monkeypatch.setattr(experiment, "run_experiment", fake_run)
+    with pytest.raises(SystemExit):
+        main(["experiment", "--out", str(tmp_path / "e"), "--quiet"])
+    assert seen["run"]["param_grid"] == experiment.DEFAULT_GRID
+    bench = Path(__file__).resolve().parents[2] / "bench" / "results.py"
+    spec = importlib.util.spec_from_file_location("bench_results", bench)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    parsed = {}
+    monkeypatch.setattr(sys, "argv", ["results.py"])
+    import argparse
+
+    real_parse = argparse.ArgumentParser.parse_args
+
+    def grab(self, *a, **k):
+        ns = real_parse(self, *a, **k)
+        parsed.update(vars(ns))
+        raise SystemExit(0)
+
+    monkeypatch.setattr(argparse.ArgumentParser, "parse_args", grab)
+    with pytest.raises(SystemExit):
+        mod.main()
+    kw = seen["sets"]
+    assert (kw["n_videos"], kw["frames"], kw["train_every"], kw["every"], kw["building"]) == (
+        parsed["videos"], parsed["frames"], parsed["train_every"], parsed["every"],
+        parsed["building"])
