@@ -432,8 +432,10 @@ def real_rooms_tables(work: Path, *, frames: int = 400, train_every: int = 8,
     return real, synth
 
 
-def real_rooms_section(say, out_json: dict, work: Path, recipes: dict[str, dict]) -> None:
-    """Section 0: leave one room out over the 10 real frames (+ synthetic training video)."""
+def real_rooms_section(say, out_json: dict, work: Path, recipes: dict[str, dict], *,
+                       workers: int = 5) -> None:
+    """Section 0: leave one room out over the 10 real frames (+ synthetic training video);
+    the folds run on ``workers`` processes."""
     from monoobs.evaluate import Evaluation
     from monoobs.experiment import leave_one_frame_out
 
@@ -455,14 +457,18 @@ def real_rooms_section(say, out_json: dict, work: Path, recipes: dict[str, dict]
         "strongest trivial baseline). Targets (issue 16): <= 15 % misclassification, object "
         "recall >= 0.90, wall recall >= 0.70, 4-class accuracy >= 0.85.")
     say("")
+    from concurrent.futures import ProcessPoolExecutor
+
     results = {}
-    for label, spec in recipes.items():
-        t0 = time.time()
-        r = leave_one_frame_out(real, spec, extra=synth,
-                                progress=lambda m: print(m, flush=True))
-        results[label] = r
-        print(f"  {label}: LORO {r['pooled'].misclassification_pct:.1f}% in "
-              f"{time.time() - t0:.0f}s", flush=True)
+    # the folds are independent: run them side by side (single-threaded each)
+    with ProcessPoolExecutor(max_workers=workers) as ex:
+        for label, spec in recipes.items():
+            t0 = time.time()
+            r = leave_one_frame_out(real, spec, extra=synth, executor=ex,
+                                    progress=lambda m: print(m, flush=True))
+            results[label] = r
+            print(f"  {label}: LORO {r['pooled'].misclassification_pct:.1f}% in "
+                  f"{time.time() - t0:.0f}s", flush=True)
     const = next(iter(results.values()))["best_constant_pct"]
     say("| recipe | miscl.% | best constant% | object recall | wall recall | 4-class acc. | unknown % | LORO time (s) |")
     say("|---|---:|---:|---:|---:|---:|---:|---:|")

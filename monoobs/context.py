@@ -17,6 +17,9 @@ a frame.  Three vectorised blocks, computed on the rows of each frame (cells of 
     the cell's normalised row (0 top .. 1 bottom) and its distance from the vertical centre
     line (0 centre .. 1 left/right edge): where obstacles stand in a forward-looking frame.
 
+Three more parts, never in ``"all"``: ``zscore``, ``rank`` and ``mean``, the feature columns
+normalised within each frame by :func:`monoobs.normalise.frame_normalise`.
+
 ``context_features(X, rows, cols, frame_ids, groups=...)`` returns the blocks appended to nothing
 (callers ``hstack`` them to ``X``); :class:`ContextFeatureExtractor` is a
 :class:`monoobs.extract.FeatureExtractor` whose output is ``[X, context(X)]``, so a model stays a

@@ -240,35 +240,57 @@ def best_constant_pct(y: np.ndarray) -> float | None:
     return 100.0 * min(obj, 1.0 - obj)
 
 
+def _loro_fold(real: CellTable, extra: CellTable | None, spec: Mapping[str, Any], name: str,
+               smooth: bool) -> tuple[Evaluation, float | None]:
+    """One fold of :func:`leave_one_frame_out`: train without frame ``name``, score it."""
+    held = real.groups == name
+    train = real.subset(~held)
+    if extra is not None:
+        train = _concat_tables(train, extra)
+    test = real.subset(held)
+    model = train_spec(train, spec)
+    pred = predict_table(model, test, smooth=smooth)
+    return evaluate(test.y, pred), best_constant_pct(test.y)
+
+
 def leave_one_frame_out(real: CellTable, spec: Mapping[str, Any], *,
                         extra: CellTable | None = None, smooth: bool = False,
-                        progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+                        progress: Callable[[str], None] | None = None,
+                        executor: Any = None) -> dict[str, Any]:
     """Leave-one-room-out over still frames: each frame of ``real`` (one group per frame,
     :func:`monoobs.training.frame_groups`) is scored by a model trained on the other frames
     plus ``extra`` (e.g. synthetic video), with the recipe ``spec``
     (:func:`monoobs.training.train_spec`).
 
-    Returns ``{"frames": {group: Evaluation}, "pooled": Evaluation, "best_constant_pct":
-    {group: pct, "pooled": pct}, "seconds"}``; the evaluations score every labelled cell.
+    Parameters
+    ----------
+    real, extra : cell tables (``extra`` is added to every fold's training set)
+    spec : the recipe
+    smooth : MRF-smooth each test frame (spatially)
+    progress : called with one line per finished fold
+    executor : a ``concurrent.futures.Executor`` to run the folds on (they are independent);
+        ``None``: one after the other in this process
+
+    Returns
+    -------
+    dict
+        ``{"frames": {group: Evaluation}, "pooled": Evaluation, "best_constant_pct":
+        {group: pct, "pooled": pct}, "seconds"}``; every labelled cell is scored.
     """
     say = progress or (lambda s: None)
-    names = list(dict.fromkeys(real.groups.tolist()))
+    names = [str(n) for n in dict.fromkeys(real.groups.tolist())]
     if len(names) < 2:
         raise ValueError("leave-one-frame-out needs at least 2 frames (one group per frame)")
-    frames: dict[str, Evaluation] = {}
-    const: dict[str, float | None] = {}
     t0 = time.perf_counter()
-    for name in names:
-        held = real.groups == name
-        train = real.subset(~held)
-        if extra is not None:
-            train = _concat_tables(train, extra)
-        test = real.subset(held)
-        model = train_spec(train, spec)
-        pred = predict_table(model, test, smooth=smooth)
-        frames[str(name)] = evaluate(test.y, pred)
-        const[str(name)] = best_constant_pct(test.y)
-        say(f"  {name}: {frames[str(name)].misclassification_pct:.1f}%")
+    if executor is None:
+        results = [_loro_fold(real, extra, spec, n, smooth) for n in names]
+    else:
+        futures = [executor.submit(_loro_fold, real, extra, dict(spec), n, smooth) for n in names]
+        results = [f.result() for f in futures]
+    frames = {n: r[0] for n, r in zip(names, results, strict=True)}
+    const: dict[str, float | None] = {n: r[1] for n, r in zip(names, results, strict=True)}
+    for n, ev in frames.items():
+        say(f"  {n}: {ev.misclassification_pct:.1f}%")
     pooled = Evaluation.pool(list(frames.values()))
     const["pooled"] = best_constant_pct(real.y)
     return {"frames": frames, "pooled": pooled, "best_constant_pct": const,
