@@ -455,7 +455,9 @@ def real_rooms_section(say, out_json: dict, work: Path, recipes: dict[str, dict]
         "cell is scored; flow takes its no-previous-frame value (stills). Best constant% is "
         "the better of all-wall and all-object on the test cells (chosen knowing them: the "
         "strongest trivial baseline). Targets (issue 16): <= 15 % misclassification, object "
-        "recall >= 0.90, wall recall >= 0.70, 4-class accuracy >= 0.85.")
+        "recall >= 0.90, wall recall >= 0.70, 4-class accuracy >= 0.85. A recipe that answers "
+        "wall / object (both here) scores every floor and ceiling cell as wrong in 4-class "
+        "accuracy. Findings: [results-notes.md](results-notes.md).")
     say("")
     from concurrent.futures import ProcessPoolExecutor
 
