@@ -400,7 +400,9 @@ PAPER_RECIPE: dict[str, Any] = {"name": "paper", "features": "all",
 #: protocol over real frames (docs/results.md section 0, docs/results-notes.md): small
 #: boosted trees over the ten families and the cell's position (inside the model's feature
 #: step), still-image (real) cells weighted as much as all video cells together, no unknown
-#: label, and the operating point (object recall >= 0.90 on out-of-fold margins)
+#: label.  The operating point (``"min_object_recall": 0.9``: object recall >= 0.90 on
+#: out-of-fold margins) is built and tested but off: on the real rooms it overshot (object
+#: recall 0.96, wall recall 0.34, 25.8 % against 20.7 % without it; docs/results-notes.md)
 DEFAULT_RECIPE: dict[str, Any] = {
     "name": "default-1",
     "features": "all",
@@ -408,7 +410,7 @@ DEFAULT_RECIPE: dict[str, Any] = {
     "clf": {"model": "boosting", "max_iter": 50, "max_leaf_nodes": 15, "learning_rate": 0.2,
             "unknown_threshold": None},
     "still_weight": 1.0,
-    "min_object_recall": 0.9,
+    "min_object_recall": None,
 }
 
 

@@ -66,6 +66,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--search", action="store_true",
                    help="choose C and gamma (boosting: learning rate and leaves) by "
                         "cross-validation grouped by set (needs >= 2 sets)")
+    t.add_argument("--min-object-recall", type=float, default=None, metavar="R",
+                   help="default recipe: choose the operating point (a threshold on the object "
+                        "margin) by grouped CV so out-of-fold object recall is >= R (needs >= 2 "
+                        "sets); stored in the model file")
     t.add_argument("--quiet", action="store_true")
     t.set_defaults(func=run_train)
 
@@ -190,12 +194,18 @@ def run_train(args: argparse.Namespace) -> int:
     out = _output_file(args.out, "--out")
     if args.search and len(args.sets) < 2:
         raise CLIError("--search needs at least 2 sets (folds are grouped by set)")
+    if args.min_object_recall is not None and (args.paper or custom):
+        raise CLIError("--min-object-recall applies to the default recipe only")
     if not args.paper and not custom:
         # the default recipe (docs/classify.md): fixed hyper-parameters, the operating point
         # chosen by grouped CV when there are >= 2 sets
         recipe = dict(DEFAULT_RECIPE)
-        if len(args.sets) < 2:
-            recipe["min_object_recall"] = None
+        if args.min_object_recall is not None:
+            if not 0.0 < args.min_object_recall <= 1.0:
+                raise CLIError(f"--min-object-recall must be in (0, 1], got {args.min_object_recall}")
+            if len(args.sets) < 2:
+                raise CLIError("--min-object-recall needs at least 2 sets (folds are grouped by set)")
+            recipe["min_object_recall"] = args.min_object_recall
         sets = _read_sets(args.sets)
         table = _table(sets, FeatureExtractor(recipe_families(recipe)), args.quiet)
         if not args.quiet:

@@ -141,13 +141,19 @@ def test_default_train_records_the_recipe_and_evaluate_json_keys(root, tmp_path,
              "clf": {**training.DEFAULT_RECIPE["clf"], "max_iter": 20}}
     monkeypatch.setattr(training, "DEFAULT_RECIPE", small)
     out = tmp_path / "d.model"
-    assert main(["train", str(root / "a"), str(root / "b"), "--out", str(out), "--quiet"]) == 0
+    assert main(["train", str(root / "a"), str(root / "b"), "--out", str(out), "--quiet",
+                 "--min-object-recall", "0.9"]) == 0
     assert "default recipe" in capsys.readouterr().out
     from monoobs.classify import read_model_header
 
     meta = read_model_header(out)["metadata"]
     assert meta["recipe"]["name"] == small["name"]
+    assert meta["recipe"]["min_object_recall"] == 0.9
+    assert meta["search"]["operating_point"]["min_object_recall"] == 0.9
     assert meta["object_threshold"] == load_cell_model(out).named_steps["classifier"].object_threshold
+    assert main(["train", str(root / "a"), "--out", str(out), "--min-object-recall", "0.9"]) == 2
+    assert main(["train", str(root / "a"), str(root / "b"), "--paper", "--out", str(out),
+                 "--min-object-recall", "0.9"]) == 2
     assert main(["evaluate", str(out), str(root / "c"), "--json", "--every", "10"]) == 0
     res = json.loads(capsys.readouterr().out)
     for key in ("wall_recall", "accuracy_4", "best_constant_pct", "object_recall"):
