@@ -51,14 +51,14 @@ def looped_video(path: Path, n: int) -> Path:
 
 
 def train(tmp: Path) -> Path:
-    """A model as ``monoobs train`` makes it (all features, the paper's sigmoid SVMs) on a
+    """A model as ``monoobs train`` makes it by default (the default recipe, all features) on a
     synthetic 640x480 video."""
     from monoobs import synth
     from monoobs.cli import main
 
     synth.generate(tmp / "train", frames=121, seed=11, every=8)
     out = tmp / "bench.model"
-    if main(["train", str(tmp / "train"), "--features", "all", "--out", str(out), "--quiet"]) != 0:
+    if main(["train", str(tmp / "train"), "--out", str(out), "--quiet"]) != 0:
         raise SystemExit("training the benchmark model failed")
     return out
 
