@@ -82,6 +82,9 @@ def main() -> None:
     ap.add_argument("--real", action="store_true",
                     help="only section 0 (leave one room out on the real frames), spliced into "
                          "--out in place of the old section 0")
+    ap.add_argument("--randomised", default="home", metavar="PRESET|none",
+                    help="section 0 also trains the default recipe on synthetic video rendered "
+                         "with this domain-randomisation preset (default home; none: skip)")
     ap.add_argument("--out", default=str(ROOT / "docs" / "results.md"))
     ap.add_argument("--json", default=None,
                     help="where the per-frame data goes (default WORK/results.json; not in git)")
@@ -104,7 +107,8 @@ def main() -> None:
             sec.append(s)
 
         real_json: dict = {}
-        real_rooms_section(say_real, real_json, work, real_recipes())
+        real_rooms_section(say_real, real_json, work, real_recipes(),
+                           randomised=None if args.randomised == "none" else args.randomised)
         splice_section(Path(args.out), sec)
         json_path = Path(args.json) if args.json else work / "results-real.json"
         json_path.parent.mkdir(parents=True, exist_ok=True)
@@ -139,7 +143,8 @@ def main() -> None:
         "[results-notes.md](results-notes.md).")
     say("")
     try:
-        real_rooms_section(say, out_json, work, real_recipes())
+        real_rooms_section(say, out_json, work, real_recipes(),
+                           randomised=None if args.randomised == "none" else args.randomised)
     except FileNotFoundError as exc:
         say(f"(section 0 skipped: {exc})")
         say("")
@@ -405,10 +410,11 @@ def _cached_table(path: Path, key: dict, build):
 
 
 def real_rooms_tables(work: Path, *, frames: int = 400, train_every: int = 8,
-                      synth_every: int = 16):
+                      synth_every: int = 16, randomisation: str | None = None):
     """(real frames, one group per frame; synthetic training cells): the inputs of the
     leave-one-room-out protocol, cached under ``work`` (features of 10 real frames and of the two
-    unseen-building training videos, every ``synth_every``-th frame)."""
+    unseen-building training videos, every ``synth_every``-th frame; with ``randomisation``, the
+    same two videos rendered with that domain-randomisation preset, :mod:`monoobs.synth.randomise`)."""
     from monoobs.training import frame_groups
 
     real_dirs = [DATA / n for n in REAL_SETS if (DATA / n).is_dir()]
@@ -419,27 +425,40 @@ def real_rooms_tables(work: Path, *, frames: int = 400, train_every: int = 8,
            "mtimes": [max(f.stat().st_mtime for f in p.rglob("*")) for p in real_dirs]}
     real = _cached_table(work / "cache" / "real-rooms.pkl", key, lambda: frame_groups(
         cell_table([read_labelled_set(p) for p in real_dirs], FeatureExtractor(ALL_FAMILIES))))
-    u_train, _ = synth_sets(work / "unseen", n_videos=9, n_train=2, frames=frames, every=50,
-                            train_every=train_every, seed=1)
+    tag = "" if randomisation is None else f"-{randomisation}"
+    # the test videos are not used here: only the two training videos are generated
+    u_train, _ = synth_sets(work / f"unseen{tag}", n_videos=2, n_train=2, frames=frames,
+                            every=50, train_every=train_every, seed=1, randomisation=randomisation)
     skey = {"v": _REAL_CACHE, "videos": [str(p) for p in u_train], "frames": frames,
-            "train_every": train_every, "synth_every": synth_every}
+            "train_every": train_every, "synth_every": synth_every,
+            "randomisation": randomisation}
 
     def build_synth():
         t = cell_table([read_labelled_set(p) for p in u_train], FeatureExtractor(ALL_FAMILIES))
         return t.subset(t.frames % synth_every == 0)
 
-    synth = _cached_table(work / "cache" / "real-rooms-synth.pkl", skey, build_synth)
+    synth = _cached_table(work / "cache" / f"real-rooms-synth{tag}.pkl", skey, build_synth)
     return real, synth
 
 
 def real_rooms_section(say, out_json: dict, work: Path, recipes: dict[str, dict], *,
-                       workers: int = 5) -> None:
+                       workers: int = 5, randomised: str | None = "home") -> None:
     """Section 0: leave one room out over the 10 real frames (+ synthetic training video);
-    the folds run on ``workers`` processes."""
+    the folds run on ``workers`` processes.  With ``randomised`` (a preset name), the first
+    recipe is also trained with the training videos rendered under that domain randomisation
+    (a sim-to-real row, issue 16)."""
     from monoobs.evaluate import Evaluation
     from monoobs.experiment import leave_one_frame_out
 
     real, synth = real_rooms_tables(work)
+    extras = {label: synth for label in recipes}
+    if randomised is not None:
+        first = next(iter(recipes))
+        _, synth_r = real_rooms_tables(work, randomisation=randomised)
+        label_r = f"{first}, synthetic video randomised ({randomised})"
+        recipes = {first: recipes[first], label_r: recipes[first],
+                   **{k: v for k, v in recipes.items() if k != first}}
+        extras[label_r] = synth_r
     n_real = int((real.y != UNLABELLED).sum())
     n_syn = int((synth.y != UNLABELLED).sum())
     names = list(dict.fromkeys(real.groups.tolist()))
@@ -457,7 +476,12 @@ def real_rooms_section(say, out_json: dict, work: Path, recipes: dict[str, dict]
         "strongest trivial baseline). Targets (issue 16): <= 15 % misclassification, object "
         "recall >= 0.90, wall recall >= 0.70, 4-class accuracy >= 0.85. A recipe that answers "
         "wall / object (both here) scores every floor and ceiling cell as wrong in 4-class "
-        "accuracy. Findings: [results-notes.md](results-notes.md).")
+        "accuracy."
+        + ("" if randomised is None else
+           f" The row marked 'synthetic video randomised ({randomised})' trains the same recipe "
+           "with those two training videos rendered under `monoobs synth --randomise "
+           f"{randomised}` (same seeds; domain randomisation, docs/synth.md).")
+        + " Findings: [results-notes.md](results-notes.md).")
     say("")
     from concurrent.futures import ProcessPoolExecutor
 
@@ -466,7 +490,7 @@ def real_rooms_section(say, out_json: dict, work: Path, recipes: dict[str, dict]
     with ProcessPoolExecutor(max_workers=workers) as ex:
         for label, spec in recipes.items():
             t0 = time.time()
-            r = leave_one_frame_out(real, spec, extra=synth, executor=ex,
+            r = leave_one_frame_out(real, spec, extra=extras[label], executor=ex,
                                     progress=lambda m: print(m, flush=True))
             results[label] = r
             print(f"  {label}: LORO {r['pooled'].misclassification_pct:.1f}% in "

@@ -70,6 +70,7 @@ def synth_sets(root: str | os.PathLike[str], *, n_videos: int = 9, n_train: int 
                progress: Callable[[str, int, int], None] | None = None,
                extra_train: int = 0, extra_train_every: int | None = None,
                building: int | None = None,
+               randomisation: str | None = None,
                ) -> tuple[list[Path], list[Path]]:
     """Generate (or reuse) the synthetic videos; returns (training set dirs, test set dirs).
 
@@ -78,10 +79,19 @@ def synth_sets(root: str | os.PathLike[str], *, n_videos: int = 9, n_train: int 
     (default ``train_every``), after the ``n_train`` ones; the test videos do not change.
     ``building`` makes every video one of that building's (shared wall, floor and ceiling
     palette, as the paper's videos were shot in one building's corridors); ``None``: each video
-    has its own palette.
+    has its own palette.  ``randomisation`` names a domain-randomisation preset of
+    :mod:`monoobs.synth.randomise` (``"home"``, ...) applied to every video; ``None``: none (the
+    videos of docs/results.md).  A cached video is reused only when its manifest records the same
+    randomisation spec.
     """
     from monoobs import synth
     from monoobs.synth.generate import FORMAT_VERSION as SYNTH_FORMAT
+    from monoobs.synth.randomise import PRESETS
+
+    if randomisation is not None and randomisation not in PRESETS:
+        raise ValueError(f"unknown randomisation preset {randomisation!r}; expected one of "
+                         f"{', '.join(sorted(PRESETS))}")
+    spec = None if randomisation is None else PRESETS[randomisation].to_dict()
 
     root = Path(root)
     train: list[Path] = []
@@ -103,11 +113,12 @@ def synth_sets(root: str | os.PathLike[str], *, n_videos: int = 9, n_train: int 
                   and m.get("every") == step and m.get("scene") == kind
                   and list(m.get("size", [])) == list(size)
                   and m.get("building") == building
-                  and m.get("format_version") == SYNTH_FORMAT)
+                  and m.get("format_version") == SYNTH_FORMAT
+                  and (m.get("randomisation") or {}).get("spec") == spec)
         if not ok:
             cb = None if progress is None else _named_progress(progress, name)
             synth.generate(out, frames=frames, seed=vseed, size=size, every=step, scene=kind,
-                           building=building, progress=cb)
+                           building=building, randomisation=randomisation, progress=cb)
         (train if is_train else test).append(out)
     return train, test
 

@@ -130,6 +130,28 @@ def test_synth_sets_extra_training_videos(tmp_path):
     assert json.loads((train[1] / "manifest.json").read_text())["every"] == 3
 
 
+def test_synth_sets_randomised_videos_are_cached_by_their_spec(tmp_path):
+    from monoobs.experiment import synth_sets
+    from monoobs.synth.randomise import PRESETS
+
+    kw = dict(n_videos=1, n_train=1, frames=2, every=1, train_every=1, seed=3, size=(160, 120))
+    (plain,), _ = synth_sets(tmp_path, **kw)
+    img = sorted((plain / "images").iterdir())[0]
+    plain_bytes = img.read_bytes()
+    assert "randomisation" not in json.loads((plain / "manifest.json").read_text())
+    (home,), _ = synth_sets(tmp_path, randomisation="home", **kw)  # same folder, other spec
+    m = json.loads((home / "manifest.json").read_text())
+    assert m["randomisation"]["spec"] == PRESETS["home"].to_dict()
+    assert img.read_bytes() != plain_bytes  # re-rendered, not the cached plain video
+    mtime = img.stat().st_mtime_ns
+    synth_sets(tmp_path, randomisation="home", **kw)  # same spec: reused as it is
+    assert img.stat().st_mtime_ns == mtime
+    synth_sets(tmp_path, **kw)  # back to plain: rendered again, byte for byte the first
+    assert img.read_bytes() == plain_bytes
+    with pytest.raises(ValueError, match="unknown randomisation preset"):
+        synth_sets(tmp_path, randomisation="disco", **kw)
+
+
 def test_context_chosen_by_grouped_cv(table):
     clf = CellClassifier(kernel="rbf")
     model = train_model(table, features="brightness", classifier=clf,
