@@ -1,6 +1,6 @@
 """No request blocks the event loop on the database (issue #15, defect 2): while one
 annotator's long batch write holds the write lock and another's autosave waits for it,
-unrelated reads stay fast (p99 < 50 ms)."""
+unrelated reads are served while the write runs."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import httpx
 import numpy as np
 
 
-def test_reads_stay_fast_while_writes_queue(live_server, tmp_path):
+def test_reads_are_served_while_writes_queue(live_server, tmp_path):
     from monoobs.video import write_video
     from tests.live_server import add_user, create_token
 
@@ -31,7 +31,7 @@ def test_reads_stay_fast_while_writes_queue(live_server, tmp_path):
     assert len(frames) == 300
     stop = threading.Event()
 
-    write_ms: list[float] = []
+    writes: list[tuple[float, float]] = []  # (start, end) of each batch write, perf_counter
 
     def writer() -> None:  # long batch writes back to back, flipping every cell each time
         k = 0
@@ -43,7 +43,7 @@ def test_reads_stay_fast_while_writes_queue(live_server, tmp_path):
                     for row in range(f["rows"]) for col in range(f["cols"])]}
                 for f in frames]})
             assert r.status_code == 200, r.text
-            write_ms.append((time.perf_counter() - t0) * 1000)
+            writes.append((t0, time.perf_counter()))
             k += 1
 
     def autosave() -> None:
@@ -54,31 +54,41 @@ def test_reads_stay_fast_while_writes_queue(live_server, tmp_path):
                     {"row": 0, "col": 0, "label": ("wall", "floor")[k % 2]}]})
                 k += 1
 
-    def p99_of_reads(seconds: float) -> float:
-        lat = []
+    def reads(seconds: float) -> list[tuple[float, float]]:
+        spans = []
         with httpx.Client(base_url=base, timeout=30, headers=boss) as r:
             end = time.monotonic() + seconds
             while time.monotonic() < end:
                 t0 = time.perf_counter()
                 assert r.get("/api/me").status_code == 200
-                lat.append((time.perf_counter() - t0) * 1000)
+                spans.append((t0, time.perf_counter()))
                 time.sleep(0.02)
-        return statistics.quantiles(lat, n=100)[98]
+        return spans
 
-    quiet = p99_of_reads(3)
+    def p99_ms(spans: list[tuple[float, float]]) -> float:
+        return statistics.quantiles([(b - a) * 1000 for a, b in spans], n=100)[98]
+
+    quiet = reads(3)
     threads = [threading.Thread(target=writer), threading.Thread(target=autosave)]
     for t in threads:
         t.start()
     time.sleep(1.0)
-    busy = p99_of_reads(8)
+    busy = reads(8)
     stop.set()
     for t in threads:
         t.join(120)
-    # The target is 50 ms on an idle machine (bench/soak.py measures it).  Here the bar must hold
-    # on a loaded machine too: an event loop waiting on the write lock stalls a read for as long
-    # as a batch write takes (1.2-3 s before the fix), so a p99 that is a small fraction of the
-    # writes' own median, or within 4x of the quiet reads, means the reads did not wait on them.
-    assert write_ms, "no batch write finished"
-    bar = max(50.0, 4 * quiet, statistics.median(write_ms) / 3)
-    assert busy < bar, f"GET /api/me p99 {busy:.0f} ms during long writes (bar {bar:.0f} ms), " \
-        f"{quiet:.0f} ms without, batch writes {statistics.median(write_ms):.0f} ms median"
+    # Not a latency target (bench/soak.py measures p99 < 50 ms on an idle machine): a check
+    # that holds at any load.  An event loop that waits on the write lock stalls every read
+    # until the batch write holding it commits (1.2-3 s before the fix), so a read started
+    # during a write would always end after it.  Here most reads started during a write must
+    # also end during it.
+    assert len(writes) >= 2, f"only {len(writes)} batch writes finished"
+    during = [(a, b) for a, b in busy if any(ws < a < we for ws, we in writes)]
+    inside = [(a, b) for a, b in during if any(ws < a and b < we for ws, we in writes)]
+    detail = (f"{len(inside)} of {len(during)} reads started during a batch write ended before "
+              f"it; /api/me p99 {p99_ms(busy):.0f} ms during the writes, {p99_ms(quiet):.0f} ms "
+              f"without; batch writes {statistics.median([e - s for s, e in writes]) * 1000:.0f} "
+              f"ms median")
+    print(detail)
+    assert len(during) >= 10, detail
+    assert len(inside) >= 0.8 * len(during), detail
