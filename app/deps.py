@@ -22,7 +22,9 @@ from app.users import service as user_svc
 SAFE_METHODS = ("GET", "HEAD", "OPTIONS")
 
 #: a row id in a path (``/api/frames/{frame_id}``): 1 .. 2**31 - 1, else 422
-Id = Annotated[int, PathParam(ge=1, le=2**31 - 1)]
+#: the largest id or offset a request may carry (a 32-bit signed integer: every backend's INTEGER)
+MAX_ID = 2**31 - 1
+Id = Annotated[int, PathParam(ge=1, le=MAX_ID)]
 
 
 async def get_settings_dep(request: Request) -> Settings:

@@ -8,7 +8,7 @@ from urllib.parse import quote
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, RedirectResponse, Response
-from sqlalchemy.exc import IntegrityError
+from sqlalchemy.exc import DataError, IntegrityError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from app.errors import AppError
@@ -68,6 +68,16 @@ def install_error_handlers(app: FastAPI) -> None:
         return _respond(request, 409, "conflict",
                         "the request conflicts with a concurrent change (an item it refers to was "
                         "deleted or changed meanwhile); nothing was saved: reload and try again")
+
+    @app.exception_handler(OverflowError)
+    @app.exception_handler(DataError)
+    async def _out_of_range(request: Request, exc: Exception) -> Response:
+        # a number the schema let through but the database cannot hold (SQLite's OverflowError,
+        # PostgreSQL's numeric_value_out_of_range): the request's fault, not the server's
+        log.warning("value out of range on %s %s: %s", request.method, request.url.path, exc)
+        return _respond(request, 422, "validation_error",
+                        "a number in the request is out of range (ids and offsets are at most "
+                        "2147483647)")
 
     @app.exception_handler(Exception)
     async def _unexpected(request: Request, exc: Exception) -> Response:

@@ -18,7 +18,7 @@ from app.cellmodels import service as model_svc
 from app.cellmodels.scoring import score_job
 from app.cellmodels.training import check_model_file
 from app.db import write_transaction
-from app.deps import AdminDep, CurrentUserDep, Id, PageUserDep, SessionDep, SettingsDep
+from app.deps import MAX_ID, AdminDep, CurrentUserDep, Id, PageUserDep, SessionDep, SettingsDep
 from app.errors import Conflict, Invalid, NotFound, PayloadTooLarge
 from app.jobs.routes import visible_job
 from app.models import CellModel, Job, PredictionFrame
@@ -120,7 +120,7 @@ def _prediction_job(session, user, job_id: int) -> Job:
 
 @router.get("/api/jobs/{job_id}/predictions", summary="A prediction job's frames (paged)")
 def job_predictions(job_id: Id, session: SessionDep, user: CurrentUserDep,
-                    offset: Annotated[int, Query(ge=0)] = 0,
+                    offset: Annotated[int, Query(ge=0, le=MAX_ID)] = 0,
                     limit: Annotated[int, Query(ge=1, le=1000)] = 100,
                     scores: bool = False) -> dict:
     """Per frame: index, grid shape, cell labels (0 wall ... 3 object, 4 unknown) and the

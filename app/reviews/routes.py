@@ -13,7 +13,7 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse
 from pydantic import BaseModel, ConfigDict, Field
 
-from app.deps import CurrentUserDep, Id, PageUserDep, SessionDep, SettingsDep
+from app.deps import MAX_ID, CurrentUserDep, Id, PageUserDep, SessionDep, SettingsDep
 from app.errors import Conflict, NotFound
 from app.frames import service as frame_svc
 from app.jobs.routes import visible_job
@@ -54,7 +54,7 @@ def review(job_id: Id, session: SessionDep, user: CurrentUserDep,
            sort: Annotated[str, Query(max_length=20)] = "frame",
            filter: Annotated[str, Query(max_length=20)] = "all",
            max_margin: Annotated[float | None, Query()] = None,
-           offset: Annotated[int, Query(ge=0)] = 0,
+           offset: Annotated[int, Query(ge=0, le=MAX_ID)] = 0,
            limit: Annotated[int, Query(ge=1, le=500)] = 60) -> dict:
     """``step``: a multiple of the job's ``every``; ``sort``: ``frame`` | ``uncertainty``
     (lowest margin first) | ``disagreement`` (most wrong cells against the labels first);
@@ -152,15 +152,15 @@ class ConfirmIn(BaseModel):
     """Confirm these cells' pre-labels of job ``job_id`` as the caller's labels."""
 
     model_config = ConfigDict(extra="forbid")
-    job_id: int = Field(ge=1)
+    job_id: int = Field(ge=1, le=MAX_ID)
     cells: list[CellRef] = Field(max_length=100_000)
 
 
 @router.get("/api/frames/{frame_id}/prelabels", summary="A model's predictions of the frame, "
             "as pre-labels (nothing is stored)")
 def get_prelabels(frame_id: Id, session: SessionDep, user: CurrentUserDep,
-                  job_id: Annotated[int | None, Query(ge=1)] = None,
-                  model_id: Annotated[int | None, Query(ge=1)] = None) -> dict:
+                  job_id: Annotated[int | None, Query(ge=1, le=MAX_ID)] = None,
+                  model_id: Annotated[int | None, Query(ge=1, le=MAX_ID)] = None) -> dict:
     """From the latest finished prediction job of the frame's video that covers its index
     (or of ``model_id``, or job ``job_id``); unknown cells are not pre-labels."""
     frame = frame_svc.get_frame(session, user, frame_id)

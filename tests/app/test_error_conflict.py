@@ -31,3 +31,32 @@ def test_foreign_key_violation_is_a_409_and_saves_nothing(ctx):
     assert ctx.count(Label) == 0
     with ctx.session() as s:
         assert s.get(User, uid) is not None  # the session still works after the rollback
+
+
+def test_ids_too_large_for_the_database_are_a_422(ctx):
+    # found by schemathesis: a job id of 2**63 reached SQLite ("Python int too large to convert
+    # to SQLite INTEGER") and gave a 500
+    ann = ctx.user("rita-big")
+    fid = 1  # the request is refused by its schema before the frame is looked up
+    big = 2**63
+    r = ctx.client.post(f"/api/frames/{fid}/prelabels/confirm", headers=ann["headers"],
+                        json={"job_id": big, "cells": [{"row": 0, "col": 0}]})
+    assert r.status_code == 422, r.text
+    assert "job_id" in r.json()["detail"]
+    r = ctx.client.get(f"/api/frames/{fid}/prelabels?model_id={big}", headers=ann["headers"])
+    assert r.status_code == 422, r.text
+
+
+def test_an_out_of_range_number_reaching_the_database_is_a_422(ctx):
+    from sqlalchemy import text
+
+
+    def too_big(session: SessionDep) -> dict:
+        session.execute(text("SELECT CAST(:v AS INTEGER)"), {"v": 2**70}).all()
+        return {}
+
+    ann = ctx.user("rita-range")
+    ctx.app.add_api_route("/api/_test/too-big", too_big, methods=["GET"])
+    r = ctx.client.get("/api/_test/too-big", headers=ann["headers"])
+    assert r.status_code == 422, r.text
+    assert "out of range" in r.json()["detail"]
