@@ -16,3 +16,16 @@ def require(condition: bool, reason: str) -> None:
     if IN_CI:
         pytest.fail(f"required in CI: {reason}")
     pytest.skip(reason)
+
+
+def page_login(client, name: str, password: str) -> str:
+    """Log ``name`` in through the ``/login`` form on a test client (asserting the 303); returns
+    the page CSRF token that the app's forms then need."""
+    import re
+
+    page = client.get("/login")
+    token = re.search(r'name="csrf_token" value="([^"]+)"', page.text).group(1)
+    r = client.post("/login", data={"username": name, "password": password, "csrf_token": token},
+                    follow_redirects=False)
+    assert r.status_code == 303
+    return re.search(r'<meta name="csrf-token" content="([^"]+)"', client.get("/").text).group(1)

@@ -4,21 +4,11 @@ refused with the API's message, never a 500 and never stored."""
 
 from __future__ import annotations
 
-import re
-
 import pytest
 from sqlalchemy import select
 
 from app.models import Project
-
-
-def _login(client, name, password):
-    page = client.get("/login")
-    token = re.search(r'name="csrf_token" value="([^"]+)"', page.text).group(1)
-    r = client.post("/login", data={"username": name, "password": password, "csrf_token": token},
-                    follow_redirects=False)
-    assert r.status_code == 303
-    return re.search(r'<meta name="csrf-token" content="([^"]+)"', client.get("/").text).group(1)
+from tests.support import page_login
 
 
 @pytest.mark.parametrize(("field", "value", "message"), [
@@ -32,7 +22,7 @@ def test_create_form_refuses_what_the_api_refuses(ctx, project, field, value, me
     api = ctx.client.post("/api/projects", json={"name": "api", field: value},
                           headers=project["admin"]["headers"])
     assert api.status_code == 422 and message in api.json()["detail"]
-    token = _login(ctx.client, "admin", "admin-password")
+    token = page_login(ctx.client, "admin", "admin-password")
     r = ctx.client.post("/admin/projects", data={"csrf_token": token, "name": "form",
                                                   field: value}, follow_redirects=False)
     assert r.status_code == 422, r.text
@@ -42,7 +32,7 @@ def test_create_form_refuses_what_the_api_refuses(ctx, project, field, value, me
 
 
 def test_create_form_still_creates(ctx, project):
-    token = _login(ctx.client, "admin", "admin-password")
+    token = page_login(ctx.client, "admin", "admin-password")
     r = ctx.client.post("/admin/projects", data={"csrf_token": token, "name": "ok", "every": "7",
                                                   "cell_size": "", "overlap": "2"},
                         follow_redirects=False)
@@ -62,7 +52,7 @@ def test_settings_form_refuses_what_the_api_refuses(ctx, project, value, message
     api = ctx.client.patch(f"/api/projects/{pid}", json={"overlap": value},
                            headers=project["admin"]["headers"])
     assert api.status_code == 422 and message in api.json()["detail"]
-    token = _login(ctx.client, "admin", "admin-password")
+    token = page_login(ctx.client, "admin", "admin-password")
     r = ctx.client.post(f"/admin/projects/{pid}/settings",
                         data={"csrf_token": token, "overlap": value, "blind": "on"},
                         follow_redirects=False)

@@ -7,19 +7,11 @@ import re
 from markupsafe import escape
 
 from app.models import Frame, Video
-
-
-def _login(client, name, password):
-    page = client.get("/login")
-    token = re.search(r'name="csrf_token" value="([^"]+)"', page.text).group(1)
-    r = client.post("/login", data={"username": name, "password": password, "csrf_token": token},
-                    follow_redirects=False)
-    assert r.status_code == 303
-    return re.search(r'<meta name="csrf-token" content="([^"]+)"', client.get("/").text).group(1)
+from tests.support import page_login
 
 
 def test_admin_uploads_through_the_project_page(ctx, project, small_video):
-    token = _login(ctx.client, "admin", "admin-password")
+    token = page_login(ctx.client, "admin", "admin-password")
     url = f"/projects/{project['id']}/videos"
     r = ctx.client.post(url, data={"csrf_token": token, "every": "15"},
                         files={"file": ("walk.mp4", small_video.read_bytes(), "video/mp4")},
@@ -46,7 +38,7 @@ def test_admin_uploads_through_the_project_page(ctx, project, small_video):
 
 
 def test_annotator_cannot_upload_through_the_page(ctx, project, small_video, video):
-    token = _login(ctx.client, "ann1", "ann1-password")
+    token = page_login(ctx.client, "ann1", "ann1-password")
     r = ctx.client.post(f"/projects/{project['id']}/videos", data={"csrf_token": token},
                         files={"file": ("x.mp4", small_video.read_bytes(), "video/mp4")})
     assert r.status_code == 403
@@ -56,7 +48,7 @@ def test_annotator_cannot_upload_through_the_page(ctx, project, small_video, vid
 
 
 def test_index_shows_progress_and_nav(ctx, project, video):
-    _login(ctx.client, "ann1", "ann1-password")
+    page_login(ctx.client, "ann1", "ann1-password")
     page = ctx.client.get("/")
     assert 'data-testid="nav-user"' in page.text and "ann1 (annotator)" in page.text
     assert re.search(r"\d+ / \d+ frames", page.text)
@@ -64,7 +56,7 @@ def test_index_shows_progress_and_nav(ctx, project, video):
 
 
 def test_unknown_page_is_an_html_404(ctx, project):
-    _login(ctx.client, "admin", "admin-password")
+    page_login(ctx.client, "admin", "admin-password")
     r = ctx.client.get("/projects/4242")
     assert r.status_code == 404 and r.headers["content-type"].startswith("text/html")
     assert 'data-testid="error-detail"' in r.text
@@ -92,7 +84,7 @@ def test_server_timing_can_be_switched_off(settings):
 
 def test_page_and_api_uploads_refuse_the_same_bad_every(ctx, project, small_video):
     """One parser for ``every``: the page shows the API's message (no silent default)."""
-    token = _login(ctx.client, "admin", "admin-password")
+    token = page_login(ctx.client, "admin", "admin-password")
     H = project["admin"]["headers"]
     for bad, message in (("abc", "every must be an integer, got 'abc'"),
                          ("-3", "every must be in 1..100000, got -3"),
@@ -115,7 +107,7 @@ def test_page_and_api_uploads_refuse_the_same_bad_every(ctx, project, small_vide
 def test_page_deletions_need_the_typed_name(ctx, project, video):
     from app.models import Project
 
-    token = _login(ctx.client, "admin", "admin-password")
+    token = page_login(ctx.client, "admin", "admin-password")
     pid, vid = project["id"], video["video"]["id"]
     r = ctx.client.post(f"/admin/projects/{pid}/videos/{vid}/delete",
                         data={"csrf_token": token, "confirm": "clip"}, follow_redirects=False)
@@ -135,6 +127,6 @@ def test_page_deletions_need_the_typed_name(ctx, project, video):
     assert ctx.count(Project) == 0 and ctx.count(Video) == 0 and ctx.count(Frame) == 0
     assert not any(ctx.settings.frames_dir.iterdir())
     # an annotator cannot use the forms
-    ann = _login(ctx.client, "ann1", "ann1-password")
+    ann = page_login(ctx.client, "ann1", "ann1-password")
     assert ctx.client.post(f"/admin/projects/{pid}/delete",
                            data={"csrf_token": ann, "confirm": "p1"}).status_code == 403

@@ -3,20 +3,10 @@ API's schema (one validation path: the same messages as ``PATCH /api/projects/{i
 
 from __future__ import annotations
 
-import re
-
 import pytest
 
 from app.models import Project
-
-
-def _login(client, name, password):
-    page = client.get("/login")
-    token = re.search(r'name="csrf_token" value="([^"]+)"', page.text).group(1)
-    r = client.post("/login", data={"username": name, "password": password, "csrf_token": token},
-                    follow_redirects=False)
-    assert r.status_code == 303
-    return re.search(r'<meta name="csrf-token" content="([^"]+)"', client.get("/").text).group(1)
+from tests.support import page_login
 
 
 @pytest.mark.parametrize("value", ["abc", "-3", "0", "\u00b2", "100001", "2.5"])
@@ -27,7 +17,7 @@ def test_bad_every_in_the_form_gets_the_apis_message(ctx, project, value):
     assert api.status_code == 422
     message = api.json()["detail"]
     assert message.startswith("every: ")
-    token = _login(ctx.client, "admin", "admin-password")
+    token = page_login(ctx.client, "admin", "admin-password")
     r = ctx.client.post(f"/admin/projects/{pid}/settings",
                         data={"csrf_token": token, "every": value, "overlap": "1",
                               "blind": "on"}, follow_redirects=False)
@@ -39,7 +29,7 @@ def test_bad_every_in_the_form_gets_the_apis_message(ctx, project, value):
 
 def test_the_form_changes_every_for_later_uploads(ctx, project, small_video):
     pid = project["id"]
-    token = _login(ctx.client, "admin", "admin-password")
+    token = page_login(ctx.client, "admin", "admin-password")
     page = ctx.client.get(f"/admin/projects/{pid}").text
     assert 'name="every" value="10"' in page
     r = ctx.client.post(f"/admin/projects/{pid}/settings",
@@ -57,7 +47,7 @@ def test_the_form_changes_every_for_later_uploads(ctx, project, small_video):
 def test_prelabel_is_editable_in_the_form_and_the_api(ctx, project):
     pid, H = project["id"], project["admin"]["headers"]
     assert ctx.client.get(f"/api/projects/{pid}", headers=H).json()["prelabel"] is True
-    token = _login(ctx.client, "admin", "admin-password")
+    token = page_login(ctx.client, "admin", "admin-password")
     r = ctx.client.post(f"/admin/projects/{pid}/settings",  # the box unchecked: off
                         data={"csrf_token": token, "every": "10", "overlap": "1",
                               "blind": "on"}, follow_redirects=False)

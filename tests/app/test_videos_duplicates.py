@@ -4,18 +4,9 @@
 from __future__ import annotations
 
 import hashlib
-import re
 
 from app.models import Video
-
-
-def _login(client, name, password):
-    page = client.get("/login")
-    token = re.search(r'name="csrf_token" value="([^"]+)"', page.text).group(1)
-    r = client.post("/login", data={"username": name, "password": password, "csrf_token": token},
-                    follow_redirects=False)
-    assert r.status_code == 303
-    return re.search(r'<meta name="csrf-token" content="([^"]+)"', client.get("/").text).group(1)
+from tests.support import page_login
 
 
 def _post(ctx, pid, H, name, data, **params):
@@ -68,7 +59,7 @@ def test_a_background_upload_reports_duplicates_in_its_result(ctx, project, smal
 
 
 def test_the_page_warns_with_a_link_to_the_existing_video(ctx, project, small_video):
-    token = _login(ctx.client, "admin", "admin-password")
+    token = page_login(ctx.client, "admin", "admin-password")
     pid = project["id"]
     data = small_video.read_bytes()
     url = f"/projects/{pid}/videos"
