@@ -13,7 +13,7 @@ import cv2
 import numpy as np
 import pytest
 
-from tests.app.test_projects_pages import _login
+from tests.support import page_login
 
 
 def _config(html: str) -> dict:
@@ -124,7 +124,7 @@ def test_annotator_cannot_open_the_reviewer_view(ctx, project, video):
         s.commit()
     frame = video["frames"][0]
     _put(ctx, project["ann2"], frame, [{"row": 0, "col": 0, "label": "object"}])
-    _login(ctx.client, "ann1", "ann1-password")
+    page_login(ctx.client, "ann1", "ann1-password")
     page = ctx.client.get(f"/annotate/{frame['id']}")
     assert page.status_code == 200
     cfg = _config(page.text)
@@ -149,7 +149,7 @@ def test_reviewer_picker_lists_members_and_label_sources(ctx, project, video):
         u = s.query(User).filter_by(name="synth").one()
         label_svc.put_cells(s, f.video.project, f, u, [label_svc.CellEdit(0, 1, "floor")])
     _put(ctx, project["ann2"], frame, [{"row": 0, "col": 0, "label": "object"}])
-    _login(ctx.client, "rev", "rev-password")
+    page_login(ctx.client, "rev", "rev-password")
     page = ctx.client.get(f"/annotate/{frame['id']}?annotator=ann2")
     assert page.status_code == 200, page.text
     cfg = _config(page.text)
@@ -186,7 +186,7 @@ def test_project_page_states_progress_and_pages(ctx, project, n_frames, tmp_path
     _put(ctx, ann, frames[0], _all(frames[0]))
     _put(ctx, ann, frames[1], _all(frames[1])[:1])
     _put(ctx, ann, frames[60], _all(frames[60])[:3])
-    _login(ctx.client, "ann1", "ann1-password")
+    page_login(ctx.client, "ann1", "ann1-password")
     page = ctx.client.get(f"/projects/{project['id']}").text
     assert page.count('data-testid="frame-link-') == 50
     assert f'href="/projects/{project["id"]}?video={vid}&amp;page=3#video-{vid}"' in page
@@ -211,7 +211,7 @@ def test_project_page_states_progress_and_pages(ctx, project, n_frames, tmp_path
     assert last.count('data-testid="frame-link-') == n_frames - 100
     assert '<strong aria-current="page" data-testid="page-current">3</strong>' in last
     # an admin with no assignments is not told "0 / 0"
-    _login(ctx.client, "admin", "admin-password")
+    page_login(ctx.client, "admin", "admin-password")
     admin_page = ctx.client.get(f"/projects/{project['id']}").text
     assert "0 / 0" not in admin_page and "No frames are assigned to you" in admin_page
     assert "0 / 0" not in ctx.client.get("/").text
@@ -233,7 +233,7 @@ def test_long_video_pager_links_only_pages_near_the_current_one(ctx, project, vi
         s.commit()
     n = 1000 + len(video["frames"])
     pages = -(-n // 50)
-    _login(ctx.client, "ann1", "ann1-password")
+    page_login(ctx.client, "ann1", "ann1-password")
     html = ctx.client.get(f"/projects/{project['id']}?video={vid}&page=10").text
     assert html.count('data-testid="frame-link-') == 50
     linked = sorted({int(p) for p in re.findall(rf'data-testid="page-{vid}-(\d+)"', html)})
@@ -248,7 +248,7 @@ def test_last_frame_of_a_video_leads_to_the_next_video(ctx, project, video, smal
                         headers=H)
     assert r.status_code == 201, r.text
     second = ctx.client.get(f"/api/videos/{r.json()['id']}/frames", headers=H).json()
-    _login(ctx.client, "rev", "rev-password")
+    page_login(ctx.client, "rev", "rev-password")
     last = video["frames"][-1]
     cfg = _config(ctx.client.get(f"/annotate/{last['id']}?annotator=ann1").text)
     assert cfg["next_url"] is None
