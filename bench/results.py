@@ -487,7 +487,7 @@ def real_rooms_section(say, out_json: dict, work: Path, recipes: dict[str, dict]
 
     results = {}
     # the folds are independent: run them side by side (single-threaded each)
-    with ProcessPoolExecutor(max_workers=workers) as ex:
+    with ProcessPoolExecutor(max_workers=workers, initializer=_one_thread) as ex:
         for label, spec in recipes.items():
             t0 = time.time()
             r = leave_one_frame_out(real, spec, extra=extras[label], executor=ex,
@@ -520,6 +520,14 @@ def real_rooms_section(say, out_json: dict, work: Path, recipes: dict[str, dict]
                 "frames": {g: e.summary() for g, e in r["frames"].items()},
                 "best_constant_pct": r["best_constant_pct"]}
         for label, r in results.items()}
+
+
+def _one_thread() -> None:
+    """Pool initializer: one BLAS / OpenMP thread a worker (the workers already share the cores;
+    OpenMP threads of side-by-side boosted fits spin against each other, 20x the CPU)."""
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(1)
 
 
 def real_recipes() -> dict[str, dict]:

@@ -16,7 +16,9 @@ and need no scaling.  With two classes the "wall vs rest" model is the mirror im
 "object vs rest" one (same data, labels swapped), so only the object model is fitted and
 ``d_wall = -d_object`` (the SVMs fit both, and they too come out mirror images).
 
-Deterministic: no early stopping, no subsampling, ``random_state`` fixed.
+Deterministic: no early stopping, no subsampling, ``random_state`` fixed.  The features are binned
+once per fit by weighted quantiles (:mod:`monoobs.classify.binning`, the rule scikit-learn uses, ~25x
+faster with sample weights) and the fitted trees split on feature values, as usual.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ from sklearn.ensemble import HistGradientBoostingClassifier
 from sklearn.utils.validation import check_is_fitted, validate_data
 
 from monoobs.classify.base import VoteClassifier
+from monoobs.classify.binning import bin_columns, quantile_thresholds, thresholds_to_raw
 
 __all__ = ["BoostedCellClassifier"]
 
@@ -152,13 +155,19 @@ class BoostedCellClassifier(VoteClassifier):
             sw = sw[y_all != 255] if y_all.dtype.kind in "iuf" else sw
         X, y, groups, n_dropped = self._prepare_fit(X, y, groups)
         targets = self.classes_[1:] if len(self.classes_) == 2 else self.classes_
+        # bin once for every per-class model, weighted by the rows' weights (monoobs.classify.binning:
+        # scikit-learn's own weighted binning costs ~25x the trees), then fit on bin indices
+        edges = quantile_thresholds(X, sw)
+        X_binned = bin_columns(X, edges)
         self.estimators_ = []
         for c in targets:
             yb = (y == c).astype(np.int64)
             w = self._weights(y, yb)
             if sw is not None:
                 w = sw if w is None else w * sw
-            self.estimators_.append(self._hgb().fit(X, yb, sample_weight=w))
+            est = self._hgb().fit(X_binned, yb, sample_weight=w)
+            thresholds_to_raw(est, edges)
+            self.estimators_.append(est)
         self.n_iter_ = np.array([e.n_iter_ for e in self.estimators_])
         self.training_summary_ = self._summary(
             y, n_dropped, groups, n_trees=int(sum(e.n_iter_ for e in self.estimators_)))
