@@ -47,6 +47,7 @@ from monoobs.extract import FeatureExtractor  # noqa: E402
 from monoobs.features import FAMILIES  # noqa: E402
 from monoobs.labels import UNLABELLED, collapse_wall_object, label_name  # noqa: E402
 from monoobs.training import (  # noqa: E402
+    DEFAULT_RECIPE,
     cell_table,
     evaluate_table,
     make_classifier,
@@ -323,6 +324,9 @@ def main() -> None:
                                                  "smoothing": weights_best},
         "All, sigmoid (2 scenes)": {"clf": dict(sig_params), "smoothing": weights_all},
         f"{best_name} (2 scenes)": {**best_spec, "smoothing": weights_best, "clf": dict(best_params)},
+        # what `monoobs train` trains with no options (issue 16: this protocol, 8 scenes, <= 15 %)
+        f"default recipe ({DEFAULT_RECIPE['name']}) (2 scenes)":
+            {k: DEFAULT_RECIPE[k] for k in ("features", "context_parts", "clf")},
     }
     un, un_extra = run(unseen, table=u_test, train_table=u_train)
     wide_rows: dict[str, dict] = {
@@ -330,6 +334,8 @@ def main() -> None:
             unseen["Brightness, boosted trees (2 scenes)"],
         f"All, sigmoid ({2 + args.extra_train} scenes)": unseen["All, sigmoid (2 scenes)"],
         f"{best_name} ({2 + args.extra_train} scenes)": unseen[f"{best_name} (2 scenes)"],
+        f"default recipe ({DEFAULT_RECIPE['name']}) ({2 + args.extra_train} scenes)":
+            unseen[f"default recipe ({DEFAULT_RECIPE['name']}) (2 scenes)"],
     }
     wd, wd_extra = run(wide_rows, table=u_test, train_table=wide)
     merged = _merge_tables(un, wd)
