@@ -1,0 +1,261 @@
+"""Screen recipe variants on the real rooms: leave one room out, fast (issue 16).
+
+    python bench/real_variants.py [--work /tmp/acc-results] [--only NAME ...]
+
+The inputs of section 0 of docs/results.md (10 real frames, one room each, plus 2,400 cells of
+synthetic training video: ``bench/results.py``'s ``real_rooms_tables``, cached under ``--work``).
+Unlike section 0, the feature extractor (its PCA bases) is fitted **once on all cells**, the test
+room's included (label-free, but transductive), so one variant takes seconds instead of a full
+``train_spec`` per fold: a screen, not the protocol.  A variant that helps here is then measured
+by ``bench/results.py --real``.  Every variant is the default recipe
+(:data:`monoobs.training.DEFAULT_RECIPE`) with one change.
+
+``colour`` variants add 14 per-cell colour statistics from the colour image (CIE Lab mean and
+standard deviation, HSV saturation mean and standard deviation, chroma, the Lab mean minus the
+frame's median cell, its chroma distance and lightness distance): not part of the library's
+grey-level features, screened to see whether colour would be worth adding.
+
+``--self-training`` screens self-training instead: each fold's model labels the cells of every
+5th frame of the unlabelled bedroom video (``sam2-bedroom-video``, 40 frames, 2,880 cells, scored
+as stills like the test rooms), keeps the cells whose label agrees with the previous and next
+sampled frame and whose object margin is among the most confident ``--pseudo-fraction`` of
+those, and refits with them weighted ``pw`` times the real cells (in total).
+
+Prints one line a variant: pooled misclassification %, object and wall recall, 4-class
+accuracy, and the per-frame misclassification %; with 430 test cells one point is ~4 cells and
+the standard error of a ~21 % rate is ~2 points.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "bench"))
+
+import numpy as np  # noqa: E402
+
+#: name -> changes to the default recipe ("ctx": context parts or None, "features", "clf":
+#: classifier parameters, "still_weight", "synth": False = no synthetic cells, "colour": "add")
+VARIANTS: dict[str, dict[str, Any]] = {
+    "default recipe": {},
+    "4-class (mode four)": {"clf": {"mode": "four"}},
+    "no context": {"ctx": None},
+    "+ frame (minus frame median)": {"ctx": "frame,position"},
+    "+ neighbour differences": {"ctx": "neighbour,position"},
+    "+ frame + neighbour": {"ctx": "all"},
+    "+ per-frame z-score": {"ctx": "position,zscore"},
+    "+ per-frame rank": {"ctx": "position,rank"},
+    "+ minus frame mean": {"ctx": "position,mean"},
+    "real cells only": {"synth": False},
+    "still weight 0.3": {"still_weight": 0.3},
+    "still weight 3": {"still_weight": 3.0},
+    "no domain weights": {"still_weight": None},
+    "min_samples_leaf 5": {"clf": {"min_samples_leaf": 5}},
+    "min_samples_leaf 40": {"clf": {"min_samples_leaf": 40}},
+    "100 trees, rate 0.1": {"clf": {"max_iter": 100, "learning_rate": 0.1}},
+    "7 leaves": {"clf": {"max_leaf_nodes": 7}},
+    "L2 1.0": {"clf": {"l2_regularization": 1.0}},
+    "without BSS": {"features": ["hog", "e1", "ehog", "hessian", "moments", "texture", "flow",
+                                 "entropy", "hist_pca"]},
+    **{f"{f} only": {"features": [f]} for f in
+       ("hog", "e1", "ehog", "hessian", "moments", "texture", "entropy", "hist_pca", "bss")},
+    "+ colour": {"colour": "add"},
+    "+ colour, still weight 3": {"colour": "add", "still_weight": 3.0},
+    "+ colour, 4-class": {"colour": "add", "clf": {"mode": "four"}},
+    "+ colour, real cells only": {"colour": "add", "synth": False},
+}
+
+
+def cell_colour(bgr: np.ndarray) -> np.ndarray:
+    """14 colour statistics per 80x80 cell of a BGR frame, cells in row-major order."""
+    import cv2
+
+    from monoobs.grid import cell_stack
+
+    lab = cell_stack(cv2.cvtColor(bgr, cv2.COLOR_BGR2LAB).astype(np.float32))
+    hsv = cell_stack(cv2.cvtColor(bgr, cv2.COLOR_BGR2HSV).astype(np.float32))
+    n = lab.shape[0]
+    lab, hsv = lab.reshape(n, -1, 3), hsv.reshape(n, -1, 3)
+    mean, std = lab.mean(1), lab.std(1)
+    sat, sat_std = hsv[:, :, 1].mean(1), hsv[:, :, 1].std(1)
+    chroma = np.hypot(mean[:, 1] - 128, mean[:, 2] - 128)
+    d = mean - np.median(mean, axis=0)
+    return np.column_stack([mean, std, sat, sat_std, chroma, d,
+                            np.linalg.norm(d[:, 1:], axis=1), np.abs(d[:, 0])])
+
+
+def colour_rows(table: Any, sets: list[Any], *, real: bool) -> np.ndarray:
+    """The colour statistics of every row of a cell table made from ``sets``."""
+    by_frame = {}
+    for ls in sets:
+        for i, item in enumerate(ls):
+            index = int(item.stem) if item.stem.isdigit() else i
+            by_frame[(ls.name, index)] = cell_colour(item.image(color=True))
+    out = np.zeros((len(table.y), 14))
+    names = np.array([str(g).rsplit("/", 1)[0] if real else str(g) for g in table.groups])
+    for key, C in by_frame.items():
+        idx = np.flatnonzero((names == key[0]) & (table.frames == key[1]))
+        if idx.size == 0:
+            continue
+        ncols = int(table.cols[idx].max()) + 1
+        out[idx] = C[table.rows[idx] * ncols + table.cols[idx]]
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--work", default="/tmp/acc-results",
+                    help="cache of bench/results.py --real (tables, synthetic videos)")
+    ap.add_argument("--only", nargs="*", help="variant names to run (default: all)")
+    ap.add_argument("--self-training", action="store_true",
+                    help="screen self-training on the unlabelled bedroom video instead")
+    args = ap.parse_args()
+    if args.self_training:
+        self_training(Path(args.work))
+        return
+    import results as R
+    from threadpoolctl import threadpool_limits
+
+    from monoobs.context import ContextFeatureExtractor
+    from monoobs.dataset import read_labelled_set
+    from monoobs.evaluate import Evaluation, evaluate
+    from monoobs.experiment import _concat_tables
+    from monoobs.extract import FeatureExtractor
+    from monoobs.labels import UNLABELLED
+    from monoobs.training import DEFAULT_RECIPE, domain_weights, make_classifier, table_features
+
+    threadpool_limits(1)
+    work = Path(args.work)
+    real, synth = R.real_rooms_tables(work)
+    table = _concat_tables(real, synth)
+    n_real = len(real.y)
+    names = list(dict.fromkeys(real.groups.tolist()))
+    cache: dict[tuple, np.ndarray] = {}
+    colour: np.ndarray | None = None
+    print(f"load average {os.getloadavg()[0]:.1f}; {n_real} real cells, {len(synth.y)} synthetic",
+          flush=True)
+    for name, change in VARIANTS.items():
+        if args.only and name not in args.only:
+            continue
+        t0 = time.time()
+        ctx = change.get("ctx", DEFAULT_RECIPE["context_parts"])
+        fam = change.get("features", DEFAULT_RECIPE["features"])
+        key = (ctx, str(fam))
+        if key not in cache:
+            ext = FeatureExtractor(fam) if ctx is None else ContextFeatureExtractor(fam, context=ctx)
+            cache[key] = table_features(ext.fit_raw(table.raw), table)
+        X = cache[key]
+        if change.get("colour"):
+            if colour is None:
+                real_sets = [read_labelled_set(R.DATA / n) for n in R.REAL_SETS]
+                synth_sets = [read_labelled_set(work / "unseen" / n)
+                              for n in dict.fromkeys(synth.groups.tolist())]
+                colour = np.vstack([colour_rows(real, real_sets, real=True),
+                                    colour_rows(synth, synth_sets, real=False)])
+            X = np.hstack([X, colour])
+        params = {**DEFAULT_RECIPE["clf"], **change.get("clf", {})}
+        still_weight = change.get("still_weight", DEFAULT_RECIPE["still_weight"])
+        evals = []
+        for held in names:
+            test = np.zeros(len(table.y), dtype=bool)
+            test[:n_real] = real.groups == held
+            train = ~test & (table.y != UNLABELLED)
+            if change.get("synth") is False:
+                train[n_real:] = False
+            w = None if still_weight is None else domain_weights(table.subset(train), still_weight)
+            clf = make_classifier(params).fit(X[train], table.y[train], sample_weight=w)
+            evals.append(evaluate(table.y[test], clf.predict(X[test])))
+        p = Evaluation.pool(evals)
+        per = " ".join(f"{e.misclassification_pct:.0f}" for e in evals)
+        print(f"| {name} | {p.misclassification_pct:.1f} | {p.object_recall:.2f} | "
+              f"{p.wall_recall:.2f} | {p.accuracy_4:.2f} | {per} | {time.time() - t0:.0f} s |",
+              flush=True)
+
+
+def self_training(work: Path, *, fractions: tuple[float, ...] = (0.3, 0.6),
+                  pseudo_weights: tuple[float, ...] = (0.5, 1.0)) -> None:
+    """The ``--self-training`` screen (module docstring)."""
+    import results as R
+    from threadpoolctl import threadpool_limits
+
+    from monoobs.context import ContextFeatureExtractor
+    from monoobs.evaluate import Evaluation, evaluate
+    from monoobs.experiment import _concat_tables
+    from monoobs.extract import FeatureExtractor
+    from monoobs.grid import grid_shape
+    from monoobs.labels import OBJECT, UNLABELLED, WALL
+    from monoobs.training import DEFAULT_RECIPE, CellTable, make_classifier, table_features
+    from monoobs.video import read_image
+
+    threadpool_limits(1)
+    real, synth = R.real_rooms_tables(work)
+    frames = [read_image(p) for p in
+              sorted((R.DATA / "sam2-bedroom-video" / "frames").glob("*.jpg"))[::5]]
+    raw = FeatureExtractor(R.ALL_FAMILIES).raw_blocks([(f, None) for f in frames])
+    g = grid_shape(*frames[0].shape[:2])
+    per, n_f = g.rows * g.cols, len(frames)
+    r, c = np.divmod(np.arange(per), g.cols)
+    bed = CellTable(raw, np.full(n_f * per, UNLABELLED, dtype=np.int64),
+                    np.repeat(np.arange(n_f), per), np.tile(r, n_f), np.tile(c, n_f),
+                    np.full(n_f * per, "bedroom", dtype=object), {"bedroom": False},
+                    np.zeros(n_f * per), np.full(n_f * per, UNLABELLED, dtype=np.int64))
+    table = _concat_tables(_concat_tables(real, synth), bed)
+    n_real, n_synth = len(real.y), len(synth.y)
+    kind = np.zeros(len(table.y), dtype=np.int64)  # 0 real, 1 synthetic, 2 bedroom
+    kind[n_real:n_real + n_synth], kind[n_real + n_synth:] = 1, 2
+    ext = ContextFeatureExtractor("all", context=DEFAULT_RECIPE["context_parts"])
+    X = table_features(ext.fit_raw(table.raw), table)
+    bed_rows = np.flatnonzero(kind == 2)
+    names = list(dict.fromkeys(real.groups.tolist()))
+
+    def weights(rows: np.ndarray, pw: float) -> np.ndarray:
+        k = kind[rows]
+        n_v = max(int((k == 1).sum()), 1)
+        w = np.ones(len(rows))
+        w[k == 0] = n_v / max(int((k == 0).sum()), 1)  # the default's still_weight 1
+        w[k == 2] = pw * n_v / max(int((k == 2).sum()), 1)
+        return w
+
+    print(f"load average {os.getloadavg()[0]:.1f}; {len(bed_rows)} unlabelled bedroom cells",
+          flush=True)
+    for frac in (None, *fractions):
+        for pw in pseudo_weights if frac is not None else (0.0,):
+            t0 = time.time()
+            evals = []
+            for held in names:
+                test = np.zeros(len(table.y), dtype=bool)
+                test[:n_real] = real.groups == held
+                train = np.flatnonzero(~test & (table.y != UNLABELLED))
+                clf = make_classifier(DEFAULT_RECIPE["clf"]).fit(
+                    X[train], table.y[train], sample_weight=weights(train, pw))
+                if frac is not None:
+                    m = clf.object_margin(clf.decision_function(X[bed_rows]))
+                    lab = np.where(m > 0, OBJECT, WALL).reshape(n_f, -1)
+                    steady = np.zeros_like(lab, dtype=bool)
+                    steady[1:-1] = (lab[1:-1] == lab[:-2]) & (lab[1:-1] == lab[2:])
+                    steady = steady.reshape(-1)
+                    conf = np.abs(m)
+                    sel = steady & (conf >= np.quantile(conf[steady], 1 - frac))
+                    y = table.y.copy()
+                    y[bed_rows[sel]] = lab.reshape(-1)[sel]
+                    rows = np.concatenate([train, bed_rows[sel]])
+                    clf = make_classifier(DEFAULT_RECIPE["clf"]).fit(
+                        X[rows], y[rows], sample_weight=weights(rows, pw))
+                evals.append(evaluate(table.y[test], clf.predict(X[test])))
+            p = Evaluation.pool(evals)
+            name = "no self-training" if frac is None else f"pseudo-labels {frac:.0%}, weight {pw}"
+            per_frame = " ".join(f"{e.misclassification_pct:.0f}" for e in evals)
+            print(f"| {name} | {p.misclassification_pct:.1f} | {p.object_recall:.2f} | "
+                  f"{p.wall_recall:.2f} | {p.accuracy_4:.2f} | {per_frame} | "
+                  f"{time.time() - t0:.0f} s |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
