@@ -97,6 +97,26 @@ def read_image(path: str | os.PathLike[str], *, color: bool = False) -> np.ndarr
     return _to_mode(img, color)
 
 
+#: decoder threads of a sequential read (:meth:`VideoReader.frames`, :meth:`VideoReader.pairs`):
+#: those reads run beside the feature compute (a decoder thread next to one worker, or the
+#: main process next to the workers), where FFmpeg's frame threads only compete with it; one
+#: thread decodes a 640x480 frame in ~0.9 ms of CPU against ~1.2 ms spread over three threads,
+#: and the frames are the same bit for bit
+STREAM_DECODER_THREADS = 1
+
+
+def _open_stream(path: Path) -> cv2.VideoCapture:
+    """A capture for a sequential read, on :data:`STREAM_DECODER_THREADS` decoder threads
+    when the FFmpeg backend takes the setting (any backend otherwise)."""
+    if STREAM_DECODER_THREADS > 0:
+        cap = cv2.VideoCapture(str(path), cv2.CAP_FFMPEG,
+                               [cv2.CAP_PROP_N_THREADS, STREAM_DECODER_THREADS])
+        if cap.isOpened():
+            return cap
+        cap.release()
+    return cv2.VideoCapture(str(path))
+
+
 class VideoReader:
     """Read frames from a video file or a folder of numbered images.
 
@@ -186,7 +206,7 @@ class VideoReader:
             for i in range(start, end, every):
                 yield Frame(i, read_image(self._images[i], color=self.color))
             return
-        cap = cv2.VideoCapture(str(self.path))
+        cap = _open_stream(self.path)
         try:
             i = 0
             decoded_any = False
@@ -222,7 +242,7 @@ class VideoReader:
                 prev = read_image(self._images[i - 1], color=self.color) if i > 0 else None
                 yield Frame(i, read_image(self._images[i], color=self.color)), prev
             return
-        cap = cv2.VideoCapture(str(self.path))
+        cap = _open_stream(self.path)
         try:
             i = 0
             last: np.ndarray | None = None
