@@ -320,17 +320,69 @@ class _Shipment:
 # one chunk of frames on a worker
 # ----------------------------------------------------------------------------------------------
 #: a chunk: the distinct images (each sent once: with every=1 a frame is the next one's
-#: previous) and, per sampled frame, (index, position of the frame, position of prev or -1)
-Chunk = tuple[list[np.ndarray], list[tuple[int, int, int]]]
+#: previous; an image is an array, or a :class:`_Shared` reference into a frame ring for a
+#: local process pool) and, per sampled frame, (index, position of the frame, position of
+#: prev or -1)
+Chunk = tuple[list[Any], list[tuple[int, int, int]]]
 #: a chunk's result per frame: (index, labels (rows, cols) -- or the feature rows (n_cells, k)
 #: without a classifier --, scores (rows, cols, k) or None, seconds)
 RawResult = tuple[int, np.ndarray, np.ndarray | None, float]
 
 
+class _Shared(tuple[str, int, int, int, int]):
+    """A frame in a :class:`_FrameRing`: ``(segment name, byte offset, height, width,
+    segment size)`` -- what a chunk carries instead of the pixels for a local process pool."""
+
+    __slots__ = ()
+
+
+#: per-worker mappings of frame rings: segment name -> read-only mmap (two: a long-lived pool
+#: may serve jobs one after another or side by side, each with its own ring; an old job's
+#: segment is freed when the last worker mapping it lets it go)
+_RINGS: OrderedDict[str, Any] = OrderedDict()
+_RINGS_MAX = 2
+
+
+def _ring_map(name: str, size: int) -> Any:
+    import mmap
+
+    mm = _RINGS.get(name)
+    if mm is None:
+        # opened directly, not through SharedMemory(name): that would register the segment
+        # with this worker's resource tracker, which may unlink it when the worker exits
+        fd = os.open(os.path.join(_SHM_DIR, name), os.O_RDONLY)
+        try:
+            mm = mmap.mmap(fd, size, prot=mmap.PROT_READ)
+        finally:
+            os.close(fd)
+        _RINGS[name] = mm
+        while len(_RINGS) > _RINGS_MAX:
+            old = _RINGS.popitem(last=False)[1]
+            try:
+                old.close()
+            except BufferError:  # pragma: no cover - a view still alive: unmapped when freed
+                pass
+    else:
+        _RINGS.move_to_end(name)
+    return mm
+
+
+def _images_of(images: list[Any]) -> list[np.ndarray]:
+    """A chunk's images, those in a frame ring as read-only views of its segment."""
+    out = []
+    for im in images:
+        if isinstance(im, _Shared):
+            name, offset, h, w, size = im
+            out.append(np.ndarray((h, w), np.uint8, buffer=_ring_map(name, size), offset=offset))
+        else:
+            out.append(im)
+    return out
+
+
 def _classify_frames(ext: Any, clf: Any, chunk: Chunk) -> list[RawResult]:
     from monoobs.grid import grid_shape
 
-    images, items = chunk
+    images, items = _images_of(chunk[0]), chunk[1]
     cell_size, edge = int(getattr(ext, "cell_size", 80)), str(getattr(ext, "edge", "drop"))
     has_decision = hasattr(clf, "decision_function")
     out: list[RawResult] = []
@@ -448,6 +500,87 @@ class _Prefetch:
     def close(self) -> None:
         self._stop.set()
         self._thread.join(timeout=10)
+
+
+#: where POSIX shared memory segments appear as files (Linux); without it frames are pickled
+_SHM_DIR = "/dev/shm"
+
+
+class _FrameRing:
+    """Frames handed to local worker processes through shared memory instead of pickles.
+
+    One shared-memory segment of ``slots`` frames, made at the first frame (its size): the
+    decoder thread copies each grey ``uint8`` frame of a chunk into a free slot and the chunk
+    carries ``_Shared`` references (a few bytes) instead of the pixels (300 KB a 640x480 frame,
+    pickled, piped and unpickled otherwise); the slots of a chunk are free again once its
+    result is back.  A frame of another shape or type, or one that finds no free slot, is
+    sent as before, pickled.  Slots are reused last-freed first, so the pages touched stay
+    those of the frames in flight.
+    """
+
+    def __init__(self, slots: int) -> None:
+        self.slots = slots
+        self._lock = threading.Lock()
+        self._free: list[int] = []
+        self._shm: Any = None
+        self._view: np.ndarray | None = None
+        self._shape: tuple[int, int] | None = None
+        self._closed = False
+
+    def _open(self, shape: tuple[int, int]) -> bool:
+        from multiprocessing.shared_memory import SharedMemory
+
+        try:
+            shm = SharedMemory(create=True, size=self.slots * shape[0] * shape[1])
+        except OSError:  # no room in /dev/shm: pickles, as before
+            self._closed = True
+            return False
+        if not os.path.exists(os.path.join(_SHM_DIR, shm.name)):  # pragma: no cover - not Linux
+            shm.close()
+            shm.unlink()
+            self._closed = True
+            return False
+        self._shm, self._shape = shm, shape
+        self._view = np.ndarray((self.slots, *shape), np.uint8, buffer=shm.buf)
+        self._free = list(range(self.slots - 1, -1, -1))
+        return True
+
+    def share(self, chunk: Chunk) -> Chunk:
+        """``chunk`` with its frames copied into slots (decoder thread)."""
+        images, items = chunk
+        out: list[Any] = []
+        with self._lock:
+            for im in images:
+                ok = (isinstance(im, np.ndarray) and im.dtype == np.uint8 and im.ndim == 2
+                      and not self._closed
+                      and (self._shape == im.shape or (self._shape is None
+                                                        and self._open(im.shape))))
+                if not ok or not self._free:
+                    out.append(im)
+                    continue
+                slot = self._free.pop()
+                assert self._view is not None and self._shape is not None
+                self._view[slot] = im
+                h, w = self._shape
+                out.append(_Shared((self._shm.name, slot * h * w, h, w, self.slots * h * w)))
+        return out, items
+
+    def release(self, chunk: Chunk) -> None:
+        """The slots of a chunk whose result is back (or that will not run) are free."""
+        h_w = self._shape[0] * self._shape[1] if self._shape is not None else 0
+        with self._lock:
+            for im in chunk[0]:
+                if isinstance(im, _Shared) and not self._closed:
+                    self._free.append(im[1] // h_w)
+
+    def close(self) -> None:
+        with self._lock:
+            self._closed = True
+            self._view = None
+            if self._shm is not None:
+                self._shm.close()
+                self._shm.unlink()
+                self._shm = None
 
 
 # ----------------------------------------------------------------------------------------------
@@ -588,13 +721,14 @@ def _predict(reader: Any, ext: Any, clf: Any, every: int, smoothing: Smoothing |
              total: int) -> Generator[FramePrediction, None, None]:
     chunks = _chunks_of(((fr.index, fr.image, prev) for fr, prev in reader.pairs(every=every)),
                         chunk_size)
-    prefetch, source = _start(chunks, executor, decode_ahead)
+    prefetch, source, ring = _start(chunks, executor, decode_ahead, chunk_size, max_in_flight)
     smoother = (_WindowSmoother(smoothing, [int(c) for c in clf.classes_],
                                 getattr(clf, "unknown_threshold", None))
                 if smoothing is not None else None)
     done = 0
     try:
-        for raw in _raw_results(source, ext, clf, executor, cancel, max_in_flight, reader.path):
+        for raw in _raw_results(source, ext, clf, executor, cancel, max_in_flight, reader.path,
+                                ring):
             ready = (smoother.push(raw) if smoother is not None
                      else [FramePrediction(raw[0], raw[1], raw[2], raw[3])])
             for p in ready:
@@ -612,19 +746,38 @@ def _predict(reader: Any, ext: Any, clf: Any, every: int, smoothing: Smoothing |
             if progress is not None:
                 progress(done, max(total, done))
     finally:
-        if prefetch is not None:
-            prefetch.close()
+        _stop(prefetch, ring)
 
 
-def _start(chunks: Iterator[Chunk], executor: Executor | None,
-           decode_ahead: int) -> tuple[_Prefetch | None, Iterator[Chunk]]:
+def _in_flight(max_in_flight: int | None) -> int:
+    return max_in_flight or 2 * (os.cpu_count() or 2)
+
+
+def _start(chunks: Iterator[Chunk], executor: Executor | None, decode_ahead: int,
+           chunk_size: int, max_in_flight: int | None,
+           ) -> tuple[_Prefetch | None, Iterator[Chunk], _FrameRing | None]:
+    ring = None
     if executor is not None and _dask_client(executor) is None:
         # a fork-based process pool forks all its workers at its first task: that must happen
         # before the decoder thread exists (a child forked while another thread holds a lock,
         # e.g. inside the video decoder, can deadlock)
         executor.submit(_worker_stats).result()
+        if isinstance(executor, ProcessPoolExecutor) and os.path.isdir(_SHM_DIR):
+            # local processes: frames go through shared memory; enough slots for every
+            # chunk that can be alive at once (out on the pool, queued, being put and being
+            # filled), each with its frames and the previous frame of its first
+            ring = _FrameRing((_in_flight(max_in_flight) + max(decode_ahead, 1) + 2)
+                              * (chunk_size + 1))
+            chunks = map(ring.share, chunks)
     prefetch = _Prefetch(chunks, decode_ahead) if decode_ahead > 0 else None
-    return prefetch, (iter(prefetch) if prefetch is not None else chunks)
+    return prefetch, (iter(prefetch) if prefetch is not None else chunks), ring
+
+
+def _stop(prefetch: _Prefetch | None, ring: _FrameRing | None) -> None:
+    if prefetch is not None:
+        prefetch.close()
+    if ring is not None:
+        ring.close()
 
 
 def iter_features(frames: Iterable[tuple[int, np.ndarray, np.ndarray | None]], extractor: Any,
@@ -650,11 +803,12 @@ def iter_features(frames: Iterable[tuple[int, np.ndarray, np.ndarray | None]], e
     ------
     (index, ndarray (n_cells, n_features))
     """
-    prefetch, source = _start(_chunks_of(frames, chunk_size), executor, decode_ahead)
+    prefetch, source, ring = _start(_chunks_of(frames, chunk_size), executor, decode_ahead,
+                                    chunk_size, max_in_flight)
     done = 0
     try:
         for index, X, _, _ in _raw_results(source, extractor, None, executor, cancel,
-                                           max_in_flight, what):
+                                           max_in_flight, what, ring):
             done += 1
             yield index, X
             if _cancelled(cancel):
@@ -662,8 +816,7 @@ def iter_features(frames: Iterable[tuple[int, np.ndarray, np.ndarray | None]], e
         if _cancelled(cancel):
             raise Cancelled(done, done)
     finally:
-        if prefetch is not None:
-            prefetch.close()
+        _stop(prefetch, ring)
 
 
 class _RawBlocks:
@@ -744,7 +897,7 @@ def _opencv_single_threaded() -> Iterator[None]:
 
 def _raw_results(source: Iterator[Chunk], ext: Any, clf: Any, executor: Executor | None,
                  cancel: CancelCheck | None, max_in_flight: int | None,
-                 path: Any) -> Iterator[RawResult]:
+                 path: Any, ring: _FrameRing | None = None) -> Iterator[RawResult]:
     if executor is None:
         from threadpoolctl import threadpool_limits
 
@@ -764,7 +917,7 @@ def _raw_results(source: Iterator[Chunk], ext: Any, clf: Any, executor: Executor
     ship = _Shipment(executor, (ext, clf))
     submit = ship.client.submit if ship.client is not None else executor.submit
     extra: dict[str, Any] = {"pure": False} if ship.client is not None else {}
-    limit = max_in_flight or 2 * (os.cpu_count() or 2)
+    limit = _in_flight(max_in_flight)
     pending: deque[tuple[Any, Chunk]] = deque()
 
     def take() -> list[RawResult]:
@@ -773,6 +926,9 @@ def _raw_results(source: Iterator[Chunk], ext: Any, clf: Any, executor: Executor
             return fut.result()
         except Exception as exc:
             raise _note(exc, chunk, path) from None
+        finally:
+            if ring is not None:
+                ring.release(chunk)
 
     try:
         for chunk in source:
