@@ -15,6 +15,12 @@ Prints, in one run:
 
 It asserts nothing.  ``python bench/cli.py`` (full: about 15 minutes on an idle 2-core machine)
 or ``python bench/cli.py --quick`` (300 frames; memory after 100 and 300).
+
+Old against new in one run: ``--baseline DIR`` names a folder holding another version's
+``monoobs`` package (e.g. ``git archive REV monoobs | tar -x -C DIR``); every command then runs
+with that version too (``PYTHONPATH=DIR``, same interpreter and packages), new and old taking
+turns (``--repeat N`` rounds), and their outputs are compared (the CSV byte for byte, the
+``.npz`` array for array).
 """
 
 from __future__ import annotations
@@ -78,15 +84,19 @@ def _tree_cpu(session: int, seen: dict[int, float]) -> None:
             seen[int(d)] = (int(fields[11]) + int(fields[12])) / tick  # utime + stime
 
 
-def run_cli(argv: list[str]) -> tuple[float, float, float]:
+def run_cli(argv: list[str], code: Path | None = None) -> tuple[float, float, float]:
     """Wall seconds, peak RSS (MB, the main process) and CPU seconds of the whole process
     tree (main, fork server, workers: sampled from /proc every 0.1 s, each process's last
-    sample counted) of ``monoobs ARGV`` in its own session."""
+    sample counted) of ``monoobs ARGV`` in its own session; ``code``: a folder whose
+    ``monoobs`` package is run instead of this checkout's."""
     import threading
 
+    env = dict(os.environ)
+    if code is not None:
+        env["PYTHONPATH"] = os.pathsep.join([str(code), *filter(None, [env.get("PYTHONPATH")])])
     t0 = time.perf_counter()
     p = subprocess.Popen([sys.executable, "-m", "monoobs", *argv], stdout=subprocess.DEVNULL,
-                         stderr=subprocess.PIPE, start_new_session=True)
+                         stderr=subprocess.PIPE, start_new_session=True, env=env)
     seen: dict[int, float] = {}
     done = threading.Event()
 
@@ -169,13 +179,30 @@ def reference_fps(video: Path, n: int) -> tuple[float, float]:
             1000 * (time.process_time() - c0) / len(pairs))
 
 
+def same_output(a: Path, b: Path) -> bool:
+    """Whether two outputs of one command are the same: CSV bytes, or every ``.npz`` array."""
+    if a.suffix == ".csv":
+        return a.read_bytes() == b.read_bytes()
+    with np.load(a, allow_pickle=False) as x, np.load(b, allow_pickle=False) as y:
+        return sorted(x.files) == sorted(y.files) and all(
+            np.array_equal(x[k], y[k]) for k in x.files)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="300 frames; memory after 100 and 300")
     ap.add_argument("--frames", type=int, default=None, help="frames of the throughput runs")
     ap.add_argument("--ref-frames", type=int, default=None, help="frames through the naive loop")
     ap.add_argument("--workers", default="1,2", help="worker counts (default 1,2)")
+    ap.add_argument("--baseline", type=Path, default=None, metavar="DIR",
+                    help="a folder with another version's monoobs package: run every command "
+                         "with it too, in turn with this one, and compare the outputs")
+    ap.add_argument("--repeat", type=int, default=1, metavar="N",
+                    help="rounds of each command (with --baseline: new and old in turn)")
+    ap.add_argument("--no-memory", action="store_true", help="skip the RSS-by-length runs")
     args = ap.parse_args()
+    if args.baseline is not None and not (args.baseline / "monoobs" / "__init__.py").is_file():
+        raise SystemExit(f"--baseline {args.baseline}: no monoobs package there")
     frames = args.frames or (300 if args.quick else 3000)
     marks = sorted({m for m in ((100, 300) if args.quick else (100, 1000, 3000)) if m <= frames}
                    | {frames})
@@ -200,23 +227,48 @@ def main() -> None:
               f"in-process, one core: {path_fps:.1f} frames/s of CPU "
               f"(x{path_fps * ref_cpu / 1000:.0f})")
         rows = []
+        codes: list[tuple[str, Path | None]] = [("new", None)]
+        if args.baseline is not None:
+            codes.append(("old", args.baseline.resolve()))
         for cmd in ("features", "predict"):
             for w in workers:
-                out = tmp / ("f.npz" if cmd == "features" else "p.csv")
-                argv = (["features", str(video), "--every", "1", "--set", "all", "--out", str(out)]
-                        if cmd == "features" else
-                        ["predict", str(model), str(video), "--every", "1", "--smooth", "--out",
-                         str(out)])
-                dt, rss, cpu = run_cli([*argv, "--workers", str(w), "--quiet"])
-                fps = frames / dt
-                rows.append((cmd, w, fps, rss))
-                print(f"  monoobs {cmd} --workers {w}: {frames} frames in {dt:.1f} s = "
-                      f"{fps:.1f} frames/s (x{fps / ref:.0f} the reference), peak RSS {rss:.0f} MB; "
-                      f"CPU {1000 * cpu / frames:.1f} ms/frame over all its processes "
-                      f"(x{ref_cpu * frames / (1000 * cpu):.0f} the reference's)",
-                      flush=True)
-                out.unlink(missing_ok=True)
-        print("  peak RSS by video length (--workers 1; the main process, workers not counted):")
+                runs: dict[str, list[tuple[float, float, float]]] = {k: [] for k, _ in codes}
+                outs: dict[str, Path] = {}
+                for _ in range(max(1, args.repeat)):
+                    for name, code in codes:
+                        out = outs[name] = tmp / (f"{name}-" + ("f.npz" if cmd == "features"
+                                                               else "p.csv"))
+                        argv = (["features", str(video), "--every", "1", "--set", "all",
+                                 "--out", str(out)]
+                                if cmd == "features" else
+                                ["predict", str(model), str(video), "--every", "1", "--smooth",
+                                 "--out", str(out)])
+                        dt, rss, cpu = run_cli([*argv, "--workers", str(w), "--quiet"], code)
+                        runs[name].append((dt, rss, cpu))
+                        fps = frames / dt
+                        if name == "new":
+                            rows.append((cmd, w, fps, rss))
+                        label = f" [{name}]" if len(codes) > 1 else ""
+                        print(f"  monoobs {cmd} --workers {w}{label}: {frames} frames in "
+                              f"{dt:.1f} s = {fps:.1f} frames/s (x{fps / ref:.0f} the reference), "
+                              f"peak RSS {rss:.0f} MB; CPU {1000 * cpu / frames:.1f} ms/frame over "
+                              f"all its processes (x{ref_cpu * frames / (1000 * cpu):.0f} the "
+                              f"reference's); load {os.getloadavg()[0]:.2f}", flush=True)
+                if len(codes) > 1:
+                    best = {k: (frames / min(r[0] for r in v), 1000 * min(r[2] for r in v) / frames)
+                            for k, v in runs.items()}
+                    print(f"    best of {len(runs['new'])}: new {best['new'][0]:.1f} frames/s, "
+                          f"{best['new'][1]:.1f} ms/frame CPU; old {best['old'][0]:.1f} frames/s, "
+                          f"{best['old'][1]:.1f} ms/frame CPU; outputs "
+                          + ("identical" if same_output(outs["new"], outs["old"]) else "DIFFER"),
+                          flush=True)
+                for out in outs.values():
+                    out.unlink(missing_ok=True)
+        if args.no_memory:
+            marks = []
+        else:
+            print("  peak RSS by video length (--workers 1; the main process, workers not "
+                  "counted):")
         for cmd in ("features", "predict"):
             peaks = []
             for m in marks:
@@ -232,6 +284,8 @@ def main() -> None:
                 else:
                     peaks.append(run_cli([*argv, "--quiet"])[1])
                 out.unlink(missing_ok=True)
+            if not peaks:
+                continue
             growth = 100 * (peaks[-1] / peaks[0] - 1)
             print(f"    monoobs {cmd}: " + ", ".join(f"{m} frames {p:.0f} MB"
                                                     for m, p in zip(marks, peaks, strict=True))

@@ -765,9 +765,10 @@ def _start(chunks: Iterator[Chunk], executor: Executor | None, decode_ahead: int
         if isinstance(executor, ProcessPoolExecutor) and os.path.isdir(_SHM_DIR):
             # local processes: frames go through shared memory; enough slots for every
             # chunk that can be alive at once (out on the pool, queued, being put and being
-            # filled), each with its frames and the previous frame of its first
+            # filled), each with its frames and their previous frames (untouched slots cost
+            # no memory)
             ring = _FrameRing((_in_flight(max_in_flight) + max(decode_ahead, 1) + 2)
-                              * (chunk_size + 1))
+                              * 2 * chunk_size)
             chunks = map(ring.share, chunks)
     prefetch = _Prefetch(chunks, decode_ahead) if decode_ahead > 0 else None
     return prefetch, (iter(prefetch) if prefetch is not None else chunks), ring

@@ -87,6 +87,62 @@ def test_plain_process_pool_loads_the_model_once_per_worker(video, model, serial
     assert all(loads == 1 for _, loads, _ in stats)
 
 
+def test_a_local_pool_gets_the_frames_through_shared_memory(video, model, serial, monkeypatch):
+    """Frames reach a process pool's workers as references into one shared-memory segment,
+    not as pickled pixels; the answer is the same and the segment is gone at the end."""
+    import os
+
+    from monoobs import predict as pr
+
+    shared, names = [], []
+    share, start = pr._FrameRing.share, pr._FrameRing._open
+
+    def spy_share(self, chunk):
+        out = share(self, chunk)
+        shared.extend(isinstance(im, pr._Shared) for im in out[0])
+        return out
+
+    def spy_open(self, shape):
+        ok = start(self, shape)
+        names.append(self._shm.name)
+        return ok
+
+    monkeypatch.setattr(pr._FrameRing, "share", spy_share)
+    monkeypatch.setattr(pr._FrameRing, "_open", spy_open)
+    with process_pool(2, model) as pool:
+        _same(_run(video, model, executor=pool), serial)
+        _same(_run(video, model, executor=pool, every=1)[::2], serial)
+    assert len(names) == 2 and len(shared) > 40 and all(shared)
+    assert not any(os.path.exists(os.path.join(pr._SHM_DIR, n)) for n in names)
+
+
+def test_frame_ring_slots_fallback_and_close():
+    """A frame of another shape or type, or one finding no free slot, goes as the array;
+    released slots are reused; closing removes the segment."""
+    import os
+
+    from monoobs.predict import _FrameRing, _images_of, _Shared
+
+    ring = _FrameRing(3)
+    a, b, c = (np.full((4, 5), v, np.uint8) for v in (1, 2, 3))
+    odd, grey_f = np.zeros((5, 4), np.uint8), np.zeros((4, 5), np.float32)
+    images, items = ring.share(([a, b, odd, grey_f, c, a.copy()], [(0, 0, 1)]))
+    assert [isinstance(im, _Shared) for im in images] == [True, True, False, False, True, False]
+    assert items == [(0, 0, 1)]
+    for got, want in zip(_images_of(images), [a, b, odd, grey_f, c, a], strict=True):
+        np.testing.assert_array_equal(got, want)
+    assert not _images_of(images)[0].flags.writeable  # workers cannot scribble on the ring
+    ring.release((images, items))
+    again, _ = ring.share(([c], []))
+    assert isinstance(again[0], _Shared)
+    np.testing.assert_array_equal(_images_of(again)[0], c)
+    name = images[0][0]
+    assert os.path.exists(os.path.join("/dev/shm", name))
+    ring.close()
+    assert not os.path.exists(os.path.join("/dev/shm", name))
+    assert not isinstance(ring.share(([a], []))[0][0], _Shared)  # closed: pickles again
+
+
 def test_thread_pool_gives_the_same_predictions(video, model, serial):
     from concurrent.futures import ThreadPoolExecutor
 
