@@ -51,7 +51,6 @@ import time
 from collections import OrderedDict, deque
 from collections.abc import Callable, Generator, Iterable, Iterator, Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor
-from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -721,10 +720,10 @@ def _predict(reader: Any, ext: Any, clf: Any, every: int, smoothing: Smoothing |
              total: int) -> Generator[FramePrediction, None, None]:
     chunks = _chunks_of(((fr.index, fr.image, prev) for fr, prev in reader.pairs(every=every)),
                         chunk_size)
-    prefetch, source, ring = _start(chunks, executor, decode_ahead, chunk_size, max_in_flight)
     smoother = (_WindowSmoother(smoothing, [int(c) for c in clf.classes_],
                                 getattr(clf, "unknown_threshold", None))
                 if smoothing is not None else None)
+    prefetch, source, ring = _start(chunks, executor, decode_ahead, chunk_size, max_in_flight)
     done = 0
     try:
         for raw in _raw_results(source, ext, clf, executor, cancel, max_in_flight, reader.path,
@@ -756,6 +755,10 @@ def _in_flight(max_in_flight: int | None) -> int:
 def _start(chunks: Iterator[Chunk], executor: Executor | None, decode_ahead: int,
            chunk_size: int, max_in_flight: int | None,
            ) -> tuple[_Prefetch | None, Iterator[Chunk], _FrameRing | None]:
+    """The chunks' source (read ahead in a thread with ``decode_ahead``) and the frame ring
+    they go through (``None``: pickled, or in-process).  OpenCV is on one thread from here to
+    :func:`_stop`: the decoder's colour conversion and in-process features run beside other
+    work (the compute thread, or the workers), where OpenCV's own thread pool only competes."""
     ring = None
     if executor is not None and _dask_client(executor) is None:
         # a fork-based process pool forks all its workers at its first task: that must happen
@@ -770,15 +773,23 @@ def _start(chunks: Iterator[Chunk], executor: Executor | None, decode_ahead: int
             ring = _FrameRing((_in_flight(max_in_flight) + max(decode_ahead, 1) + 2)
                               * 2 * chunk_size)
             chunks = map(ring.share, chunks)
-    prefetch = _Prefetch(chunks, decode_ahead) if decode_ahead > 0 else None
+    _OPENCV_ONE.__enter__()  # left in _stop
+    try:
+        prefetch = _Prefetch(chunks, decode_ahead) if decode_ahead > 0 else None
+    except BaseException:
+        _stop(None, ring)
+        raise
     return prefetch, (iter(prefetch) if prefetch is not None else chunks), ring
 
 
 def _stop(prefetch: _Prefetch | None, ring: _FrameRing | None) -> None:
-    if prefetch is not None:
-        prefetch.close()
-    if ring is not None:
-        ring.close()
+    try:
+        if prefetch is not None:
+            prefetch.close()
+        if ring is not None:
+            ring.close()
+    finally:
+        _OPENCV_ONE.__exit__(None, None, None)
 
 
 def iter_features(frames: Iterable[tuple[int, np.ndarray, np.ndarray | None]], extractor: Any,
@@ -874,26 +885,32 @@ _CV_USERS = 0
 _CV_SAVED = 0
 
 
-@contextmanager
-def _opencv_single_threaded() -> Iterator[None]:
-    """OpenCV on one thread while any in-process prediction runs in this process; the
+class _OpenCVOnOneThread:
+    """OpenCV on one thread while any prediction or feature stream runs in this process; the
     setting found before the first one is restored when the last one ends (several may run
-    at once, e.g. jobs in a server's threads)."""
-    global _CV_USERS, _CV_SAVED
-    import cv2
+    at once, e.g. jobs in a server's threads).  Entered and left in pairs, from any thread."""
 
-    with _CV_LOCK:
-        if _CV_USERS == 0:
-            _CV_SAVED = cv2.getNumThreads()
-            cv2.setNumThreads(1)
-        _CV_USERS += 1
-    try:
-        yield
-    finally:
+    def __enter__(self) -> None:
+        global _CV_USERS, _CV_SAVED
+        import cv2
+
+        with _CV_LOCK:
+            if _CV_USERS == 0:
+                _CV_SAVED = cv2.getNumThreads()
+                cv2.setNumThreads(1)
+            _CV_USERS += 1
+
+    def __exit__(self, *exc: object) -> None:
+        global _CV_USERS
+        import cv2
+
         with _CV_LOCK:
             _CV_USERS -= 1
             if _CV_USERS == 0:
                 cv2.setNumThreads(_CV_SAVED)
+
+
+_OPENCV_ONE = _OpenCVOnOneThread()
 
 
 def _raw_results(source: Iterator[Chunk], ext: Any, clf: Any, executor: Executor | None,
@@ -904,8 +921,8 @@ def _raw_results(source: Iterator[Chunk], ext: Any, clf: Any, executor: Executor
 
         # one thread: the caller's process is one worker, frames are the parallel unit (BLAS
         # and OpenCV's own thread pools only add hand-offs on frame-sized work, and compete
-        # with the decoder thread); OpenCV's setting is restored afterwards
-        with _opencv_single_threaded(), threadpool_limits(1):
+        # with the decoder thread); OpenCV is on one thread already (_start)
+        with threadpool_limits(1):
             for chunk in source:
                 try:
                     results = _classify_frames(ext, clf, chunk)
