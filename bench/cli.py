@@ -86,7 +86,7 @@ def _tree_cpu(session: int, seen: dict[int, float]) -> None:
 
 def run_cli(argv: list[str], code: Path | None = None) -> tuple[float, float, float]:
     """Wall seconds, peak RSS (MB, the main process) and CPU seconds of the whole process
-    tree (main, fork server, workers: sampled from /proc every 0.1 s, each process's last
+    tree (main, fork server, workers: sampled from /proc every 0.05 s, each process's last
     sample counted) of ``monoobs ARGV`` in its own session; ``code``: a folder whose
     ``monoobs`` package is run instead of this checkout's."""
     import threading
@@ -101,17 +101,23 @@ def run_cli(argv: list[str], code: Path | None = None) -> tuple[float, float, fl
     done = threading.Event()
 
     def sample() -> None:
-        while not done.wait(0.1):
+        while not done.wait(0.05):
             _tree_cpu(p.pid, seen)
 
     sampler = threading.Thread(target=sample, daemon=True)
     sampler.start()
-    _, status, usage = os.wait4(p.pid, 0)
+    # wait for the exit without reaping: the zombie's /proc stat still holds its own CPU time
+    # (wait4's figure would add the children it reaped, e.g. workers it forked, which are
+    # counted from their own samples)
+    os.waitid(os.P_PID, p.pid, os.WEXITED | os.WNOWAIT)
     dt = time.perf_counter() - t0
     done.set()
     sampler.join()
+    with open(f"/proc/{p.pid}/stat") as fh:
+        fields = fh.read().rsplit(")", 1)[1].split()
+    _, status, usage = os.wait4(p.pid, 0)
     # the main process's own figure is exact; the others' last samples
-    seen[p.pid] = usage.ru_utime + usage.ru_stime
+    seen[p.pid] = (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
     err = p.stderr.read().decode() if p.stderr else ""
     p.returncode = os.waitstatus_to_exitcode(status)
     if p.returncode != 0:

@@ -228,8 +228,23 @@ _WORKER_MODULES = ("numpy", "cv2", "scipy.signal", "sklearn.decomposition", "skl
                    "monoobs.predict")
 
 
-def _pool_init(digest: str | None, blob: bytes | None) -> None:
-    _worker_init(digest, blob, opencv_threads=True)
+def _pool_init(digest: str | None, blob: bytes | None, opencv_threads: bool = True) -> None:
+    _worker_init(digest, blob, opencv_threads=opencv_threads)
+
+
+def _fork_workers(pool: ProcessPoolExecutor) -> None:
+    """Fork every worker of a fork-based pool now.  OpenCV is set to one thread around the
+    fork, so the workers inherit that setting and never call ``cv2.setNumThreads`` (which
+    can hang in a child forked while OpenCV's thread pool ran); this process's setting is
+    restored after."""
+    import cv2
+
+    saved = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        pool.submit(_worker_stats).result()  # a fork pool forks all its workers at its first task
+    finally:
+        cv2.setNumThreads(saved)
 
 
 def _worker_stats() -> tuple[int, int, list[str]]:
@@ -248,7 +263,12 @@ def process_pool(workers: int, model: Any = None, *,
     model : Pipeline or (extractor, classifier), optional
     start_method : {"forkserver", "spawn", "fork"}
         How workers start.  The default gives clean workers (safe from a process with threads,
-        such as a web server, or with OpenCV's thread pool running); ``"fork"`` starts faster.
+        such as a web server, or with OpenCV's thread pool running).  ``"fork"`` starts
+        faster: the workers are forked here, at once, from this process as it is (its
+        imports, and ``model`` already in memory: neither imported nor unpickled again), so
+        it is only for a process that runs no other thread yet and has not used OpenCV's or
+        OpenMP's thread pools (a command line's start, as ``monoobs predict`` and ``monoobs
+        features`` do).
     """
     import multiprocessing
 
@@ -261,12 +281,32 @@ def process_pool(workers: int, model: Any = None, *,
         # process's fork server is already running
         ctx.set_forkserver_preload(list(_WORKER_MODULES))
     if model is None:
+        if start_method == "fork":
+            pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_pool_init,
+                                       initargs=(None, None, False))
+            _fork_workers(pool)
+            return pool
         return ProcessPoolExecutor(workers, mp_context=ctx, initializer=_pool_init,
                                    initargs=(None, None))
-    blob = pickle.dumps(_split_model(model), protocol=pickle.HIGHEST_PROTOCOL)
+    split = _split_model(model)
+    blob = pickle.dumps(split, protocol=pickle.HIGHEST_PROTOCOL)
     digest = model_digest(blob)
-    pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_pool_init,
-                               initargs=(digest, blob))
+    if start_method == "fork":
+        # the workers inherit the model in this process's cache: nothing to unpickle
+        with _MODELS_LOCK:
+            inserted = digest not in _MODELS
+        _cache_put(digest, split)
+        try:
+            pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_pool_init,
+                                       initargs=(None, None, False))
+            _fork_workers(pool)
+        finally:
+            if inserted:
+                with _MODELS_LOCK:
+                    _MODELS.pop(digest, None)
+    else:
+        pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_pool_init,
+                                   initargs=(digest, blob))
     pool._monoobs_models = {digest}  # type: ignore[attr-defined]
     return pool
 

@@ -45,6 +45,7 @@ def run(args: argparse.Namespace) -> int:
     import itertools
     from collections import deque
 
+    from monoobs.cli.models import cli_start_method
     from monoobs.extract import FeatureExtractor, resolve_families
     from monoobs.io import FeatureTableWriter, count_input, item_meta, iter_input
     from monoobs.predict import iter_features, iter_raw_blocks, process_pool
@@ -65,7 +66,8 @@ def run(args: argparse.Namespace) -> int:
     items = iter_input(args.input, every=args.every, cell_size=args.cell_size, edge=args.edge)
     n_frames = 0
     # the pool first: a fork-based pool must fork before the decoder thread exists
-    pool = process_pool(args.workers) if args.workers > 1 else None
+    pool = (process_pool(args.workers, start_method=cli_start_method())
+            if args.workers > 1 else None)
     try:
         with tqdm(total=total, desc="features", unit="frame", disable=args.quiet) as bar:
             # 1. the first --fit-frames frames: raw blocks kept (computed on the workers too),

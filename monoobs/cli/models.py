@@ -347,6 +347,14 @@ def _csv_rows(index: int, labels: np.ndarray, scores: np.ndarray | None,
     return "".join(lines)
 
 
+def cli_start_method() -> str:
+    """How a command's worker pool starts: forked from the command on Linux (made before any
+    thread or OpenCV work: the workers start with its imports and the model in memory, where
+    a fork server would import the stack again, ~1 s of CPU and of waiting), else a fork
+    server."""
+    return "fork" if sys.platform.startswith("linux") else "forkserver"
+
+
 def _executor(args: argparse.Namespace, model: Any = None) -> tuple[Any, Callable[[], None]]:
     """The executor for frame-parallel prediction and a function that releases it (a local
     pool loads ``model`` once per worker, in its initializer)."""
@@ -372,7 +380,7 @@ def _executor(args: argparse.Namespace, model: Any = None) -> tuple[Any, Callabl
 
         return client, close
     if args.workers > 1:
-        pool = process_pool(args.workers, model)
+        pool = process_pool(args.workers, model, start_method=cli_start_method())
         return pool, pool.shutdown
     return None, lambda: None
 

@@ -79,6 +79,32 @@ def test_process_pool_with_the_model_in_its_initializer(video, model, serial):
     assert {loads for _, loads, _ in stats} == {1}
 
 
+def test_fork_pool_inherits_the_model(video, model, serial):
+    """start_method="fork" forks every worker at once with the model already in memory: the
+    same predictions, and no worker ever unpickled it."""
+    import cv2
+
+    from monoobs import predict as pr
+
+    saved = cv2.getNumThreads()
+    cv2.setNumThreads(2)
+    cv2.cvtColor(np.zeros((480, 640, 3), np.uint8), cv2.COLOR_BGR2GRAY)  # OpenCV's pool ran
+    before = dict(pr._MODELS)
+    try:
+        with process_pool(2, model, start_method="fork") as pool:
+            assert len(pool._processes) == 2  # forked in process_pool, before any thread here
+            assert cv2.getNumThreads() == 2  # this process's setting is back
+            _same(_run(video, model, executor=pool), serial)
+            stats = [pool.submit(_worker_stats).result() for _ in range(6)]
+            # the workers inherited one OpenCV thread (they never set it: that can hang)
+            assert {pool.submit(cv2.getNumThreads).result() for _ in range(4)} == {1}
+    finally:
+        cv2.setNumThreads(saved)
+    assert {loads for _, loads, _ in stats} == {0}
+    assert all(len(digests) == 1 for _, _, digests in stats)
+    assert dict(pr._MODELS) == before  # this process's cache is left as it was
+
+
 def test_plain_process_pool_loads_the_model_once_per_worker(video, model, serial):
     with ProcessPoolExecutor(2) as pool:
         _same(_run(video, model, executor=pool, every=1, max_in_flight=4)[::2], serial)
