@@ -9,8 +9,9 @@ Prints, in one run:
   --every 1 --smooth --out P.csv`` at ``--workers 1`` and ``2``, as separate processes: frames/s
   of the whole command (start-up, model load, decoding, output included) and the ratio of each
   to the reference;
-* the peak RSS of each command (``wait4``'s ``ru_maxrss``) after 100, 1,000 and 3,000 frames of
-  one video (the real 200-frame bedroom clip resized to 640x480 and looped);
+* the peak RSS of each command (its main process's ``VmHWM``, sampled every 0.05 s; not
+  ``wait4``'s ``ru_maxrss``, which Linux floors at this benchmark's own peak) after 100, 1,000
+  and 3,000 frames of one video (the real 200-frame bedroom clip resized to 640x480, looped);
 * the load average before and after (figures from a busy machine are low: compare the ratios).
 
 It asserts nothing.  ``python bench/cli.py`` (full: about 15 minutes on an idle 2-core machine)
@@ -84,6 +85,18 @@ def _tree_cpu(session: int, seen: dict[int, float]) -> None:
             seen[int(d)] = (int(fields[11]) + int(fields[12])) / tick  # utime + stime
 
 
+def _peak_rss_mb(pid: int) -> float:
+    """``VmHWM`` (peak resident set) of a live process in MB; 0 once it has exited."""
+    try:
+        with open(f"/proc/{pid}/status") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return 0.0
+
+
 def run_cli(argv: list[str], code: Path | None = None) -> tuple[float, float, float]:
     """Wall seconds, peak RSS (MB, the main process) and CPU seconds of the whole process
     tree (main, fork server, workers: sampled from /proc every 0.05 s, each process's last
@@ -98,11 +111,13 @@ def run_cli(argv: list[str], code: Path | None = None) -> tuple[float, float, fl
     p = subprocess.Popen([sys.executable, "-m", "monoobs", *argv], stdout=subprocess.DEVNULL,
                          stderr=subprocess.PIPE, start_new_session=True, env=env)
     seen: dict[int, float] = {}
+    hwm = [0.0]
     done = threading.Event()
 
     def sample() -> None:
         while not done.wait(0.05):
             _tree_cpu(p.pid, seen)
+            hwm[0] = max(hwm[0], _peak_rss_mb(p.pid))
 
     sampler = threading.Thread(target=sample, daemon=True)
     sampler.start()
@@ -122,7 +137,9 @@ def run_cli(argv: list[str], code: Path | None = None) -> tuple[float, float, fl
     p.returncode = os.waitstatus_to_exitcode(status)
     if p.returncode != 0:
         raise SystemExit(f"monoobs {' '.join(argv)} failed ({p.returncode}): {err.strip()}")
-    return dt, usage.ru_maxrss / 1024, sum(seen.values())
+    # not usage.ru_maxrss: a child's starts at its parent's peak (Linux carries the high-water
+    # mark across fork and exec), so it would never read below this benchmark's own RSS
+    return dt, hwm[0], sum(seen.values())
 
 
 def profile(model_path: Path, video: Path, n: int) -> tuple[float, float]:
