@@ -543,6 +543,8 @@ class _Prefetch:
 
 #: where POSIX shared memory segments appear as files (Linux); without it frames are pickled
 _SHM_DIR = "/dev/shm"
+#: a frame ring with room for fewer frames than this is not worth making
+_RING_MIN_SLOTS = 8
 
 
 class _FrameRing:
@@ -553,8 +555,8 @@ class _FrameRing:
     carries ``_Shared`` references (a few bytes) instead of the pixels (300 KB a 640x480 frame,
     pickled, piped and unpickled otherwise); the slots of a chunk are free again once its
     result is back.  A frame of another shape or type, or one that finds no free slot, is
-    sent as before, pickled.  Slots are reused last-freed first, so the pages touched stay
-    those of the frames in flight.
+    sent as before, pickled.  The segment's pages are reserved when it is made (at most half
+    the free room of ``/dev/shm``), so a full ``/dev/shm`` means pickles, never a SIGBUS.
     """
 
     def __init__(self, slots: int) -> None:
@@ -569,12 +571,29 @@ class _FrameRing:
     def _open(self, shape: tuple[int, int]) -> bool:
         from multiprocessing.shared_memory import SharedMemory
 
+        frame = shape[0] * shape[1]
         try:
-            shm = SharedMemory(create=True, size=self.slots * shape[0] * shape[1])
-        except OSError:  # no room in /dev/shm: pickles, as before
+            st = os.statvfs(_SHM_DIR)
+            room = st.f_bavail * st.f_frsize
+        except OSError:  # pragma: no cover - checked in _start
+            room = 0
+        # at most half the free shared memory (a container's /dev/shm may be 64 MB); fewer
+        # slots only means more frames pickled
+        self.slots = min(self.slots, room // 2 // frame)
+        if self.slots < _RING_MIN_SLOTS:
             self._closed = True
             return False
-        if not os.path.exists(os.path.join(_SHM_DIR, shm.name)):  # pragma: no cover - not Linux
+        try:
+            shm = SharedMemory(create=True, size=self.slots * frame)
+        except OSError:  # pragma: no cover - no segment: pickles, as before
+            self._closed = True
+            return False
+        try:
+            if not os.path.exists(os.path.join(_SHM_DIR, shm.name)):  # pragma: no cover
+                raise OSError("shared memory segments are not files in " + _SHM_DIR)
+            # the pages reserved now: a full /dev/shm fails here, not as SIGBUS on a write
+            os.posix_fallocate(shm._fd, 0, self.slots * frame)  # type: ignore[attr-defined]
+        except (OSError, AttributeError):  # pragma: no cover - pickles, as before
             shm.close()
             shm.unlink()
             self._closed = True
@@ -808,10 +827,11 @@ def _start(chunks: Iterator[Chunk], executor: Executor | None, decode_ahead: int
         if isinstance(executor, ProcessPoolExecutor) and os.path.isdir(_SHM_DIR):
             # local processes: frames go through shared memory; enough slots for every
             # chunk that can be alive at once (out on the pool, queued, being put and being
-            # filled), each with its frames and their previous frames (untouched slots cost
-            # no memory)
+            # filled) at every frame (each frame and the previous frame of its first; with
+            # every > 1 the previous frames of the others find no slot at times, and go
+            # pickled)
             ring = _FrameRing((_in_flight(max_in_flight) + max(decode_ahead, 1) + 2)
-                              * 2 * chunk_size)
+                              * (chunk_size + 1))
             chunks = map(ring.share, chunks)
     _OPENCV_ONE.__enter__()  # left in _stop
     try:

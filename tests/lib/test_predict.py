@@ -136,9 +136,13 @@ def test_a_local_pool_gets_the_frames_through_shared_memory(video, model, serial
     monkeypatch.setattr(pr._FrameRing, "share", spy_share)
     monkeypatch.setattr(pr._FrameRing, "_open", spy_open)
     with process_pool(2, model) as pool:
-        _same(_run(video, model, executor=pool), serial)
         _same(_run(video, model, executor=pool, every=1)[::2], serial)
-    assert len(names) == 2 and len(shared) > 40 and all(shared)
+        # at every frame every frame finds a slot
+        assert len(names) == 1 and len(shared) > 40 and all(shared)
+        shared.clear()
+        _same(_run(video, model, executor=pool), serial)
+        # every other frame: twice the images a chunk, some may go pickled
+        assert len(names) == 2 and sum(shared) > len(shared) / 2
     assert not any(os.path.exists(os.path.join(pr._SHM_DIR, n)) for n in names)
 
 
@@ -149,13 +153,14 @@ def test_frame_ring_slots_fallback_and_close():
 
     from monoobs.predict import _FrameRing, _images_of, _Shared
 
-    ring = _FrameRing(3)
+    ring = _FrameRing(8)
     a, b, c = (np.full((4, 5), v, np.uint8) for v in (1, 2, 3))
     odd, grey_f = np.zeros((5, 4), np.uint8), np.zeros((4, 5), np.float32)
-    images, items = ring.share(([a, b, odd, grey_f, c, a.copy()], [(0, 0, 1)]))
-    assert [isinstance(im, _Shared) for im in images] == [True, True, False, False, True, False]
+    images, items = ring.share(([a, b, odd, grey_f, c, *[a.copy()] * 6], [(0, 0, 1)]))
+    assert ([isinstance(im, _Shared) for im in images]
+            == [True, True, False, False, True, True, True, True, True, True, False])
     assert items == [(0, 0, 1)]
-    for got, want in zip(_images_of(images), [a, b, odd, grey_f, c, a], strict=True):
+    for got, want in zip(_images_of(images), [a, b, odd, grey_f, c, *[a] * 6], strict=True):
         np.testing.assert_array_equal(got, want)
     assert not _images_of(images)[0].flags.writeable  # workers cannot scribble on the ring
     ring.release((images, items))
