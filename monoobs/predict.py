@@ -17,6 +17,10 @@ Memory is bounded whatever the video's length: the decoder runs at most ``decode
 chunks ahead, at most ``max_in_flight`` chunks are out on the executor, and the smoother holds
 ``window + 2 * overlap`` frames of scores.
 
+On a local process pool (any ``ProcessPoolExecutor``) the frames do not travel pickled: the
+decoder thread copies them into a shared-memory ring (:class:`_FrameRing`) and a chunk carries
+only references; the workers map the segment read-only.  Other executors get the pixels.
+
 The model goes to each worker once
 -----------------------------------
 Chunks never carry the fitted model.  They carry its digest (SHA-256 of its pickle), and each
