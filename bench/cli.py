@@ -85,6 +85,23 @@ def _tree_cpu(session: int, seen: dict[int, float]) -> None:
             seen[int(d)] = (int(fields[11]) + int(fields[12])) / tick  # utime + stime
 
 
+def _env(code: Path | None) -> dict[str, str]:
+    """The environment of a ``monoobs`` command: ``code``'s package first on the path; and
+    PYTHONSAFEPATH, or ``python -m`` would put the working directory (this checkout, when the
+    benchmark runs from it) before PYTHONPATH and run this version whatever ``code`` says."""
+    env = dict(os.environ, PYTHONSAFEPATH="1")
+    if code is not None:
+        env["PYTHONPATH"] = os.pathsep.join([str(code), *filter(None, [env.get("PYTHONPATH")])])
+    return env
+
+
+def package_of(code: Path | None) -> str:
+    """Where the ``monoobs`` package a command would run comes from."""
+    return subprocess.run([sys.executable, "-c", "import monoobs; print(monoobs.__file__)"],
+                          env=_env(code), capture_output=True, text=True,
+                          check=True).stdout.strip()
+
+
 def _peak_rss_mb(pid: int) -> float:
     """``VmHWM`` (peak resident set) of a live process in MB; 0 once it has exited."""
     try:
@@ -104,9 +121,7 @@ def run_cli(argv: list[str], code: Path | None = None) -> tuple[float, float, fl
     ``monoobs`` package is run instead of this checkout's."""
     import threading
 
-    env = dict(os.environ)
-    if code is not None:
-        env["PYTHONPATH"] = os.pathsep.join([str(code), *filter(None, [env.get("PYTHONPATH")])])
+    env = _env(code)
     t0 = time.perf_counter()
     p = subprocess.Popen([sys.executable, "-m", "monoobs", *argv], stdout=subprocess.DEVNULL,
                          stderr=subprocess.PIPE, start_new_session=True, env=env)
@@ -224,8 +239,14 @@ def main() -> None:
                     help="rounds of each command (with --baseline: new and old in turn)")
     ap.add_argument("--no-memory", action="store_true", help="skip the RSS-by-length runs")
     args = ap.parse_args()
-    if args.baseline is not None and not (args.baseline / "monoobs" / "__init__.py").is_file():
-        raise SystemExit(f"--baseline {args.baseline}: no monoobs package there")
+    if args.baseline is not None:
+        if not (args.baseline / "monoobs" / "__init__.py").is_file():
+            raise SystemExit(f"--baseline {args.baseline}: no monoobs package there")
+        new_pkg, old_pkg = package_of(None), package_of(args.baseline.resolve())
+        if new_pkg == old_pkg:
+            raise SystemExit(f"--baseline {args.baseline}: the commands would import {new_pkg} "
+                             "both times")
+        print(f"new: {new_pkg}; old: {old_pkg}")
     frames = args.frames or (300 if args.quick else 3000)
     marks = sorted({m for m in ((100, 300) if args.quick else (100, 1000, 3000)) if m <= frames}
                    | {frames})
