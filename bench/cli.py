@@ -9,12 +9,19 @@ Prints, in one run:
   --every 1 --smooth --out P.csv`` at ``--workers 1`` and ``2``, as separate processes: frames/s
   of the whole command (start-up, model load, decoding, output included) and the ratio of each
   to the reference;
-* the peak RSS of each command (``wait4``'s ``ru_maxrss``) after 100, 1,000 and 3,000 frames of
-  one video (the real 200-frame bedroom clip resized to 640x480 and looped);
+* the peak RSS of each command (its main process's ``VmHWM``, sampled every 0.05 s; not
+  ``wait4``'s ``ru_maxrss``, which Linux floors at this benchmark's own peak) after 100, 1,000
+  and 3,000 frames of one video (the real 200-frame bedroom clip resized to 640x480, looped);
 * the load average before and after (figures from a busy machine are low: compare the ratios).
 
 It asserts nothing.  ``python bench/cli.py`` (full: about 15 minutes on an idle 2-core machine)
 or ``python bench/cli.py --quick`` (300 frames; memory after 100 and 300).
+
+Old against new in one run: ``--baseline DIR`` names a folder holding another version's
+``monoobs`` package (e.g. ``git archive REV monoobs | tar -x -C DIR``); every command then runs
+with that version too (``PYTHONPATH=DIR``, same interpreter and packages), new and old taking
+turns (``--repeat N`` rounds), and their outputs are compared (the CSV byte for byte, the
+``.npz`` array for array).
 """
 
 from __future__ import annotations
@@ -78,35 +85,76 @@ def _tree_cpu(session: int, seen: dict[int, float]) -> None:
             seen[int(d)] = (int(fields[11]) + int(fields[12])) / tick  # utime + stime
 
 
-def run_cli(argv: list[str]) -> tuple[float, float, float]:
+def _env(code: Path | None) -> dict[str, str]:
+    """The environment of a ``monoobs`` command: ``code``'s package first on the path; and
+    PYTHONSAFEPATH, or ``python -m`` would put the working directory (this checkout, when the
+    benchmark runs from it) before PYTHONPATH and run this version whatever ``code`` says."""
+    env = dict(os.environ, PYTHONSAFEPATH="1")
+    if code is not None:
+        env["PYTHONPATH"] = os.pathsep.join([str(code), *filter(None, [env.get("PYTHONPATH")])])
+    return env
+
+
+def package_of(code: Path | None) -> str:
+    """Where the ``monoobs`` package a command would run comes from."""
+    return subprocess.run([sys.executable, "-c", "import monoobs; print(monoobs.__file__)"],
+                          env=_env(code), capture_output=True, text=True,
+                          check=True).stdout.strip()
+
+
+def _peak_rss_mb(pid: int) -> float:
+    """``VmHWM`` (peak resident set) of a live process in MB; 0 once it has exited."""
+    try:
+        with open(f"/proc/{pid}/status") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return 0.0
+
+
+def run_cli(argv: list[str], code: Path | None = None) -> tuple[float, float, float]:
     """Wall seconds, peak RSS (MB, the main process) and CPU seconds of the whole process
-    tree (main, fork server, workers: sampled from /proc every 0.1 s, each process's last
-    sample counted) of ``monoobs ARGV`` in its own session."""
+    tree (main, fork server, workers: sampled from /proc every 0.05 s, each process's last
+    sample counted) of ``monoobs ARGV`` in its own session; ``code``: a folder whose
+    ``monoobs`` package is run instead of this checkout's."""
     import threading
 
+    env = _env(code)
     t0 = time.perf_counter()
     p = subprocess.Popen([sys.executable, "-m", "monoobs", *argv], stdout=subprocess.DEVNULL,
-                         stderr=subprocess.PIPE, start_new_session=True)
+                         stderr=subprocess.PIPE, start_new_session=True, env=env)
     seen: dict[int, float] = {}
+    hwm = [0.0]
     done = threading.Event()
 
     def sample() -> None:
-        while not done.wait(0.1):
+        while not done.wait(0.05):
             _tree_cpu(p.pid, seen)
+            hwm[0] = max(hwm[0], _peak_rss_mb(p.pid))
 
     sampler = threading.Thread(target=sample, daemon=True)
     sampler.start()
-    _, status, usage = os.wait4(p.pid, 0)
+    # wait for the exit without reaping: the zombie's /proc stat still holds its own CPU time
+    # (wait4's figure would add the children it reaped, e.g. workers it forked, which are
+    # counted from their own samples)
+    os.waitid(os.P_PID, p.pid, os.WEXITED | os.WNOWAIT)
     dt = time.perf_counter() - t0
     done.set()
     sampler.join()
+    with open(f"/proc/{p.pid}/stat") as fh:
+        fields = fh.read().rsplit(")", 1)[1].split()
+    _, status, usage = os.wait4(p.pid, 0)
     # the main process's own figure is exact; the others' last samples
-    seen[p.pid] = usage.ru_utime + usage.ru_stime
+    seen[p.pid] = (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
     err = p.stderr.read().decode() if p.stderr else ""
     p.returncode = os.waitstatus_to_exitcode(status)
     if p.returncode != 0:
         raise SystemExit(f"monoobs {' '.join(argv)} failed ({p.returncode}): {err.strip()}")
-    return dt, usage.ru_maxrss / 1024, sum(seen.values())
+    # not usage.ru_maxrss: a child's starts at its parent's peak (Linux carries the high-water
+    # mark across fork and exec), so it would never read below this benchmark's own RSS
+    return dt, hwm[0], sum(seen.values())
 
 
 def profile(model_path: Path, video: Path, n: int) -> tuple[float, float]:
@@ -169,13 +217,36 @@ def reference_fps(video: Path, n: int) -> tuple[float, float]:
             1000 * (time.process_time() - c0) / len(pairs))
 
 
+def same_output(a: Path, b: Path) -> bool:
+    """Whether two outputs of one command are the same: CSV bytes, or every ``.npz`` array."""
+    if a.suffix == ".csv":
+        return a.read_bytes() == b.read_bytes()
+    with np.load(a, allow_pickle=False) as x, np.load(b, allow_pickle=False) as y:
+        return sorted(x.files) == sorted(y.files) and all(
+            np.array_equal(x[k], y[k]) for k in x.files)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="300 frames; memory after 100 and 300")
     ap.add_argument("--frames", type=int, default=None, help="frames of the throughput runs")
     ap.add_argument("--ref-frames", type=int, default=None, help="frames through the naive loop")
     ap.add_argument("--workers", default="1,2", help="worker counts (default 1,2)")
+    ap.add_argument("--baseline", type=Path, default=None, metavar="DIR",
+                    help="a folder with another version's monoobs package: run every command "
+                         "with it too, in turn with this one, and compare the outputs")
+    ap.add_argument("--repeat", type=int, default=1, metavar="N",
+                    help="rounds of each command (with --baseline: new and old in turn)")
+    ap.add_argument("--no-memory", action="store_true", help="skip the RSS-by-length runs")
     args = ap.parse_args()
+    if args.baseline is not None:
+        if not (args.baseline / "monoobs" / "__init__.py").is_file():
+            raise SystemExit(f"--baseline {args.baseline}: no monoobs package there")
+        new_pkg, old_pkg = package_of(None), package_of(args.baseline.resolve())
+        if new_pkg == old_pkg:
+            raise SystemExit(f"--baseline {args.baseline}: the commands would import {new_pkg} "
+                             "both times")
+        print(f"new: {new_pkg}; old: {old_pkg}")
     frames = args.frames or (300 if args.quick else 3000)
     marks = sorted({m for m in ((100, 300) if args.quick else (100, 1000, 3000)) if m <= frames}
                    | {frames})
@@ -200,23 +271,48 @@ def main() -> None:
               f"in-process, one core: {path_fps:.1f} frames/s of CPU "
               f"(x{path_fps * ref_cpu / 1000:.0f})")
         rows = []
+        codes: list[tuple[str, Path | None]] = [("new", None)]
+        if args.baseline is not None:
+            codes.append(("old", args.baseline.resolve()))
         for cmd in ("features", "predict"):
             for w in workers:
-                out = tmp / ("f.npz" if cmd == "features" else "p.csv")
-                argv = (["features", str(video), "--every", "1", "--set", "all", "--out", str(out)]
-                        if cmd == "features" else
-                        ["predict", str(model), str(video), "--every", "1", "--smooth", "--out",
-                         str(out)])
-                dt, rss, cpu = run_cli([*argv, "--workers", str(w), "--quiet"])
-                fps = frames / dt
-                rows.append((cmd, w, fps, rss))
-                print(f"  monoobs {cmd} --workers {w}: {frames} frames in {dt:.1f} s = "
-                      f"{fps:.1f} frames/s (x{fps / ref:.0f} the reference), peak RSS {rss:.0f} MB; "
-                      f"CPU {1000 * cpu / frames:.1f} ms/frame over all its processes "
-                      f"(x{ref_cpu * frames / (1000 * cpu):.0f} the reference's)",
-                      flush=True)
-                out.unlink(missing_ok=True)
-        print("  peak RSS by video length (--workers 1; the main process, workers not counted):")
+                runs: dict[str, list[tuple[float, float, float]]] = {k: [] for k, _ in codes}
+                outs: dict[str, Path] = {}
+                for _ in range(max(1, args.repeat)):
+                    for name, code in codes:
+                        out = outs[name] = tmp / (f"{name}-" + ("f.npz" if cmd == "features"
+                                                               else "p.csv"))
+                        argv = (["features", str(video), "--every", "1", "--set", "all",
+                                 "--out", str(out)]
+                                if cmd == "features" else
+                                ["predict", str(model), str(video), "--every", "1", "--smooth",
+                                 "--out", str(out)])
+                        dt, rss, cpu = run_cli([*argv, "--workers", str(w), "--quiet"], code)
+                        runs[name].append((dt, rss, cpu))
+                        fps = frames / dt
+                        if name == "new":
+                            rows.append((cmd, w, fps, rss))
+                        label = f" [{name}]" if len(codes) > 1 else ""
+                        print(f"  monoobs {cmd} --workers {w}{label}: {frames} frames in "
+                              f"{dt:.1f} s = {fps:.1f} frames/s (x{fps / ref:.0f} the reference), "
+                              f"peak RSS {rss:.0f} MB; CPU {1000 * cpu / frames:.1f} ms/frame over "
+                              f"all its processes (x{ref_cpu * frames / (1000 * cpu):.0f} the "
+                              f"reference's); load {os.getloadavg()[0]:.2f}", flush=True)
+                if len(codes) > 1:
+                    best = {k: (frames / min(r[0] for r in v), 1000 * min(r[2] for r in v) / frames)
+                            for k, v in runs.items()}
+                    print(f"    best of {len(runs['new'])}: new {best['new'][0]:.1f} frames/s, "
+                          f"{best['new'][1]:.1f} ms/frame CPU; old {best['old'][0]:.1f} frames/s, "
+                          f"{best['old'][1]:.1f} ms/frame CPU; outputs "
+                          + ("identical" if same_output(outs["new"], outs["old"]) else "DIFFER"),
+                          flush=True)
+                for out in outs.values():
+                    out.unlink(missing_ok=True)
+        if args.no_memory:
+            marks = []
+        else:
+            print("  peak RSS by video length (--workers 1; the main process, workers not "
+                  "counted):")
         for cmd in ("features", "predict"):
             peaks = []
             for m in marks:
@@ -232,6 +328,8 @@ def main() -> None:
                 else:
                     peaks.append(run_cli([*argv, "--quiet"])[1])
                 out.unlink(missing_ok=True)
+            if not peaks:
+                continue
             growth = 100 * (peaks[-1] / peaks[0] - 1)
             print(f"    monoobs {cmd}: " + ", ".join(f"{m} frames {p:.0f} MB"
                                                     for m, p in zip(marks, peaks, strict=True))

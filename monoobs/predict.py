@@ -17,6 +17,10 @@ Memory is bounded whatever the video's length: the decoder runs at most ``decode
 chunks ahead, at most ``max_in_flight`` chunks are out on the executor, and the smoother holds
 ``window + 2 * overlap`` frames of scores.
 
+On a local process pool (any ``ProcessPoolExecutor``) the frames do not travel pickled: the
+decoder thread copies them into a shared-memory ring (:class:`_FrameRing`) and a chunk carries
+only references; the workers map the segment read-only.  Other executors get the pixels.
+
 The model goes to each worker once
 -----------------------------------
 Chunks never carry the fitted model.  They carry its digest (SHA-256 of its pickle), and each
@@ -51,7 +55,6 @@ import time
 from collections import OrderedDict, deque
 from collections.abc import Callable, Generator, Iterable, Iterator, Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor
-from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -229,8 +232,23 @@ _WORKER_MODULES = ("numpy", "cv2", "scipy.signal", "sklearn.decomposition", "skl
                    "monoobs.predict")
 
 
-def _pool_init(digest: str | None, blob: bytes | None) -> None:
-    _worker_init(digest, blob, opencv_threads=True)
+def _pool_init(digest: str | None, blob: bytes | None, opencv_threads: bool = True) -> None:
+    _worker_init(digest, blob, opencv_threads=opencv_threads)
+
+
+def _fork_workers(pool: ProcessPoolExecutor) -> None:
+    """Fork every worker of a fork-based pool now.  OpenCV is set to one thread around the
+    fork, so the workers inherit that setting and never call ``cv2.setNumThreads`` (which
+    can hang in a child forked while OpenCV's thread pool ran); this process's setting is
+    restored after."""
+    import cv2
+
+    saved = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        pool.submit(_worker_stats).result()  # a fork pool forks all its workers at its first task
+    finally:
+        cv2.setNumThreads(saved)
 
 
 def _worker_stats() -> tuple[int, int, list[str]]:
@@ -249,7 +267,12 @@ def process_pool(workers: int, model: Any = None, *,
     model : Pipeline or (extractor, classifier), optional
     start_method : {"forkserver", "spawn", "fork"}
         How workers start.  The default gives clean workers (safe from a process with threads,
-        such as a web server, or with OpenCV's thread pool running); ``"fork"`` starts faster.
+        such as a web server, or with OpenCV's thread pool running).  ``"fork"`` starts
+        faster: the workers are forked here, at once, from this process as it is (its
+        imports, and ``model`` already in memory: neither imported nor unpickled again), so
+        it is only for a process that runs no other thread yet and has not used OpenCV's or
+        OpenMP's thread pools (a command line's start, as ``monoobs predict`` and ``monoobs
+        features`` do).
     """
     import multiprocessing
 
@@ -262,12 +285,32 @@ def process_pool(workers: int, model: Any = None, *,
         # process's fork server is already running
         ctx.set_forkserver_preload(list(_WORKER_MODULES))
     if model is None:
+        if start_method == "fork":
+            pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_pool_init,
+                                       initargs=(None, None, False))
+            _fork_workers(pool)
+            return pool
         return ProcessPoolExecutor(workers, mp_context=ctx, initializer=_pool_init,
                                    initargs=(None, None))
-    blob = pickle.dumps(_split_model(model), protocol=pickle.HIGHEST_PROTOCOL)
+    split = _split_model(model)
+    blob = pickle.dumps(split, protocol=pickle.HIGHEST_PROTOCOL)
     digest = model_digest(blob)
-    pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_pool_init,
-                               initargs=(digest, blob))
+    if start_method == "fork":
+        # the workers inherit the model in this process's cache: nothing to unpickle
+        with _MODELS_LOCK:
+            inserted = digest not in _MODELS
+        _cache_put(digest, split)
+        try:
+            pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_pool_init,
+                                       initargs=(None, None, False))
+            _fork_workers(pool)
+        finally:
+            if inserted:
+                with _MODELS_LOCK:
+                    _MODELS.pop(digest, None)
+    else:
+        pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_pool_init,
+                                   initargs=(digest, blob))
     pool._monoobs_models = {digest}  # type: ignore[attr-defined]
     return pool
 
@@ -320,17 +363,69 @@ class _Shipment:
 # one chunk of frames on a worker
 # ----------------------------------------------------------------------------------------------
 #: a chunk: the distinct images (each sent once: with every=1 a frame is the next one's
-#: previous) and, per sampled frame, (index, position of the frame, position of prev or -1)
-Chunk = tuple[list[np.ndarray], list[tuple[int, int, int]]]
+#: previous; an image is an array, or a :class:`_Shared` reference into a frame ring for a
+#: local process pool) and, per sampled frame, (index, position of the frame, position of
+#: prev or -1)
+Chunk = tuple[list[Any], list[tuple[int, int, int]]]
 #: a chunk's result per frame: (index, labels (rows, cols) -- or the feature rows (n_cells, k)
 #: without a classifier --, scores (rows, cols, k) or None, seconds)
 RawResult = tuple[int, np.ndarray, np.ndarray | None, float]
 
 
+class _Shared(tuple[str, int, int, int, int]):
+    """A frame in a :class:`_FrameRing`: ``(segment name, byte offset, height, width,
+    segment size)`` -- what a chunk carries instead of the pixels for a local process pool."""
+
+    __slots__ = ()
+
+
+#: per-worker mappings of frame rings: segment name -> read-only mmap (two: a long-lived pool
+#: may serve jobs one after another or side by side, each with its own ring; an old job's
+#: segment is freed when the last worker mapping it lets it go)
+_RINGS: OrderedDict[str, Any] = OrderedDict()
+_RINGS_MAX = 2
+
+
+def _ring_map(name: str, size: int) -> Any:
+    import mmap
+
+    mm = _RINGS.get(name)
+    if mm is None:
+        # opened directly, not through SharedMemory(name): that would register the segment
+        # with this worker's resource tracker, which may unlink it when the worker exits
+        fd = os.open(os.path.join(_SHM_DIR, name), os.O_RDONLY)
+        try:
+            mm = mmap.mmap(fd, size, prot=mmap.PROT_READ)
+        finally:
+            os.close(fd)
+        _RINGS[name] = mm
+        while len(_RINGS) > _RINGS_MAX:
+            old = _RINGS.popitem(last=False)[1]
+            try:
+                old.close()
+            except BufferError:  # pragma: no cover - a view still alive: unmapped when freed
+                pass
+    else:
+        _RINGS.move_to_end(name)
+    return mm
+
+
+def _images_of(images: list[Any]) -> list[np.ndarray]:
+    """A chunk's images, those in a frame ring as read-only views of its segment."""
+    out = []
+    for im in images:
+        if isinstance(im, _Shared):
+            name, offset, h, w, size = im
+            out.append(np.ndarray((h, w), np.uint8, buffer=_ring_map(name, size), offset=offset))
+        else:
+            out.append(im)
+    return out
+
+
 def _classify_frames(ext: Any, clf: Any, chunk: Chunk) -> list[RawResult]:
     from monoobs.grid import grid_shape
 
-    images, items = chunk
+    images, items = _images_of(chunk[0]), chunk[1]
     cell_size, edge = int(getattr(ext, "cell_size", 80)), str(getattr(ext, "edge", "drop"))
     has_decision = hasattr(clf, "decision_function")
     out: list[RawResult] = []
@@ -448,6 +543,106 @@ class _Prefetch:
     def close(self) -> None:
         self._stop.set()
         self._thread.join(timeout=10)
+
+
+#: where POSIX shared memory segments appear as files (Linux); without it frames are pickled
+_SHM_DIR = "/dev/shm"
+#: a frame ring with room for fewer frames than this is not worth making
+_RING_MIN_SLOTS = 8
+
+
+class _FrameRing:
+    """Frames handed to local worker processes through shared memory instead of pickles.
+
+    One shared-memory segment of ``slots`` frames, made at the first frame (its size): the
+    decoder thread copies each grey ``uint8`` frame of a chunk into a free slot and the chunk
+    carries ``_Shared`` references (a few bytes) instead of the pixels (300 KB a 640x480 frame,
+    pickled, piped and unpickled otherwise); the slots of a chunk are free again once its
+    result is back.  A frame of another shape or type, or one that finds no free slot, is
+    sent as before, pickled.  The segment's pages are reserved when it is made (at most half
+    the free room of ``/dev/shm``), so a full ``/dev/shm`` means pickles, never a SIGBUS.
+    """
+
+    def __init__(self, slots: int) -> None:
+        self.slots = slots
+        self._lock = threading.Lock()
+        self._free: list[int] = []
+        self._shm: Any = None
+        self._view: np.ndarray | None = None
+        self._shape: tuple[int, int] | None = None
+        self._closed = False
+
+    def _open(self, shape: tuple[int, int]) -> bool:
+        from multiprocessing.shared_memory import SharedMemory
+
+        frame = shape[0] * shape[1]
+        try:
+            st = os.statvfs(_SHM_DIR)
+            room = st.f_bavail * st.f_frsize
+        except OSError:  # pragma: no cover - checked in _start
+            room = 0
+        # at most half the free shared memory (a container's /dev/shm may be 64 MB); fewer
+        # slots only means more frames pickled
+        self.slots = min(self.slots, room // 2 // frame)
+        if self.slots < _RING_MIN_SLOTS:
+            self._closed = True
+            return False
+        try:
+            shm = SharedMemory(create=True, size=self.slots * frame)
+        except OSError:  # pragma: no cover - no segment: pickles, as before
+            self._closed = True
+            return False
+        try:
+            if not os.path.exists(os.path.join(_SHM_DIR, shm.name)):  # pragma: no cover
+                raise OSError("shared memory segments are not files in " + _SHM_DIR)
+            # the pages reserved now: a full /dev/shm fails here, not as SIGBUS on a write
+            os.posix_fallocate(shm._fd, 0, self.slots * frame)  # type: ignore[attr-defined]
+        except (OSError, AttributeError):  # pragma: no cover - pickles, as before
+            shm.close()
+            shm.unlink()
+            self._closed = True
+            return False
+        self._shm, self._shape = shm, shape
+        self._view = np.ndarray((self.slots, *shape), np.uint8, buffer=shm.buf)
+        self._free = list(range(self.slots - 1, -1, -1))
+        return True
+
+    def share(self, chunk: Chunk) -> Chunk:
+        """``chunk`` with its frames copied into slots (decoder thread)."""
+        images, items = chunk
+        out: list[Any] = []
+        with self._lock:
+            for im in images:
+                ok = (isinstance(im, np.ndarray) and im.dtype == np.uint8 and im.ndim == 2
+                      and not self._closed
+                      and (self._shape == im.shape or (self._shape is None
+                                                        and self._open(im.shape))))
+                if not ok or not self._free:
+                    out.append(im)
+                    continue
+                slot = self._free.pop()
+                assert self._view is not None and self._shape is not None
+                self._view[slot] = im
+                h, w = self._shape
+                out.append(_Shared((self._shm.name, slot * h * w, h, w, self.slots * h * w)))
+        return out, items
+
+    def release(self, chunk: Chunk) -> None:
+        """The slots of a chunk whose result is back (or that will not run) are free."""
+        h_w = self._shape[0] * self._shape[1] if self._shape is not None else 0
+        with self._lock:
+            for im in chunk[0]:
+                if isinstance(im, _Shared) and not self._closed:
+                    self._free.append(im[1] // h_w)
+
+    def close(self) -> None:
+        with self._lock:
+            self._closed = True
+            self._view = None
+            if self._shm is not None:
+                self._shm.close()
+                self._shm.unlink()
+                self._shm = None
 
 
 # ----------------------------------------------------------------------------------------------
@@ -588,13 +783,14 @@ def _predict(reader: Any, ext: Any, clf: Any, every: int, smoothing: Smoothing |
              total: int) -> Generator[FramePrediction, None, None]:
     chunks = _chunks_of(((fr.index, fr.image, prev) for fr, prev in reader.pairs(every=every)),
                         chunk_size)
-    prefetch, source = _start(chunks, executor, decode_ahead)
     smoother = (_WindowSmoother(smoothing, [int(c) for c in clf.classes_],
                                 getattr(clf, "unknown_threshold", None))
                 if smoothing is not None else None)
+    prefetch, source, ring = _start(chunks, executor, decode_ahead, chunk_size, max_in_flight)
     done = 0
     try:
-        for raw in _raw_results(source, ext, clf, executor, cancel, max_in_flight, reader.path):
+        for raw in _raw_results(source, ext, clf, executor, cancel, max_in_flight, reader.path,
+                                ring):
             ready = (smoother.push(raw) if smoother is not None
                      else [FramePrediction(raw[0], raw[1], raw[2], raw[3])])
             for p in ready:
@@ -612,19 +808,52 @@ def _predict(reader: Any, ext: Any, clf: Any, every: int, smoothing: Smoothing |
             if progress is not None:
                 progress(done, max(total, done))
     finally:
-        if prefetch is not None:
-            prefetch.close()
+        _stop(prefetch, ring)
 
 
-def _start(chunks: Iterator[Chunk], executor: Executor | None,
-           decode_ahead: int) -> tuple[_Prefetch | None, Iterator[Chunk]]:
+def _in_flight(max_in_flight: int | None) -> int:
+    return max_in_flight or 2 * (os.cpu_count() or 2)
+
+
+def _start(chunks: Iterator[Chunk], executor: Executor | None, decode_ahead: int,
+           chunk_size: int, max_in_flight: int | None,
+           ) -> tuple[_Prefetch | None, Iterator[Chunk], _FrameRing | None]:
+    """The chunks' source (read ahead in a thread with ``decode_ahead``) and the frame ring
+    they go through (``None``: pickled, or in-process).  OpenCV is on one thread from here to
+    :func:`_stop`: the decoder's colour conversion and in-process features run beside other
+    work (the compute thread, or the workers), where OpenCV's own thread pool only competes."""
+    ring = None
     if executor is not None and _dask_client(executor) is None:
         # a fork-based process pool forks all its workers at its first task: that must happen
         # before the decoder thread exists (a child forked while another thread holds a lock,
         # e.g. inside the video decoder, can deadlock)
         executor.submit(_worker_stats).result()
-    prefetch = _Prefetch(chunks, decode_ahead) if decode_ahead > 0 else None
-    return prefetch, (iter(prefetch) if prefetch is not None else chunks)
+        if isinstance(executor, ProcessPoolExecutor) and os.path.isdir(_SHM_DIR):
+            # local processes: frames go through shared memory; enough slots for every
+            # chunk that can be alive at once (out on the pool, queued, being put and being
+            # filled) at every frame (each frame and the previous frame of its first; with
+            # every > 1 the previous frames of the others find no slot at times, and go
+            # pickled)
+            ring = _FrameRing((_in_flight(max_in_flight) + max(decode_ahead, 1) + 2)
+                              * (chunk_size + 1))
+            chunks = map(ring.share, chunks)
+    _OPENCV_ONE.__enter__()  # left in _stop
+    try:
+        prefetch = _Prefetch(chunks, decode_ahead) if decode_ahead > 0 else None
+    except BaseException:
+        _stop(None, ring)
+        raise
+    return prefetch, (iter(prefetch) if prefetch is not None else chunks), ring
+
+
+def _stop(prefetch: _Prefetch | None, ring: _FrameRing | None) -> None:
+    try:
+        if prefetch is not None:
+            prefetch.close()
+        if ring is not None:
+            ring.close()
+    finally:
+        _OPENCV_ONE.__exit__(None, None, None)
 
 
 def iter_features(frames: Iterable[tuple[int, np.ndarray, np.ndarray | None]], extractor: Any,
@@ -650,11 +879,12 @@ def iter_features(frames: Iterable[tuple[int, np.ndarray, np.ndarray | None]], e
     ------
     (index, ndarray (n_cells, n_features))
     """
-    prefetch, source = _start(_chunks_of(frames, chunk_size), executor, decode_ahead)
+    prefetch, source, ring = _start(_chunks_of(frames, chunk_size), executor, decode_ahead,
+                                    chunk_size, max_in_flight)
     done = 0
     try:
         for index, X, _, _ in _raw_results(source, extractor, None, executor, cancel,
-                                           max_in_flight, what):
+                                           max_in_flight, what, ring):
             done += 1
             yield index, X
             if _cancelled(cancel):
@@ -662,8 +892,7 @@ def iter_features(frames: Iterable[tuple[int, np.ndarray, np.ndarray | None]], e
         if _cancelled(cancel):
             raise Cancelled(done, done)
     finally:
-        if prefetch is not None:
-            prefetch.close()
+        _stop(prefetch, ring)
 
 
 class _RawBlocks:
@@ -720,38 +949,44 @@ _CV_USERS = 0
 _CV_SAVED = 0
 
 
-@contextmanager
-def _opencv_single_threaded() -> Iterator[None]:
-    """OpenCV on one thread while any in-process prediction runs in this process; the
+class _OpenCVOnOneThread:
+    """OpenCV on one thread while any prediction or feature stream runs in this process; the
     setting found before the first one is restored when the last one ends (several may run
-    at once, e.g. jobs in a server's threads)."""
-    global _CV_USERS, _CV_SAVED
-    import cv2
+    at once, e.g. jobs in a server's threads).  Entered and left in pairs, from any thread."""
 
-    with _CV_LOCK:
-        if _CV_USERS == 0:
-            _CV_SAVED = cv2.getNumThreads()
-            cv2.setNumThreads(1)
-        _CV_USERS += 1
-    try:
-        yield
-    finally:
+    def __enter__(self) -> None:
+        global _CV_USERS, _CV_SAVED
+        import cv2
+
+        with _CV_LOCK:
+            if _CV_USERS == 0:
+                _CV_SAVED = cv2.getNumThreads()
+                cv2.setNumThreads(1)
+            _CV_USERS += 1
+
+    def __exit__(self, *exc: object) -> None:
+        global _CV_USERS
+        import cv2
+
         with _CV_LOCK:
             _CV_USERS -= 1
             if _CV_USERS == 0:
                 cv2.setNumThreads(_CV_SAVED)
 
 
+_OPENCV_ONE = _OpenCVOnOneThread()
+
+
 def _raw_results(source: Iterator[Chunk], ext: Any, clf: Any, executor: Executor | None,
                  cancel: CancelCheck | None, max_in_flight: int | None,
-                 path: Any) -> Iterator[RawResult]:
+                 path: Any, ring: _FrameRing | None = None) -> Iterator[RawResult]:
     if executor is None:
         from threadpoolctl import threadpool_limits
 
         # one thread: the caller's process is one worker, frames are the parallel unit (BLAS
         # and OpenCV's own thread pools only add hand-offs on frame-sized work, and compete
-        # with the decoder thread); OpenCV's setting is restored afterwards
-        with _opencv_single_threaded(), threadpool_limits(1):
+        # with the decoder thread); OpenCV is on one thread already (_start)
+        with threadpool_limits(1):
             for chunk in source:
                 try:
                     results = _classify_frames(ext, clf, chunk)
@@ -764,7 +999,7 @@ def _raw_results(source: Iterator[Chunk], ext: Any, clf: Any, executor: Executor
     ship = _Shipment(executor, (ext, clf))
     submit = ship.client.submit if ship.client is not None else executor.submit
     extra: dict[str, Any] = {"pure": False} if ship.client is not None else {}
-    limit = max_in_flight or 2 * (os.cpu_count() or 2)
+    limit = _in_flight(max_in_flight)
     pending: deque[tuple[Any, Chunk]] = deque()
 
     def take() -> list[RawResult]:
@@ -773,6 +1008,9 @@ def _raw_results(source: Iterator[Chunk], ext: Any, clf: Any, executor: Executor
             return fut.result()
         except Exception as exc:
             raise _note(exc, chunk, path) from None
+        finally:
+            if ring is not None:
+                ring.release(chunk)
 
     try:
         for chunk in source:

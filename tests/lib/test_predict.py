@@ -79,12 +79,99 @@ def test_process_pool_with_the_model_in_its_initializer(video, model, serial):
     assert {loads for _, loads, _ in stats} == {1}
 
 
+def test_fork_pool_inherits_the_model(video, model, serial):
+    """start_method="fork" forks every worker at once with the model already in memory: the
+    same predictions, and no worker ever unpickled it."""
+    import cv2
+
+    from monoobs import predict as pr
+
+    saved = cv2.getNumThreads()
+    cv2.setNumThreads(2)
+    cv2.cvtColor(np.zeros((480, 640, 3), np.uint8), cv2.COLOR_BGR2GRAY)  # OpenCV's pool ran
+    before = dict(pr._MODELS)
+    try:
+        with process_pool(2, model, start_method="fork") as pool:
+            assert len(pool._processes) == 2  # forked in process_pool, before any thread here
+            assert cv2.getNumThreads() == 2  # this process's setting is back
+            _same(_run(video, model, executor=pool), serial)
+            stats = [pool.submit(_worker_stats).result() for _ in range(6)]
+            # the workers inherited one OpenCV thread (they never set it: that can hang)
+            assert {pool.submit(cv2.getNumThreads).result() for _ in range(4)} == {1}
+    finally:
+        cv2.setNumThreads(saved)
+    assert {loads for _, loads, _ in stats} == {0}
+    assert all(len(digests) == 1 for _, _, digests in stats)
+    assert dict(pr._MODELS) == before  # this process's cache is left as it was
+
+
 def test_plain_process_pool_loads_the_model_once_per_worker(video, model, serial):
     with ProcessPoolExecutor(2) as pool:
         _same(_run(video, model, executor=pool, every=1, max_in_flight=4)[::2], serial)
         stats = [pool.submit(_worker_stats).result() for _ in range(6)]
     # 11 chunks, two workers: the model crossed (through one temporary file) once per worker
     assert all(loads == 1 for _, loads, _ in stats)
+
+
+def test_a_local_pool_gets_the_frames_through_shared_memory(video, model, serial, monkeypatch):
+    """Frames reach a process pool's workers as references into one shared-memory segment,
+    not as pickled pixels; the answer is the same and the segment is gone at the end."""
+    import os
+
+    from monoobs import predict as pr
+
+    shared, names = [], []
+    share, start = pr._FrameRing.share, pr._FrameRing._open
+
+    def spy_share(self, chunk):
+        out = share(self, chunk)
+        shared.extend(isinstance(im, pr._Shared) for im in out[0])
+        return out
+
+    def spy_open(self, shape):
+        ok = start(self, shape)
+        names.append(self._shm.name)
+        return ok
+
+    monkeypatch.setattr(pr._FrameRing, "share", spy_share)
+    monkeypatch.setattr(pr._FrameRing, "_open", spy_open)
+    with process_pool(2, model) as pool:
+        _same(_run(video, model, executor=pool, every=1)[::2], serial)
+        # at every frame every frame finds a slot
+        assert len(names) == 1 and len(shared) > 40 and all(shared)
+        shared.clear()
+        _same(_run(video, model, executor=pool), serial)
+        # every other frame: twice the images a chunk, some may go pickled
+        assert len(names) == 2 and sum(shared) > len(shared) / 2
+    assert not any(os.path.exists(os.path.join(pr._SHM_DIR, n)) for n in names)
+
+
+def test_frame_ring_slots_fallback_and_close():
+    """A frame of another shape or type, or one finding no free slot, goes as the array;
+    released slots are reused; closing removes the segment."""
+    import os
+
+    from monoobs.predict import _FrameRing, _images_of, _Shared
+
+    ring = _FrameRing(8)
+    a, b, c = (np.full((4, 5), v, np.uint8) for v in (1, 2, 3))
+    odd, grey_f = np.zeros((5, 4), np.uint8), np.zeros((4, 5), np.float32)
+    images, items = ring.share(([a, b, odd, grey_f, c, *[a.copy()] * 6], [(0, 0, 1)]))
+    assert ([isinstance(im, _Shared) for im in images]
+            == [True, True, False, False, True, True, True, True, True, True, False])
+    assert items == [(0, 0, 1)]
+    for got, want in zip(_images_of(images), [a, b, odd, grey_f, c, *[a] * 6], strict=True):
+        np.testing.assert_array_equal(got, want)
+    assert not _images_of(images)[0].flags.writeable  # workers cannot scribble on the ring
+    ring.release((images, items))
+    again, _ = ring.share(([c], []))
+    assert isinstance(again[0], _Shared)
+    np.testing.assert_array_equal(_images_of(again)[0], c)
+    name = images[0][0]
+    assert os.path.exists(os.path.join("/dev/shm", name))
+    ring.close()
+    assert not os.path.exists(os.path.join("/dev/shm", name))
+    assert not isinstance(ring.share(([a], []))[0][0], _Shared)  # closed: pickles again
 
 
 def test_thread_pool_gives_the_same_predictions(video, model, serial):
