@@ -54,7 +54,7 @@ export function attachPrelabels(page) {
   }
 
   async function confirm() {
-    if (!pre.size || jobId === null) return;
+    if (!pre.size || jobId === null || !page.writable) return;
     const cells = [...pre.keys()].filter((i) => page.painter.cells[i] === null).map((i) => ({ row: Math.floor(i / cols), col: i % cols }));
     status.textContent = "saving…";
     try {

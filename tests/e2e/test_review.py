@@ -213,6 +213,13 @@ def test_review_walk(chromium, server):
     expect(page.get_by_test_id("learning-curve-svg")).to_be_visible()
     expect(page.get_by_test_id("curve-point-1")).to_have_count(1)
     expect(page.get_by_test_id("x-axis-label")).to_contain_text("labelled cells")
+    # a reviewer's annotation page is read-only until "label as me": no pre-labelling offered
+    page.goto(f"/annotate/{next(f for f in frames if f['index'] == 10)['id']}")
+    expect(page.get_by_test_id("annotate")).to_have_attribute("data-ready", "true")
+    expect(page.get_by_test_id("annotate")).to_have_attribute("data-writable", "false")
+    expect(page.get_by_test_id("prelabel-start")).to_be_hidden()
+    page.get_by_test_id("label-as-me").check()
+    expect(page.get_by_test_id("prelabel-start")).to_be_visible()
     ctx.close()
 
     # pre-labelling as an annotator: only what nina paints or confirms is exported
