@@ -109,6 +109,25 @@ def colour_rows(table: Any, sets: list[Any], *, real: bool) -> np.ndarray:
     return out
 
 
+def _test_masks(real: Any, n_rows: int):
+    """(room, test-row mask over a table of ``n_rows`` whose first rows are ``real``'s) per room."""
+    for held in dict.fromkeys(real.groups.tolist()):
+        test = np.zeros(n_rows, dtype=bool)
+        test[: len(real.y)] = real.groups == held
+        yield held, test
+
+
+def _report(name: str, evals: list[Any], t0: float) -> None:
+    """One markdown row: pooled misclassification, recalls, 4-class accuracy, per room, time."""
+    from monoobs.evaluate import Evaluation
+
+    p = Evaluation.pool(evals)
+    per = " ".join(f"{e.misclassification_pct:.0f}" for e in evals)
+    print(f"| {name} | {p.misclassification_pct:.1f} | {p.object_recall:.2f} | "
+          f"{p.wall_recall:.2f} | {p.accuracy_4:.2f} | {per} | {time.time() - t0:.0f} s |",
+          flush=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--work", default="/tmp/acc-results",
@@ -125,18 +144,26 @@ def main() -> None:
 
     from monoobs.context import ContextFeatureExtractor
     from monoobs.dataset import read_labelled_set
-    from monoobs.evaluate import Evaluation, evaluate
+    from monoobs.evaluate import evaluate
     from monoobs.experiment import _concat_tables
     from monoobs.extract import FeatureExtractor
     from monoobs.labels import UNLABELLED
-    from monoobs.training import DEFAULT_RECIPE, domain_weights, make_classifier, table_features
+    from monoobs.training import (
+        DEFAULT_RECIPE,
+        CellTable,
+        domain_weights,
+        make_classifier,
+        table_features,
+    )
 
     threadpool_limits(1)
     work = Path(args.work)
     real, synth = R.real_rooms_tables(work)
     table = _concat_tables(real, synth)
     n_real = len(real.y)
-    names = list(dict.fromkeys(real.groups.tolist()))
+    # the table without its feature blocks: what domain_weights reads, cheap to subset per fold
+    meta = CellTable({}, table.y, table.frames, table.rows, table.cols, table.groups,
+                     table.is_video)
     cache: dict[tuple, np.ndarray] = {}
     colour: np.ndarray | None = None
     print(f"load average {os.getloadavg()[0]:.1f}; {n_real} real cells, {len(synth.y)} synthetic",
@@ -163,20 +190,14 @@ def main() -> None:
         params = {**DEFAULT_RECIPE["clf"], **change.get("clf", {})}
         still_weight = change.get("still_weight", DEFAULT_RECIPE["still_weight"])
         evals = []
-        for held in names:
-            test = np.zeros(len(table.y), dtype=bool)
-            test[:n_real] = real.groups == held
+        for _, test in _test_masks(real, len(table.y)):
             train = ~test & (table.y != UNLABELLED)
             if change.get("synth") is False:
                 train[n_real:] = False
-            w = None if still_weight is None else domain_weights(table.subset(train), still_weight)
+            w = None if still_weight is None else domain_weights(meta.subset(train), still_weight)
             clf = make_classifier(params).fit(X[train], table.y[train], sample_weight=w)
             evals.append(evaluate(table.y[test], clf.predict(X[test])))
-        p = Evaluation.pool(evals)
-        per = " ".join(f"{e.misclassification_pct:.0f}" for e in evals)
-        print(f"| {name} | {p.misclassification_pct:.1f} | {p.object_recall:.2f} | "
-              f"{p.wall_recall:.2f} | {p.accuracy_4:.2f} | {per} | {time.time() - t0:.0f} s |",
-              flush=True)
+        _report(name, evals, t0)
 
 
 def self_training(work: Path, *, fractions: tuple[float, ...] = (0.3, 0.6),
@@ -186,7 +207,7 @@ def self_training(work: Path, *, fractions: tuple[float, ...] = (0.3, 0.6),
     from threadpoolctl import threadpool_limits
 
     from monoobs.context import ContextFeatureExtractor
-    from monoobs.evaluate import Evaluation, evaluate
+    from monoobs.evaluate import evaluate
     from monoobs.experiment import _concat_tables
     from monoobs.extract import FeatureExtractor
     from monoobs.grid import grid_shape
@@ -213,7 +234,6 @@ def self_training(work: Path, *, fractions: tuple[float, ...] = (0.3, 0.6),
     ext = ContextFeatureExtractor("all", context=DEFAULT_RECIPE["context_parts"])
     X = table_features(ext.fit_raw(table.raw), table)
     bed_rows = np.flatnonzero(kind == 2)
-    names = list(dict.fromkeys(real.groups.tolist()))
 
     def weights(rows: np.ndarray, pw: float) -> np.ndarray:
         k = kind[rows]
@@ -229,9 +249,7 @@ def self_training(work: Path, *, fractions: tuple[float, ...] = (0.3, 0.6),
         for pw in pseudo_weights if frac is not None else (0.0,):
             t0 = time.time()
             evals = []
-            for held in names:
-                test = np.zeros(len(table.y), dtype=bool)
-                test[:n_real] = real.groups == held
+            for _, test in _test_masks(real, len(table.y)):
                 train = np.flatnonzero(~test & (table.y != UNLABELLED))
                 clf = make_classifier(DEFAULT_RECIPE["clf"]).fit(
                     X[train], table.y[train], sample_weight=weights(train, pw))
@@ -249,12 +267,8 @@ def self_training(work: Path, *, fractions: tuple[float, ...] = (0.3, 0.6),
                     clf = make_classifier(DEFAULT_RECIPE["clf"]).fit(
                         X[rows], y[rows], sample_weight=weights(rows, pw))
                 evals.append(evaluate(table.y[test], clf.predict(X[test])))
-            p = Evaluation.pool(evals)
-            name = "no self-training" if frac is None else f"pseudo-labels {frac:.0%}, weight {pw}"
-            per_frame = " ".join(f"{e.misclassification_pct:.0f}" for e in evals)
-            print(f"| {name} | {p.misclassification_pct:.1f} | {p.object_recall:.2f} | "
-                  f"{p.wall_recall:.2f} | {p.accuracy_4:.2f} | {per_frame} | "
-                  f"{time.time() - t0:.0f} s |", flush=True)
+            _report("no self-training" if frac is None else
+                    f"pseudo-labels {frac:.0%}, weight {pw}", evals, t0)
 
 
 if __name__ == "__main__":

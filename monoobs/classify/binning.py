@@ -1,8 +1,8 @@
 """Weighted quantile binning done once per fit, for :class:`~monoobs.classify.BoostedCellClassifier`.
 
 scikit-learn's ``HistGradientBoostingClassifier`` bins every feature before it grows trees.
-Given ``sample_weight`` (the default recipe weights real cells against synthetic ones), recent
-versions (1.7+) compute each of the 254 bin edges of each feature by a separate weighted
+Given ``sample_weight`` (the default recipe weights real cells against synthetic ones), the
+installed version (1.9) computes each of the 254 bin edges of each feature by a separate weighted
 percentile (a Python-level sort per edge): on 2,800 cells x 513 features that is about 45 s of
 CPU per binary model, against 1.8 s for the trees themselves, and the per-class scheme fits one
 model per class.

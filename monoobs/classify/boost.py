@@ -18,7 +18,7 @@ and need no scaling.  With two classes the "wall vs rest" model is the mirror im
 
 Deterministic: no early stopping, no subsampling, ``random_state`` fixed.  The features are binned
 once per fit by weighted quantiles (:mod:`monoobs.classify.binning`, the rule scikit-learn uses, ~25x
-faster with sample weights) and the fitted trees split on feature values, as usual.
+faster with sample weights on scikit-learn 1.9) and the fitted trees split on feature values, as usual.
 """
 
 from __future__ import annotations
