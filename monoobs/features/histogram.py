@@ -349,6 +349,9 @@ def _fastica(x: np.ndarray, *, max_iter: int, tol: float,
              active: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Batched symmetric FastICA (logcosh contrast, ``alpha = 1``) on whitened data.
 
+    The NumPy reference of :func:`monoobs.features._jit.fastica_2`, which :func:`bss_stages`
+    runs for two sources (this one for any other number).
+
     The fixed-point update of Hyvarinen (1999), as in scikit-learn's ``parallel`` algorithm:
     ``W <- sym(E[g(Wx) x^T] - diag(E[g'(Wx)]) W)`` from ``W = I``, stopping a cell once
     ``max |(|diag(W_new W^T)| - 1)| < tol``.
@@ -456,8 +459,14 @@ def bss_stages(counts: np.ndarray, *, nperseg: int = 32, noverlap: int = 16,
     # eqs. 8-9: PCA whitening over the segments
     v, fw, valid = _whiten(f, k)
 
-    # FastICA on the whitened STFT -> W = H^T
-    w, n_iter = _fastica(fw, max_iter=max_iter, tol=tol, active=valid)
+    # FastICA on the whitened STFT -> W = H^T (two sources: the compiled per-cell kernel,
+    # the same iteration as _fastica to rounding)
+    if k == 2:
+        from monoobs.features._jit import fastica_2
+
+        w, n_iter = fastica_2(np.ascontiguousarray(fw), valid, max_iter, tol)
+    else:
+        w, n_iter = _fastica(fw, max_iter=max_iter, tol=tol, active=valid)
 
     # deterministic order: most non-Gaussian source first
     y = w @ fw

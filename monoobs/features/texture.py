@@ -107,6 +107,7 @@ def _buffers(shape: tuple[int, int], stride: int) -> tuple[np.ndarray, ...]:
             np.empty((3, h, ws), np.float32),  # row passes, columns sampled
             np.empty((h, ws), np.float32),  # a column pass
             np.empty((6, hs, ws), np.float32),  # the sampled moment images
+            np.empty((6, hs, ws), np.float32),  # the transducer's denominator
         )
     return _scratch.bufs
 
@@ -119,7 +120,7 @@ def _moment_images(f: np.ndarray, window: int, stride: int,
     kern = _axis_kernels(window)
     o = stride // 2
     if reuse:
-        row, rows_p, col, out = _buffers(f.shape, stride)
+        row, rows_p, col, out, _ = _buffers(f.shape, stride)
     else:
         h, w = f.shape
         row, rows_p = np.empty((h, w), np.float32), np.empty((3, h, w // stride), np.float32)
@@ -135,6 +136,23 @@ def _moment_images(f: np.ndarray, window: int, stride: int,
                      borderType=border)
         np.copyto(out[k], col[o::stride])
     return out
+
+
+def _abs_tanh(a: np.ndarray, scratch: np.ndarray) -> None:
+    """``|tanh(a)|`` of a C-contiguous float32 array, in place (``scratch``: same shape).
+
+    As ``(1 - e) / (1 + e)`` with ``e = exp(-2 |a|)`` by :func:`cv2.exp` (vectorised on every
+    x86-64 CPU; NumPy's float32 ``tanh`` runs at about a third of that speed without AVX-512:
+    1.7 against 0.6 ms for a frame's 6 x 240 x 320 values).  Within 2e-7 of the float64
+    ``tanh`` (NumPy's float32 one: 6e-8); exp underflows to 0 for large ``|a|``, giving 1.
+    """
+    np.abs(a, out=a)
+    a *= np.float32(-2.0)
+    flat = a.reshape(-1, a.shape[-1])
+    cv2.exp(flat, flat)
+    np.add(a, np.float32(1.0), out=scratch)
+    np.subtract(np.float32(1.0), a, out=a)
+    np.divide(a, scratch, out=a)
 
 
 def _cell_means(flat: np.ndarray, rows: int, cols: int) -> np.ndarray:
@@ -235,8 +253,7 @@ def texture_features(frame: np.ndarray, *, cell_size: int = DEFAULT_CELL_SIZE,
 
     # stage 2: tanh of the deviation from the cell's mean moment (in place)
     blocks -= _cell_means(flat, rows, cols)[:, None, :, None]
-    np.tanh(m, out=m)
-    np.abs(m, out=m)
+    _abs_tanh(m, _buffers(f.shape, stride)[4])
 
     # stage 3: strength = mean |T| over the cell, plus its spread
     strength = _cell_means(flat, rows, cols).astype(np.float64).reshape(6, rows * cols)

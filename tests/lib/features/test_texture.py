@@ -172,3 +172,16 @@ def test_odd_cell_size_uses_every_pixel(frame):
     np.testing.assert_array_equal(tex.texture_features(crop, cell_size=75),
                                   tex.texture_features(crop, cell_size=75, stride=1))
     assert tex.texture_features(crop, cell_size=75).shape == (6, 12)
+
+
+def test_abs_tanh_is_float64_tanh_to_float32_rounding():
+    rng = np.random.default_rng(3)
+    a = np.concatenate([rng.normal(scale=3.0, size=5000), [0.0, -0.0, 1e-30, -1e-8, 8.0, -9.5,
+                                                         40.0, -1e4, 3e38]]).astype(np.float32)
+    a = np.ascontiguousarray(np.resize(a, (2, 5009)))
+    want = np.abs(np.tanh(a.astype(np.float64)))
+    got = a.copy()
+    tex._abs_tanh(got, np.empty_like(got))
+    np.testing.assert_allclose(got, want, rtol=0, atol=2e-7)
+    assert (got >= 0).all() and (got <= 1).all()
+    assert got[0, 5000] == 0.0 and got[0, -1] == 1.0  # exactly 0 at 0, exactly 1 far out
