@@ -100,3 +100,121 @@ def fastica_2(x: np.ndarray, active: np.ndarray, max_iter: int,
             if lim < tol:
                 break
     return w, n_iter
+
+
+@numba.njit(cache=True, nogil=True, fastmath=True)
+def hessian_cell_stats(smooth: np.ndarray,
+                       cell_size: int) -> np.ndarray:  # pragma: no cover - compiled
+    """Per-cell mean and standard deviation of the Hessian's determinant and eigenvalues.
+
+    The Hessian is ``numpy.gradient`` twice of the smoothed frame (``Hrr``, ``Hrc``, ``Hcc``
+    as ``skimage.feature.hessian_matrix(..., use_gaussian_derivatives=False)``: central
+    differences inside, one-sided on the border), in float32 like NumPy on a float32 frame;
+    per pixel, in float64, ``det = Hrr Hcc - Hrc^2``, ``l1, l2 = t +- r`` with
+    ``t = (Hrr + Hcc) / 2`` and ``r = sqrt(((Hrr - Hcc) / 2)^2 + Hrc^2)``,
+    ``|l|_major = |t| + r`` and ``|l|_minor = ||t| - r|``; per cell, sums and sums of
+    squares in float64 (``reassoc``: in whatever order vectorises), so
+    ``std = sqrt(max(E[x^2] - E[x]^2, 0))``.  One pass over the frame, no full-size
+    temporaries but the two first derivatives.
+
+    Parameters
+    ----------
+    smooth : ndarray of float32, shape (H, W)
+        The Gaussian-smoothed frame; ``H`` and ``W`` multiples of ``cell_size``, at least 2.
+    cell_size : int
+
+    Returns
+    -------
+    ndarray of float64, shape (H // cell_size, W // cell_size, 10)
+        For ``det``, ``l1``, ``l2``, ``abs_major``, ``abs_minor`` in turn: mean, std.
+    """
+    h, w = smooth.shape
+    rows, cols = h // cell_size, w // cell_size
+    half = np.float32(0.5)
+    # rows i-1, i, i+1 of the first derivative along rows (numpy.gradient semantics), in a
+    # ring: no frame-sized temporaries (fresh ones cost page faults on every frame)
+    ring = np.empty((3, w), np.float32)
+    for k in range(min(2, h)):
+        _grad_row(smooth, k, ring[k % 3], half)
+    acc = np.zeros((rows, cols, 10))
+    rr = np.empty(w, np.float32)
+    rc = np.empty(w, np.float32)
+    cc = np.empty(w, np.float32)
+    gc = np.empty(w, np.float32)
+    for i in range(h):
+        if i + 1 < h and i >= 1:
+            _grad_row(smooth, i + 1, ring[(i + 1) % 3], half)
+        lo, hi = max(i - 1, 0), min(i + 1, h - 1)
+        sc = half if 0 < i < h - 1 else np.float32(1.0)
+        g_lo, g_hi, g = ring[lo % 3], ring[hi % 3], ring[i % 3]
+        for j in range(w):
+            rr[j] = (g_hi[j] - g_lo[j]) * sc
+        # the first derivative along columns of row i, then the second ones
+        srow = smooth[i]
+        gc[0] = srow[1] - srow[0]
+        for j in range(1, w - 1):
+            gc[j] = (srow[j + 1] - srow[j - 1]) * half
+        gc[w - 1] = srow[w - 1] - srow[w - 2]
+        rc[0] = g[1] - g[0]
+        cc[0] = gc[1] - gc[0]
+        for j in range(1, w - 1):
+            rc[j] = (g[j + 1] - g[j - 1]) * half
+            cc[j] = (gc[j + 1] - gc[j - 1]) * half
+        rc[w - 1] = g[w - 1] - g[w - 2]
+        cc[w - 1] = gc[w - 1] - gc[w - 2]
+        a = acc[i // cell_size]
+        for c in range(cols):
+            s0 = s1 = s2 = s3 = s4 = s5 = s6 = s7 = s8 = s9 = 0.0
+            for j in range(c * cell_size, (c + 1) * cell_size):
+                hrr, hrc, hcc = np.float64(rr[j]), np.float64(rc[j]), np.float64(cc[j])
+                det = hrr * hcc - hrc * hrc
+                t = (hrr + hcc) * 0.5
+                d = (hrr - hcc) * 0.5
+                r = np.sqrt(d * d + hrc * hrc)
+                l1 = t + r
+                l2 = t - r
+                at = abs(t)
+                major = at + r
+                minor = abs(at - r)
+                s0 += det
+                s1 += det * det
+                s2 += l1
+                s3 += l1 * l1
+                s4 += l2
+                s5 += l2 * l2
+                s6 += major
+                s7 += major * major
+                s8 += minor
+                s9 += minor * minor
+            a[c, 0] += s0
+            a[c, 1] += s1
+            a[c, 2] += s2
+            a[c, 3] += s3
+            a[c, 4] += s4
+            a[c, 5] += s5
+            a[c, 6] += s6
+            a[c, 7] += s7
+            a[c, 8] += s8
+            a[c, 9] += s9
+    n = float(cell_size * cell_size)
+    out = np.empty((rows, cols, 10))
+    for r_ in range(rows):
+        for c in range(cols):
+            for m in range(5):
+                mean = acc[r_, c, 2 * m] / n
+                var = acc[r_, c, 2 * m + 1] / n - mean * mean
+                out[r_, c, 2 * m] = mean
+                out[r_, c, 2 * m + 1] = np.sqrt(max(var, 0.0))
+    return out
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _grad_row(smooth: np.ndarray, k: int, out: np.ndarray,
+              half: np.float32) -> None:  # pragma: no cover - compiled
+    """Row ``k`` of ``numpy.gradient(smooth, axis=0)`` into ``out``."""
+    h, w = smooth.shape
+    lo, hi = max(k - 1, 0), min(k + 1, h - 1)
+    sc = half if 0 < k < h - 1 else np.float32(1.0)
+    a, b = smooth[hi], smooth[lo]
+    for j in range(w):
+        out[j] = (a[j] - b[j]) * sc

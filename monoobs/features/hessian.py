@@ -27,9 +27,11 @@ Frangi does: both small is planar (a wall), one large a ridge or edge (tubular),
 blob or corner.
 
 Per cell: the mean and the (population) standard deviation of each of the five maps, 10 columns,
-in intensity units per pixel squared (``det``: squared); sums in float32 over 80-pixel row
-segments, combined in float64.  They are left raw; scaling is the
-classifier's business.
+in intensity units per pixel squared (``det``: squared).  :func:`hessian_features` computes the
+second derivatives, the maps and the per-cell sums (float64) in one compiled pass over the
+smoothed frame (:func:`monoobs.features._jit.hessian_cell_stats`, the same ``numpy.gradient``
+semantics as :func:`hessian_elements`), about four times faster than the same steps as
+whole-array NumPy/OpenCV passes.  They are left raw; scaling is the classifier's business.
 
 References
 ----------
@@ -55,7 +57,6 @@ __all__ = ["hessian_elements", "hessian_features", "hessian_names"]
 _MAPS = ("det", "l1", "l2", "abs_major", "abs_minor")
 _STATS = ("mean", "std")
 _TRUNCATE = 4.0  # skimage.filters.gaussian's default
-_CHUNK_PIXELS = 65536  # pixels per band of work: temporaries stay in cache
 
 
 def _check_sigma(sigma: float) -> float:
@@ -236,57 +237,13 @@ def hessian_features(frame: np.ndarray, *, cell_size: int = DEFAULT_CELL_SIZE,
     sigma = _check_sigma(sigma)
     if min(frame.shape) < 3:
         raise ValueError(f"frame must be at least 3x3, got shape {frame.shape}")
+    from monoobs.features._jit import hessian_cell_stats
+
     smooth = _smooth(frame, sigma, scratch=True)
-    h, w = frame.shape
-    rows, cols = h // cell_size, w // cell_size
-    out = np.empty((rows, cols, 2 * len(_MAPS)))
-    step = max(1, _CHUNK_PIXELS // (cell_size * w))  # cell rows per band
-    for r0 in range(0, rows, step):  # bands of whole cell rows, each vectorised
-        r1 = min(rows, r0 + step)
-        elements = _elements(smooth, r0 * cell_size, r1 * cell_size, scratch=True)
-        out[r0:r1] = _band_stats(*elements, r1 - r0, cols, cell_size)
-    return out.reshape(rows * cols, 2 * len(_MAPS))
-
-
-def _band_stats(h_rr: np.ndarray, h_rc: np.ndarray, h_cc: np.ndarray, rows: int, cols: int,
-                cell_size: int) -> np.ndarray:
-    """``(rows, cols, 10)`` statistics of one band of cells (the inputs are overwritten)."""
-    # Per-pixel determinant and eigenvalues (skimage's closed form for 2 x 2), the five maps
-    # stacked on top of each other so that each later step is one call.
-    bh, w = h_rr.shape
-    maps = _scratch("maps", (len(_MAPS), bh, w))
-    det, l1, l2, abs_major, abs_minor = maps
-    np.multiply(h_rr, h_cc, out=det)
-    half_trace = np.add(h_rr, h_cc, out=h_cc)
-    half_trace *= 0.5
-    diff = np.subtract(h_rr, half_trace, out=h_rr)  # (Hrr - Hcc) / 2
-    # numpy rather than cv2.magnitude: its result must not depend on the buffer's alignment
-    rc2 = np.square(h_rc, out=h_rc)
-    det -= rc2
-    root = np.square(diff, out=diff)
-    root += rc2
-    np.sqrt(root, out=root)  # sqrt(Hrc^2 + ((Hrr - Hcc) / 2)^2)
-    np.add(half_trace, root, out=l1)
-    np.subtract(half_trace, root, out=l2)
-    abs_t = np.abs(half_trace, out=half_trace)
-    np.add(abs_t, root, out=abs_major)
-    cv2.absdiff(abs_t, root, abs_minor)  # | |t| - root |, one pass (exact, as numpy's)
-
-    # Per cell: sum and sum of squares of each 80-pixel row segment in float32 (einsum: no
-    # temporaries, and unlike BLAS the same summation order in every thread), then over the
-    # segments of a cell in float64.
-    seg = maps.reshape(-1, cell_size)
-    s1 = np.einsum("ij->i", seg).astype(np.float64)
-    s2 = np.einsum("ij,ij->i", seg, seg).astype(np.float64)
-    shape = (len(_MAPS), rows, cell_size, cols)
-    n = float(cell_size * cell_size)
-    mean = s1.reshape(shape).sum(axis=2) / n
-    var = s2.reshape(shape).sum(axis=2) / n - mean * mean
-    std = np.sqrt(np.maximum(var, 0.0))
-    out = np.empty((rows, cols, len(_MAPS), 2))
-    out[..., 0] = mean.transpose(1, 2, 0)
-    out[..., 1] = std.transpose(1, 2, 0)
-    return out.reshape(rows, cols, 2 * len(_MAPS))
+    # the elements, the five maps and their per-cell sums in one compiled pass (the same
+    # numpy.gradient semantics as hessian_elements, which the tests hold to skimage)
+    out = hessian_cell_stats(smooth, cell_size)
+    return out.reshape(-1, 2 * len(_MAPS))
 
 
 def hessian_names(*, cell_size: int = DEFAULT_CELL_SIZE, sigma: float = 2.0) -> list[str]:

@@ -193,3 +193,28 @@ def test_threads_share_nothing_and_elements_are_not_scratch(frames):
     hess.hessian_features(fs[1])  # reuses the thread's scratch buffers
     for e, b in zip(elements, before, strict=True):
         np.testing.assert_array_equal(e, b)
+
+
+@pytest.mark.parametrize("shape, cell", [((8, 12), 4), ((6, 6), 2), ((160, 240), 80), ((2, 4), 2)])
+def test_compiled_cell_stats_are_numpy_gradient_twice(shape, cell):
+    """The one-pass kernel hessian_features runs against the steps written out in NumPy:
+    numpy.gradient twice (one-sided on every border), the five maps, per-cell mean and
+    population std; borders and cells of 2 pixels included."""
+    from monoobs.features._jit import hessian_cell_stats
+
+    rng = np.random.default_rng(sum(shape))
+    s = (rng.random(shape) * 255).astype(np.float32)
+    g_row, g_col = np.gradient(s)
+    h_rr, h_rc = np.gradient(g_row)
+    h_cc = np.gradient(g_col, axis=1)
+    h_rr, h_rc, h_cc = (a.astype(np.float64) for a in (h_rr, h_rc, h_cc))
+    t, r = (h_rr + h_cc) / 2, np.sqrt(((h_rr - h_cc) / 2) ** 2 + h_rc**2)
+    maps = [h_rr * h_cc - h_rc**2, t + r, t - r, np.abs(t) + r, np.abs(np.abs(t) - r)]
+    rows, cols = shape[0] // cell, shape[1] // cell
+    want = np.empty((rows, cols, 10))
+    for m, a in enumerate(maps):
+        c = a.reshape(rows, cell, cols, cell)
+        want[..., 2 * m] = c.mean(axis=(1, 3))
+        want[..., 2 * m + 1] = c.std(axis=(1, 3))
+    got = hessian_cell_stats(s, cell)
+    np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-6 * np.abs(want).max())
