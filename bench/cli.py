@@ -334,6 +334,15 @@ def main() -> None:
             print(f"    monoobs {cmd}: " + ", ".join(f"{m} frames {p:.0f} MB"
                                                     for m, p in zip(marks, peaks, strict=True))
                   + f" ({growth:+.1f}% from {marks[0]} to {marks[-1]})", flush=True)
+        # the reference again: a shared machine's speed drifts over a run of many minutes, so
+        # the summary's ratios use the mean of the reference before and after the commands
+        ref_end, ref_cpu_end = reference_fps(video, ref_n)
+        ref_mean = (ref + ref_end) / 2
+        print(f"  naive per-cell reference again: {ref_end:.2f} frames/s (CPU {ref_cpu_end:.0f} "
+              f"ms/frame); before and after: {ref:.2f} / {ref_end:.2f}, mean {ref_mean:.2f}")
+        print("  summary, frames/s and ratio to the mean reference (wall):")
+        for cmd, w, fps, _ in rows:
+            print(f"    monoobs {cmd} --workers {w}: {fps:.1f} frames/s, x{fps / ref_mean:.1f}")
     load1 = os.getloadavg()
     print(f"load average at the end {load1[0]:.2f} / {load1[1]:.2f} / {load1[2]:.2f}"
           + ("  (busy machine: compare the ratios, not the frames/s)" if load0[0] > 1.5 else ""))
