@@ -1,19 +1,23 @@
 """Compiled kernels (numba) for per-cell loops that NumPy can only run as many tiny calls.
 
-The vectorised NumPy code of each family stays the reference: a kernel here computes the same
-sequence of floating-point operations per cell (same formulas, same stopping rules), so it
-agrees with it to rounding (the tests compare the two, and the reference with scikit-learn).
+Each kernel computes the same quantities as the NumPy formulation it replaced, by the same
+formulas and stopping rules, so it agrees with it to rounding; the tests compare them
+(FastICA with the batched NumPy loop kept as :func:`monoobs.features.histogram._fastica`, and
+with scikit-learn; the Hessian statistics with ``numpy.gradient`` written out and skimage).
 
-Why a kernel at all: FastICA iterates on ``(2, 17)`` matrices per cell.  Batched over the 48
-cells of a frame, each iteration is a dozen NumPy calls of a few microseconds each, and the
-batch iterates as long as its slowest cell (25 iterations a frame on average, up to the cap of
-50), i.e. about 2.4 ms a 640x480 frame; per cell and compiled, the 5 iterations a cell takes on
-average cost about 0.2 ms a frame.
+* :func:`fastica_2`: FastICA iterates on ``(2, 17)`` matrices per cell.  Batched over the 48
+  cells of a frame, each iteration is a dozen NumPy calls of a few microseconds, and the batch
+  iterates as long as its slowest cell (25 iterations a frame on average, up to the cap of 50,
+  against 5 a cell): about 2.4 ms a 640x480 frame, 0.2 ms compiled per cell.
+* :func:`hessian_cell_stats`: the Hessian's second derivatives, five per-pixel maps and their
+  per-cell sums were some 25 whole-array passes (4-5 ms a frame); one pass over rolling rows
+  takes 1.0-1.4 ms.
 
-This module imports numba; :mod:`monoobs.features.histogram` imports it on first use, so the
-import (about 0.6 s) is paid only by processes that compute the BSS family.  Compiled code is
-cached on disk (``cache=True``: ``__pycache__`` beside this file, or numba's user cache where
-that is read-only), so a later process loads it instead of compiling (about 1.6 s).
+This module imports numba; the family modules import it on first use, so the import (about
+0.6 s, and LLVM's ~110-140 MB of memory) is paid only by processes that compute BSS or the
+Hessian.  Compiled code is cached on disk (``cache=True``: ``__pycache__`` beside this file, or
+numba's user cache where that is read-only), so a later process loads it instead of compiling
+(about 2 s for both).
 """
 
 from __future__ import annotations
@@ -21,7 +25,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["fastica_2"]
+__all__ = ["fastica_2", "hessian_cell_stats"]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -113,9 +117,10 @@ def hessian_cell_stats(smooth: np.ndarray,
     per pixel, in float64, ``det = Hrr Hcc - Hrc^2``, ``l1, l2 = t +- r`` with
     ``t = (Hrr + Hcc) / 2`` and ``r = sqrt(((Hrr - Hcc) / 2)^2 + Hrc^2)``,
     ``|l|_major = |t| + r`` and ``|l|_minor = ||t| - r|``; per cell, sums and sums of
-    squares in float64 (``reassoc``: in whatever order vectorises), so
-    ``std = sqrt(max(E[x^2] - E[x]^2, 0))``.  One pass over the frame, no full-size
-    temporaries but the two first derivatives.
+    squares in float64, so ``std = sqrt(max(E[x^2] - E[x]^2, 0))``.  One pass over the frame
+    with three rolling rows of the first derivative: no frame-sized temporaries (fresh ones
+    cost a page fault per 4 KiB on every frame).  Compiled with ``fastmath``: sums in whatever
+    order vectorises, and the input assumed finite (:func:`hessian_features` checks it).
 
     Parameters
     ----------

@@ -30,7 +30,7 @@ Per cell: the mean and the (population) standard deviation of each of the five m
 in intensity units per pixel squared (``det``: squared).  :func:`hessian_features` computes the
 second derivatives, the maps and the per-cell sums (float64) in one compiled pass over the
 smoothed frame (:func:`monoobs.features._jit.hessian_cell_stats`, the same ``numpy.gradient``
-semantics as :func:`hessian_elements`), about four times faster than the same steps as
+semantics as :func:`hessian_elements`), three to four times faster than the same steps as
 whole-array NumPy/OpenCV passes.  They are left raw; scaling is the classifier's business.
 
 References
