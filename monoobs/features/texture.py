@@ -147,7 +147,8 @@ def _abs_tanh(a: np.ndarray, scratch: np.ndarray) -> None:
     ``tanh`` (NumPy's float32 one: 6e-8); exp underflows to 0 for large ``|a|``, giving 1.
     """
     np.abs(a, out=a)
-    a *= np.float32(-2.0)
+    with np.errstate(over="ignore"):  # |a| > 1.7e38: -inf, whose exp is 0, giving 1
+        a *= np.float32(-2.0)
     flat = a.reshape(-1, a.shape[-1])
     cv2.exp(flat, flat)
     np.add(a, np.float32(1.0), out=scratch)
