@@ -128,45 +128,34 @@ _D2_COL = np.ascontiguousarray(_D2[:, None])  # along rows (axis 0)
 _D2_ROW = np.ascontiguousarray(_D2[None, :])  # along columns (axis 1)
 
 
-def _elements(smooth: np.ndarray, y0: int = 0, y1: int | None = None, *,
-              scratch: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Rows ``y0:y1`` of ``numpy.gradient`` twice of the smoothed frame: ``Hrr, Hrc, Hcc``.
+def _elements(smooth: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``numpy.gradient`` twice of the smoothed frame: ``Hrr, Hrc, Hcc``.
 
     Inside, the composed central differences are single :func:`cv2.filter2D` (``Hrr``,
-    ``Hcc``: 5-tap 1-D kernels) or :func:`cv2.sepFilter2D` (``Hrc``) calls on the
-    band plus two rows of halo each side; the two rows / columns next to the frame border,
-    where ``numpy.gradient`` is one-sided, are recomputed from four-row (four-column) slabs
-    whose own far edge is never used.  With ``scratch=True`` the results live in this
-    thread's scratch buffers (valid until the next call).
+    ``Hcc``: 5-tap 1-D kernels) or :func:`cv2.sepFilter2D` (``Hrc``) calls; the two rows /
+    columns next to the frame border, where ``numpy.gradient`` is one-sided, are recomputed
+    from four-row (four-column) slabs whose own far edge is never used.
     """
     h, w = smooth.shape
-    y1 = h if y1 is None else y1
     if h < 4 or w < 4:
         g_row, g_col = _gradient(smooth, 0), _gradient(smooth, 1)
-        return _gradient(g_row, 0)[y0:y1], _gradient(g_row, 1)[y0:y1], _gradient(g_col, 1)[y0:y1]
-    a, b = max(0, y0 - 2), min(h, y1 + 2)
-    slab = smooth[a:b]
-    band = slice(y0 - a, y1 - a)
-    border = cv2.BORDER_REFLECT  # results on the slab's edge are overwritten or unused
-    out = [_scratch(name, slab.shape) if scratch else None for name in ("rr", "cc", "rc")]
+        return _gradient(g_row, 0), _gradient(g_row, 1), _gradient(g_col, 1)
+    border = cv2.BORDER_REFLECT  # results on the frame's edge are overwritten below
     # one-dimensional kernels: a single filter2D pass each (sepFilter2D would add a 1-tap pass)
-    h_rr = cv2.filter2D(slab, cv2.CV_32F, _D2_COL, out[0], borderType=border)[band]
-    h_cc = cv2.filter2D(slab, cv2.CV_32F, _D2_ROW, out[1], borderType=border)[band]
-    h_rc = cv2.sepFilter2D(slab, cv2.CV_32F, _D1, _D1, out[2], borderType=border)[band]
-    if y0 == 0:
-        h_rr[:2] = _gradient(_gradient(smooth[:4], 0), 0)[:2]
-        h_rc[0] = _gradient(smooth[1:2] - smooth[0:1], 1)[0]
-    if y1 == h:
-        h_rr[-2:] = _gradient(_gradient(smooth[-4:], 0), 0)[-2:]
-        h_rc[-1] = _gradient(smooth[-1:] - smooth[-2:-1], 1)[0]
-    h_cc[:, :2] = _gradient(_gradient(slab[band, :4], 1), 1)[:, :2]
-    h_cc[:, -2:] = _gradient(_gradient(slab[band, -4:], 1), 1)[:, -2:]
-    # Hrc on the first / last column: one-sided difference of the row derivative there
-    lo, hi = (1 if y0 == 0 else 0), (h_rc.shape[0] - 1 if y1 == h else h_rc.shape[0])
-    rows = slice(y0 - a + lo, y0 - a + hi)
-    up, down = slice(rows.start - 1, rows.stop - 1), slice(rows.start + 1, rows.stop + 1)
+    h_rr = cv2.filter2D(smooth, cv2.CV_32F, _D2_COL, borderType=border)
+    h_cc = cv2.filter2D(smooth, cv2.CV_32F, _D2_ROW, borderType=border)
+    h_rc = cv2.sepFilter2D(smooth, cv2.CV_32F, _D1, _D1, borderType=border)
+    h_rr[:2] = _gradient(_gradient(smooth[:4], 0), 0)[:2]
+    h_rr[-2:] = _gradient(_gradient(smooth[-4:], 0), 0)[-2:]
+    h_rc[0] = _gradient(smooth[1:2] - smooth[0:1], 1)[0]
+    h_rc[-1] = _gradient(smooth[-1:] - smooth[-2:-1], 1)[0]
+    h_cc[:, :2] = _gradient(_gradient(smooth[:, :4], 1), 1)[:, :2]
+    h_cc[:, -2:] = _gradient(_gradient(smooth[:, -4:], 1), 1)[:, -2:]
+    # Hrc on the first / last column (rows 1..h-2): one-sided difference of the row derivative
+    up, down = slice(0, h - 2), slice(2, h)
     for c, (c1, c0) in ((0, (1, 0)), (-1, (-1, -2))):  # column c = c1 - c0 of g_row
-        h_rc[lo:hi, c] = ((slab[down, c1] - slab[up, c1]) - (slab[down, c0] - slab[up, c0])) * 0.5
+        h_rc[1:-1, c] = ((smooth[down, c1] - smooth[up, c1])
+                         - (smooth[down, c0] - smooth[up, c0])) * 0.5
     return h_rr, h_rc, h_cc
 
 

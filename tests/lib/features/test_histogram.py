@@ -197,13 +197,17 @@ def test_bss_fastica_matches_sklearn_on_real_cells(frames):
     assert checked >= 40
 
 
-def test_fastica_recovers_known_mixture():
+def _known_mixture() -> tuple[np.ndarray, np.ndarray]:
+    """Two unit-variance sources (uniform, Laplace) and a ``(1, 2, 4000)`` linear mixture."""
     rng = np.random.default_rng(1)
     t = 4000
     s = np.stack([rng.uniform(-1, 1, t), rng.laplace(size=t)])
     s = (s - s.mean(1, keepdims=True)) / s.std(1, keepdims=True)
-    a = np.array([[1.0, 0.6], [0.4, 1.0]])
-    x = (a @ s)[None]
+    return s, (np.array([[1.0, 0.6], [0.4, 1.0]]) @ s)[None]
+
+
+def test_fastica_recovers_known_mixture():
+    s, x = _known_mixture()
     v, fw, valid = hist._whiten(x, 2)
     w, n_iter = hist._fastica(fw, max_iter=200, tol=1e-6)
     assert valid[0] and n_iter[0] < 200
@@ -220,10 +224,8 @@ def test_compiled_fastica_is_the_numpy_iteration(frames):
 
     cells = 0
     for name, f in frames.items():
-        counts = hist.cell_histograms(f)
-        p = counts / counts.sum(axis=1, keepdims=True)
-        _, _, z = scipy.signal.stft(p, nperseg=32, noverlap=16, axis=-1)
-        _, fw, valid = hist._whiten(np.abs(z), 2)
+        parts = hist.bss_stages(hist.cell_histograms(f))
+        fw, valid = parts["FW"], parts["valid"]
         want_w, want_n = hist._fastica(fw, max_iter=50, tol=1e-4, active=valid)
         got_w, got_n = fastica_2(fw, valid, 50, 1e-4)
         np.testing.assert_array_equal(got_n, want_n, err_msg=name)
@@ -239,12 +241,8 @@ def test_compiled_fastica_is_the_numpy_iteration(frames):
 def test_compiled_fastica_recovers_known_mixture():
     from monoobs.features._jit import fastica_2
 
-    rng = np.random.default_rng(1)
-    t = 4000
-    s = np.stack([rng.uniform(-1, 1, t), rng.laplace(size=t)])
-    s = (s - s.mean(1, keepdims=True)) / s.std(1, keepdims=True)
-    x = (np.array([[1.0, 0.6], [0.4, 1.0]]) @ s)[None]
-    v, fw, valid = hist._whiten(x, 2)
+    _, x = _known_mixture()
+    _, fw, valid = hist._whiten(x, 2)
     w, n_iter = fastica_2(fw, valid, 200, 1e-6)
     want_w, want_n = hist._fastica(fw, max_iter=200, tol=1e-6)
     assert n_iter[0] == want_n[0] < 200
