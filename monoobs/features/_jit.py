@@ -223,3 +223,186 @@ def _grad_row(smooth: np.ndarray, k: int, out: np.ndarray,
     a, b = smooth[hi], smooth[lo]
     for j in range(w):
         out[j] = (a[j] - b[j]) * sc
+
+
+
+@numba.njit(cache=True, nogil=True, fastmath={"reassoc"})
+def gradient_tiles(frame: np.ndarray, cell_size: int, p: int, q: int, n: int, cot: np.ndarray,
+                   tol: float, want_hist: bool, want_hog: bool, listed_tile: np.ndarray,
+                   listed_g: np.ndarray,
+                   listed_kind: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                     int]:  # pragma: no cover - compiled
+    """One pass of the frame gradient: e1 sums and orientation histograms per tile.
+
+    The gradient is ``numpy.gradient`` of the frame in float32 (central differences
+    ``(I[x+1] - I[x-1]) / 2`` inside, one-sided on the border); ``e1 = |g_row| + |g_col|``
+    (paper eq. 1), summed in float64 over ``q x q`` squares.  Each pixel votes its float32
+    magnitude ``sqrt(g_row^2 + g_col^2)`` into its ``p x p`` tile's bin of unsigned
+    orientation, ``n`` equal bins over 0..180 degrees, as skimage bins
+    ``atan2(g_row, g_col)`` in degrees modulo 180: with the gradient turned into the upper
+    half-plane, its angle lies at or above an edge ``alpha <= 90`` exactly when
+    ``|g_col| <= cot(alpha) |g_row|`` (mirrored, ``n - 1 - b``, for angles above 90); a
+    gradient without row component is in bin 0.  The comparisons run in float32, one edge at
+    a time over a row (they vectorise); a pixel within ``tol`` (relative) of an edge, or of
+    0 or 180 degrees, is not binned but listed, for the caller to bin from float64
+    ``atan2`` exactly as skimage.
+
+    For HOG (``want_hog``) the votes of skimage's per-cell gradient differ from twice the
+    frame's only on a cell's first and last row and column, where its component across the
+    border is 0; those pixels' differences are summed in ``corr``, so that the HOG
+    histograms are ``2 hist + corr``.  Every sum is exact in float64 on 8-bit frames (votes
+    of at most 2**9, a few hundred a tile), so the order of summation never shows there.
+
+    Parameters
+    ----------
+    frame : ndarray of float32, shape (H, W)
+        At least 3 x 3; ``H`` and ``W`` multiples of ``cell_size``, which ``p`` and ``q``
+        divide.
+    cell_size, p, q : int
+        Grid cell, orientation tile and e1 square sides, in pixels.
+    n : int
+        Orientation bins.
+    cot : ndarray of float32, shape (n // 2,)
+        Cotangents of the bin edges ``180 k / n`` degrees up to 90, ``k = 1 .. n // 2``.
+    tol : float
+    want_hist, want_hog : bool
+        Whether to bin at all, and whether to sum HOG's ``corr``.
+    listed_tile, listed_g, listed_kind : ndarray
+        Room for the listed pixels: tile index (int64), the gradient as binned (float32,
+        shape ``(room, 2)``) and its use (int8): 0 the frame histogram only (a pixel on a
+        cell border), 2 the frame histogram and twice in HOG's, 1 HOG's only.
+
+    Returns
+    -------
+    e1 : ndarray of float64, shape (H // q, W // q)
+        Sums of e1 over the squares.
+    hist, corr : ndarray of float64, shape (n_tiles, n + 1)
+        Votes per tile (row-major) and bin; column ``n`` collects nothing that counts
+        (listed pixels vote there, and cancel in ``2 hist + corr``).  ``(0, n + 1)`` when
+        not wanted.
+    n_listed : int
+        Pixels listed; more than ``len(listed_tile)`` means the room was too small and only
+        the first ones were written (call again with more).
+    """
+    h, w = frame.shape
+    k = cot.shape[0]
+    tr, tc = h // p, w // p
+    binning = want_hist or want_hog
+    e1 = np.zeros((h // q, w // q))
+    hist = np.zeros((tr * tc if binning else 0, n + 1))
+    corr = np.zeros((tr * tc if want_hog else 0, n + 1))
+    room = listed_tile.shape[0]
+    n_listed = 0
+    half = np.float32(0.5)
+    one = np.float32(1.0)
+    zero = np.float32(0.0)
+    two = np.float32(2.0)
+    tol32 = np.float32(tol)
+    gr = np.empty(w, np.float32)
+    gc = np.empty(w, np.float32)
+    e1_rows = np.zeros(w)
+    mag = np.empty(w, np.float32)
+    abs_r = np.empty(w, np.float32)
+    abs_c = np.empty(w, np.float32)
+    margin = np.empty(w, np.float32)
+    above90 = np.empty(w, np.bool_)
+    count = np.empty(w, np.int32)
+    near = np.empty(w, np.int32)
+    bins = np.empty(w, np.int64)
+    col_edge = np.zeros(w, np.bool_)
+    for c0 in range(0, w, cell_size):
+        col_edge[c0] = True
+        col_edge[c0 + cell_size - 1] = True
+    tile_col = np.empty(w, np.int64)
+    for j in range(w):
+        tile_col[j] = j // p
+    # HOG on a cell's border column: the gradient (r, 0) points at 90 degrees
+    bin90 = 0
+    near90 = False
+    for e in range(k):
+        bin90 += cot[e] >= 0
+        near90 |= abs(cot[e]) <= tol32
+    for i in range(h):
+        # row i of numpy.gradient along rows and along columns
+        lo, hi = max(i - 1, 0), min(i + 1, h - 1)
+        sc = half if 0 < i < h - 1 else one
+        above, below, row = frame[lo], frame[hi], frame[i]
+        for j in range(w):
+            gr[j] = (below[j] - above[j]) * sc
+        gc[0] = row[1] - row[0]
+        for j in range(1, w - 1):
+            gc[j] = (row[j + 1] - row[j - 1]) * half
+        gc[w - 1] = row[w - 1] - row[w - 2]
+        # e1 summed down the rows of a band of squares, then across each square
+        for j in range(w):
+            e1_rows[j] += abs(gr[j]) + abs(gc[j])
+        if i % q == q - 1:
+            er = e1[i // q]
+            for s_ in range(w // q):
+                acc = 0.0
+                for j in range(s_ * q, (s_ + 1) * q):
+                    acc += e1_rows[j]
+                er[s_] = acc
+            e1_rows[:] = 0.0
+        if not binning:
+            continue
+        # orientation bins, one edge at a time over the row
+        for j in range(w):
+            r, c = gr[j], gc[j]
+            mag[j] = np.sqrt(r * r + c * c)
+            ar, ac = abs(r), abs(c)
+            abs_r[j] = ar
+            abs_c[j] = ac
+            # r == 0 is bin 0 whatever c: never near an edge
+            margin[j] = tol32 * (ar + ac) if r != 0 else -one
+            above90[j] = (c < 0) != (r < 0)
+            near[j] = ar <= margin[j]  # within tol of 0 or 180 degrees
+            count[j] = 0
+        for e in range(k):
+            ce = cot[e]
+            for j in range(w):
+                lim = ce * abs_r[j]
+                count[j] += abs_c[j] <= lim
+                near[j] |= abs(abs_c[j] - lim) <= margin[j]
+        for j in range(w):
+            b = count[j]
+            b = n - 1 - b if above90[j] else b
+            b = 0 if gr[j] == 0 else b
+            bins[j] = n if near[j] else b
+        t0 = (i // p) * tc
+        for j in range(w):
+            hist[t0 + tile_col[j], bins[j]] += mag[j]
+        ri = i % cell_size
+        row_edge = ri == 0 or ri == cell_size - 1
+        for j in range(w):
+            if near[j]:
+                if n_listed < room:
+                    listed_tile[n_listed] = t0 + tile_col[j]
+                    listed_g[n_listed, 0] = gr[j]
+                    listed_g[n_listed, 1] = gc[j]
+                    listed_kind[n_listed] = 0 if (row_edge or col_edge[j]) else 2
+                n_listed += 1
+        if not want_hog:
+            continue
+        # skimage's per-cell gradient on a cell's border: 0 across the border, twice the
+        # frame's along it; its vote replaces twice the frame's
+        for j in range(w):
+            if not (row_edge or col_edge[j]):
+                continue
+            tile = t0 + tile_col[j]
+            corr[tile, bins[j]] -= two * mag[j]
+            if row_edge:  # (0, c): bin 0
+                c = zero if col_edge[j] else gc[j] * two
+                corr[tile, 0] += np.sqrt(c * c)
+                continue
+            r = gr[j] * two  # (r, 0): 90 degrees, or bin 0 for r == 0
+            if r != 0 and near90:
+                if n_listed < room:
+                    listed_tile[n_listed] = tile
+                    listed_g[n_listed, 0] = r
+                    listed_g[n_listed, 1] = zero
+                    listed_kind[n_listed] = 1
+                n_listed += 1
+                continue
+            corr[tile, bin90 if r != 0 else 0] += np.sqrt(r * r)
+    return e1, hist, corr, n_listed

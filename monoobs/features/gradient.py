@@ -28,11 +28,15 @@ Orientation binning (HOG and eHOG)
 ----------------------------------
 Unsigned orientations ``atan2(g_row, g_col)`` in degrees modulo 180 fall in ``orientations``
 equal bins with hard assignment, bin ``i`` covering ``[(180 / n) i, (180 / n) (i + 1))`` as in
-skimage's ``_hoghistogram.pyx``; each pixel votes with its gradient magnitude.  For speed the
-angle comes from :func:`cv2.phase` (float32, accurate to 0.01 degree) and the bin from
-one multiplication; the few pixels within 0.05 degree of a bin edge (or 4 times cv2's measured
-error, if larger) are re-binned from the float64 ``atan2`` exactly as skimage bins them, so the
-bins are skimage's.
+skimage's ``_hoghistogram.pyx``; each pixel votes with its gradient magnitude.  For speed no
+angle is computed: one compiled pass over the frame (:func:`monoobs.features._jit.gradient_tiles`)
+compares ``|g_col|`` with ``cot(edge) |g_row|`` in float32 for the edges up to 90 degrees
+(mirrored above), and the few pixels within 1e-5 (relative) of an edge are binned from the
+float64 ``atan2`` exactly as skimage bins them, so the bins are skimage's.  The same pass sums
+e1 and the votes per tile.  The per-cell path (:func:`_hog_histograms`, for tiles that do not
+divide a cell) and the NumPy reference of the pass (:func:`_energy_numpy`) take the angle
+from :func:`cv2.phase` (float32, accurate to 0.01 degree) and re-bin the pixels within 0.05
+degree of an edge (or 4 times cv2's measured error, if larger) the same exact way.
 
 References
 ----------
@@ -247,11 +251,6 @@ def _cell_rows(means: np.ndarray, pool: int) -> np.ndarray:
     # (rows, pool, cols, pool) -> (rows, cols, pool, pool)
     means = means.reshape(rows, pool, cols, pool).transpose(0, 2, 1, 3)
     return means.reshape(rows * cols, pool * pool).astype(np.float64)
-
-
-def _pool_cells(values: np.ndarray, cell_size: int, pool: int) -> np.ndarray:
-    """Block means of a float32 per-pixel map: ``(n_cells, pool * pool)``, cells row-major."""
-    return _cell_rows(_box_means(values, cell_size // pool), pool)
 
 
 # --------------------------------------------------------------------------------------------
@@ -508,15 +507,10 @@ def e1_descriptors(frame: np.ndarray, *, cell_size: int = DEFAULT_CELL_SIZE,
         For a bad frame (see :func:`hog_features`) or a ``pool`` that does not divide
         ``cell_size``.
     """
-    frame = _check_frame(frame, cell_size)
     _check_pool(cell_size, pool)
-    out = []
-    for y0, y1 in _bands(frame.shape[0], frame.shape[1], cell_size):
-        g_row, g_col = _gradient_rows(frame, y0, y1)
-        np.abs(g_row, out=g_row)
-        g_row += np.abs(g_col, out=g_col)
-        out.append(_pool_cells(g_row, cell_size, pool))
-    return np.concatenate(out)
+    out = _energy(frame, cell_size, pool, 1, cell_size, with_e1=True, with_ehog=False)[0]
+    assert out is not None
+    return out
 
 
 def e1_names(*, cell_size: int = DEFAULT_CELL_SIZE, pool: int = 8) -> list[str]:
@@ -646,7 +640,118 @@ def _energy(frame: np.ndarray, cell_size: int, pool: int, orientations: int,
             with_hog: bool = False) -> tuple[np.ndarray | None, np.ndarray | None,
                                              np.ndarray | None]:
     """``(e1 descriptors, eHOG descriptors, HOG histograms)`` (each ``None`` unless asked
-    for), band by band, from one frame gradient and one orientation binning.
+    for) from one frame gradient and one orientation binning.
+
+    One compiled pass over the frame (:func:`monoobs.features._jit.gradient_tiles`) sums e1
+    over squares of ``q = gcd(block, tile)`` pixels and the gradient magnitude per tile and
+    orientation bin; the few pixels within 1e-5 (relative) of a bin edge are binned from float64
+    ``atan2`` as skimage bins them (:func:`_exact_bins`).  The HOG histograms are
+    :func:`_hog_histograms` of every cell, ``(n_cells, k, k, n)`` with
+    ``k = cell_size // pixels_per_cell``: skimage's per-cell gradient is twice the frame
+    gradient except on a cell's first and last row and column, where its component across
+    the cell border is 0.  On 8-bit frames every float64 sum is exact, so the histograms are
+    the per-cell computation's bit for bit; the e1 and eHOG means agree with the NumPy
+    reference (:func:`_energy_numpy`, float32 box means) to float32 rounding.
+    """
+    frame = _check_frame(frame, cell_size)
+    _check_pool(cell_size, pool)
+    _check_positive(orientations=orientations, pixels_per_cell=pixels_per_cell)
+    p = pixels_per_cell
+    if cell_size % p:
+        raise ValueError(f"pixels_per_cell={p} must divide cell_size={cell_size}")
+    if min(frame.shape) < 3:
+        return _energy_numpy(frame, cell_size, pool, orientations, p, with_e1=with_e1,
+                             with_ehog=with_ehog, with_hog=with_hog)
+    h, w = frame.shape
+    bs = cell_size // pool
+    q = math.gcd(bs, p)
+    e1q, hist, hog = _gradient_tiles(frame, cell_size, p, q, orientations,
+                                     want_hist=with_ehog, want_hog=with_hog)
+    k = bs // q
+    out_e1 = out_ehog = out_hog = None
+    if with_e1:  # block means of e1, as e1_descriptors
+        sums = e1q.reshape(h // bs, k, w // bs, k).sum(axis=(1, 3))
+        out_e1 = _cell_rows(sums / (bs * bs), pool)
+    if with_ehog:
+        # e1 over its tile's largest bin (per pixel of the tile); a tile without gradient
+        # gives 0.  The divisor is constant on a tile, so divide the means over the q x q
+        # squares, then average them into blocks.
+        tr, tc, kt = h // p, w // p, p // q
+        denom = hist.max(axis=1).reshape(tr, 1, tc, 1) / (p * p)
+        ratio = np.zeros((tr, kt, tc, kt))
+        np.divide(e1q.reshape(tr, kt, tc, kt) / (q * q), denom, out=ratio, where=denom > 0)
+        blocks = ratio.reshape(h // bs, k, w // bs, k).sum(axis=(1, 3))
+        out_ehog = _cell_rows(blocks / (k * k), pool)
+    if with_hog:
+        kc = cell_size // p
+        rows, cols = h // cell_size, w // cell_size
+        tiles = hog.reshape(rows, kc, cols, kc, orientations).transpose(0, 2, 1, 3, 4)
+        out_hog = tiles.reshape(rows * cols, kc, kc, orientations)
+        # skimage stores the mean vote per pixel of the HOG cell
+        out_hog /= p * p
+    return out_e1, out_ehog, out_hog
+
+
+_LISTED_TOL = 1e-5  # relative distance to a bin edge within which skimage's rounding decides
+_LISTED_ROOM = 1024  # room for such pixels, grown when a frame has more
+
+
+@lru_cache(maxsize=16)
+def _edge_cotangents(orientations: int) -> np.ndarray:
+    """float32 cotangents of the bin edges ``180 k / n`` degrees up to 90, ``k = 1 .. n // 2``."""
+    a = np.radians(_bin_edges(orientations)[1 : orientations // 2 + 1])
+    cot = (np.cos(a) / np.sin(a)).astype(np.float32)
+    cot.setflags(write=False)
+    return cot
+
+
+def _gradient_tiles(frame: np.ndarray, cell_size: int, p: int, q: int, orientations: int, *,
+                    want_hist: bool,
+                    want_hog: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(e1 square sums, frame histograms, HOG histograms)`` of
+    :func:`monoobs.features._jit.gradient_tiles`, with the pixels it lists (those within
+    ``_LISTED_TOL`` of a bin edge) binned exactly as skimage (:func:`_exact_bins`) and
+    added in; the histograms are ``(n_tiles, n)`` (``(0, n)`` when not wanted)."""
+    from monoobs.features._jit import gradient_tiles
+
+    n = orientations
+    cot = _edge_cotangents(n)
+    room = _LISTED_ROOM
+    while True:
+        tile = np.empty(room, np.int64)
+        g = np.empty((room, 2), np.float32)
+        kind = np.empty(room, np.int8)
+        e1q, hist, corr, listed = gradient_tiles(frame, cell_size, p, q, n, cot, _LISTED_TOL,
+                                                 want_hist, want_hog, tile, g, kind)
+        if listed <= room:
+            break
+        room = listed
+    hog = 2 * hist[:, :n] + corr[:, :n] if want_hog else np.zeros((0, n))
+    hist = np.ascontiguousarray(hist[:, :n]) if want_hist else np.zeros((0, n))
+    if listed:
+        g_row, g_col = g[:listed, 0], g[:listed, 1]
+        bins = _exact_bins(g_row, g_col, n)
+        vote = np.square(g_row)
+        vote += np.square(g_col)
+        np.sqrt(vote, out=vote)
+        kept = bins < n  # skimage leaves an angle of exactly 180 out of every bin
+        tile, kind, bins = tile[:listed][kept], kind[:listed][kept], bins[kept]
+        vote64 = vote[kept].astype(np.float64)
+        if want_hist:
+            frame_vote = kind != 1
+            np.add.at(hist, (tile[frame_vote], bins[frame_vote]), vote64[frame_vote])
+        if want_hog:
+            np.add.at(hog, (tile, bins), np.where(kind == 2, 2 * vote64,
+                                                   np.where(kind == 1, vote64, 0.0)))
+    return e1q, hist, hog
+
+
+def _energy_numpy(frame: np.ndarray, cell_size: int, pool: int, orientations: int,
+            pixels_per_cell: int, *, with_e1: bool, with_ehog: bool = True,
+            with_hog: bool = False) -> tuple[np.ndarray | None, np.ndarray | None,
+                                             np.ndarray | None]:
+    """:func:`_energy` in NumPy and OpenCV, band by band: the reference of the compiled pass,
+    and the path for frames less than 3 pixels high or wide.
 
     The HOG histograms are :func:`_hog_histograms` of every cell, ``(n_cells, k, k, n)`` with
     ``k = cell_size // pixels_per_cell``: skimage's per-cell gradient is twice the frame

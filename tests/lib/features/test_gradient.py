@@ -326,3 +326,47 @@ def test_hog_from_the_frame_gradient_equals_the_per_cell_histograms(frames, p, n
     got = grad._hog_cell_histograms(noisy, 80, n, p)
     want = grad._hog_histograms(cell_stack(noisy, cell_size=80), n, p)
     np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+
+
+# ---------------------------------------------------------------- the compiled pass
+
+@pytest.mark.parametrize("p, n, pool", [(20, 9, 8), (16, 8, 4), (10, 7, 8), (40, 4, 2)])
+def test_compiled_pass_is_the_numpy_reference(frames, p, n, pool):
+    """One compiled pass (``_jit.gradient_tiles``) against the band-wise NumPy/OpenCV
+    reference: HOG histograms bit for bit on 8-bit frames and to summation rounding on
+    float frames; e1 and eHOG means to the reference's float32 box-mean rounding."""
+    rng = np.random.default_rng(5)
+    noisy = (frames["tum/case1_curr"] + rng.uniform(-0.5, 0.5, (480, 640))).astype(np.float32)
+    cases = [(frames["tum/case2_curr"], True), (frames["nyuv2-sample/nyuv2-sample"], True),
+             (noisy, False)]
+    for f, eight_bit in cases:
+        got = grad._energy(f, 80, pool, n, p, with_e1=True, with_hog=True)
+        want = grad._energy_numpy(f, 80, pool, n, p, with_e1=True, with_hog=True)
+        if eight_bit:
+            np.testing.assert_array_equal(got[2], want[2])
+        else:
+            np.testing.assert_allclose(got[2], want[2], rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(got[0], want[0], rtol=1e-6, atol=1e-6)
+        np.testing.assert_allclose(got[1], want[1], rtol=1e-6, atol=1e-6)
+
+
+def test_pixels_near_a_bin_edge_are_binned_exactly_whatever_the_room(monkeypatch):
+    """Integer gradients at 0, 45, 90 and 135 degrees lie on the edges of 4 and 8 bins: the
+    pass lists them (many more than one) and they are binned from float64 atan2; with room
+    for one the pass is run again with room for all, and nothing changes."""
+    from monoobs.features._jit import gradient_tiles
+
+    rng = np.random.default_rng(3)
+    base = rng.integers(0, 4, (160, 160)).astype(np.float32) * 40
+    cot = grad._edge_cotangents(8)
+    room = np.empty(base.size, np.int64), np.empty((base.size, 2), np.float32), \
+        np.empty(base.size, np.int8)
+    listed = gradient_tiles(base, 80, 10, 10, 8, cot, grad._LISTED_TOL, True, True, *room)[3]
+    assert 1 < listed <= base.size
+    want = grad._energy(base, 80, 8, 8, 10, with_e1=True, with_hog=True)
+    np.testing.assert_array_equal(want[2], grad._energy_numpy(base, 80, 8, 8, 10, with_e1=True,
+                                                              with_hog=True)[2])
+    monkeypatch.setattr(grad, "_LISTED_ROOM", 1)
+    got = grad._energy(base, 80, 8, 8, 10, with_e1=True, with_hog=True)
+    for g, w in zip(got, want, strict=True):
+        np.testing.assert_array_equal(g, w)
