@@ -12,12 +12,25 @@ with scikit-learn; the Hessian statistics with ``numpy.gradient`` written out an
 * :func:`hessian_cell_stats`: the Hessian's second derivatives, five per-pixel maps and their
   per-cell sums were some 25 whole-array passes (4-5 ms a frame); one pass over rolling rows
   takes 1.0-1.4 ms.
+* :func:`gradient_tiles`: the frame gradient, e1 and the orientation histograms of HOG and eHOG
+  in one pass, binning by comparisons with the edges' cotangents instead of an angle (the
+  band-wise NumPy/OpenCV path, :func:`monoobs.features.gradient._energy_numpy`, took 6.7-8.1
+  ms a frame for the three families; this, 3.8-4.3 ms with the NumPy steps around it).
+* :func:`texture_deviations` and :func:`texture_cell_stats`: Tuceryan's moment images at the
+  sampled pixels only, the transducer's deviations and the cell statistics (the OpenCV-filter
+  path, :func:`monoobs.features.texture._texture_features_numpy`: 4.6-5.2 ms; this, 2.4).
+
+Loops over whole rows from index 0 vectorise; a loop starting elsewhere indexes through
+numba's negative-index check and stays scalar, so the kernels slice first.  Kernels with a
+division in a loop use ``error_model="numpy"`` (no zero-division check, which would also keep
+them scalar).  ``fastmath={"reassoc"}`` lets sums vectorise; no other fast-math flag is set
+(no FMA contraction, infinities and NaN kept), so products and comparisons round as in NumPy.
 
 This module imports numba; the family modules import it on first use, so the import (about
-0.6 s, and LLVM's ~110-140 MB of memory) is paid only by processes that compute BSS or the
-Hessian.  Compiled code is cached on disk (``cache=True``: ``__pycache__`` beside this file, or
-numba's user cache where that is read-only), so a later process loads it instead of compiling
-(about 2 s for both).
+0.6 s, and LLVM's ~110-140 MB of memory) is paid only by processes that compute features.
+Compiled code is cached on disk (``cache=True``: ``__pycache__`` beside this file, or numba's
+user cache where that is read-only), so a later process loads it instead of compiling (a few
+seconds for all).
 """
 
 from __future__ import annotations
@@ -25,7 +38,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["fastica_2", "hessian_cell_stats"]
+__all__ = ["fastica_2", "gradient_tiles", "hessian_cell_stats", "texture_cell_stats",
+           "texture_deviations"]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -406,3 +420,148 @@ def gradient_tiles(frame: np.ndarray, cell_size: int, p: int, q: int, n: int, co
                 continue
             corr[tile, bin90 if r != 0 else 0] += np.sqrt(r * r)
     return e1, hist, corr, n_listed
+
+
+@numba.njit(cache=True, nogil=True, fastmath={"reassoc"}, error_model="numpy")
+def texture_deviations(padded: np.ndarray, kern: np.ndarray, orders: np.ndarray,
+                       scale: np.ndarray, stride: int, cell_size: int, out: np.ndarray,
+                       rows_buf: np.ndarray) -> None:  # pragma: no cover - compiled
+    """Tuceryan's moment images, sampled, and ``-2 |sigma (M_k - mean_cell M_k)|`` of each.
+
+    ``M_pq`` is the correlation of the frame with ``x^p y^q / W^2`` (separable: a row pass
+    with ``kern[p]``, then a column pass with ``kern[q]``), evaluated only at the sampled
+    pixels ``(o + stride i, o + stride j)``, ``o = stride // 2``: the row passes at the
+    sampled columns of every row, the column passes at the sampled rows.  Each image is then
+    scaled by ``scale[k]`` (the transducer's ``sigma``), its cell mean subtracted, and the
+    result written as ``-2 |.|``, ready for ``exp`` (``|tanh(d)| = (1 - e) / (1 + e)``,
+    ``e = exp(-2 |d|)``, :func:`texture_cell_stats`).  float32 throughout, the cell sums in
+    float64.
+
+    Parameters
+    ----------
+    padded : ndarray of float32, shape (H + W - 1, W' + W - 1)
+        The frame with ``W // 2`` pixels of reflect-101 border on each side (``W`` the
+        window).
+    kern : ndarray of float32, shape (3, W)
+        ``x^p / W`` for ``p = 0, 1, 2``.
+    orders : ndarray of int64, shape (6, 2)
+        ``(p, q)`` of each moment image.
+    scale : ndarray of float32, shape (6,)
+    stride, cell_size : int
+    out : ndarray of float32, shape (6, H // stride, W' // stride)
+        Written.
+    rows_buf : ndarray of float32, shape (3, H + W - 1, W' // stride)
+        Scratch for the row passes.
+    """
+    win = kern.shape[1]
+    hp = padded.shape[0]
+    hs, ws = out.shape[1], out.shape[2]
+    o = stride // 2
+    col_sum = np.empty(ws)
+    mean_row = np.empty(ws, np.float32)
+    # row passes at the sampled columns, every (padded) row: the row split into its
+    # `stride` phases, so that every tap reads contiguous memory
+    wp = padded.shape[1]
+    n_ph = (wp + stride - 1) // stride
+    phases = np.zeros((stride, n_ph), np.float32)
+    for y in range(hp):
+        src = padded[y]
+        for ph in range(stride):
+            dst_ph = phases[ph]
+            for jj in range((wp - ph + stride - 1) // stride):
+                dst_ph[jj] = src[ph + stride * jj]
+        for p in range(3):
+            kp = kern[p]
+            dst = rows_buf[p, y]
+            for j in range(ws):
+                dst[j] = np.float32(0.0)
+            for m in range(win):
+                km = kp[m]
+                off = (o + m) // stride
+                seg = phases[(o + m) % stride, off : off + ws]
+                for j in range(ws):
+                    dst[j] += seg[j] * km
+    # column passes at the sampled rows
+    for k in range(orders.shape[0]):
+        kq = kern[orders[k, 1]]
+        rb = rows_buf[orders[k, 0]]
+        ok = out[k]
+        sk = scale[k]
+        for i in range(hs):
+            dst = ok[i]
+            for j in range(ws):
+                dst[j] = np.float32(0.0)
+            y0 = o + stride * i
+            for n in range(win):
+                kn = kq[n] * sk
+                src = rb[y0 + n]
+                for j in range(ws):
+                    dst[j] += src[j] * kn
+        # minus the cell's mean, times -2, absolute; band by band of cells (loops over
+        # whole rows from 0: they vectorise)
+        c = cell_size // stride
+        for ci in range(hs // c):
+            col_sum[:] = 0.0
+            for i in range(ci * c, (ci + 1) * c):
+                row = ok[i]
+                for j in range(ws):
+                    col_sum[j] += row[j]
+            for cj in range(ws // c):
+                seg = col_sum[cj * c : (cj + 1) * c]
+                t = 0.0
+                for j in range(c):
+                    t += seg[j]
+                mean_row[cj * c : (cj + 1) * c] = np.float32(t / (c * c))
+            for i in range(ci * c, (ci + 1) * c):
+                row = ok[i]
+                for j in range(ws):
+                    row[j] = np.float32(-2.0) * abs(row[j] - mean_row[j])
+
+
+@numba.njit(cache=True, nogil=True, fastmath={"reassoc"}, error_model="numpy")
+def texture_cell_stats(e: np.ndarray, cell_size: int,
+                       stride: int) -> np.ndarray:  # pragma: no cover - compiled
+    """Per cell, mean and standard deviation of ``|T| = (1 - e) / (1 + e)`` for each moment.
+
+    Parameters
+    ----------
+    e : ndarray of float32, shape (6, hs, ws)
+        ``exp(-2 |d|)`` of the deviations (:func:`texture_deviations`).
+    cell_size, stride : int
+
+    Returns
+    -------
+    ndarray of float64, shape (6, n_cells, 2)
+        Mean and population standard deviation over the cell's samples, cells row-major.
+    """
+    c = cell_size // stride
+    hs, ws = e.shape[1], e.shape[2]
+    rows, cols = hs // c, ws // c
+    out = np.empty((6, rows * cols, 2))
+    one = np.float32(1.0)
+    n = float(c * c)
+    s1 = np.empty(ws)
+    s2 = np.empty(ws)
+    for k in range(6):
+        ek = e[k]
+        for ci in range(rows):
+            s1[:] = 0.0
+            s2[:] = 0.0
+            for i in range(ci * c, (ci + 1) * c):
+                row = ek[i]
+                for j in range(ws):
+                    t = (one - row[j]) / (one + row[j])
+                    s1[j] += t
+                    s2[j] += t * t
+            for cj in range(cols):
+                a1 = s1[cj * c : (cj + 1) * c]
+                a2 = s2[cj * c : (cj + 1) * c]
+                t1 = 0.0
+                t2 = 0.0
+                for j in range(c):
+                    t1 += a1[j]
+                    t2 += a2[j]
+                mean = t1 / n
+                out[k, ci * cols + cj, 0] = mean
+                out[k, ci * cols + cj, 1] = np.sqrt(max(t2 / n - mean * mean, 0.0))
+    return out

@@ -23,6 +23,15 @@ are smooth at the scale of the 9-pixel window, so the cell statistics change by 
 thousandths, and the frame costs a quarter of the per-pixel work); ``stride=1`` uses every
 pixel.
 
+The hot path is compiled (:func:`monoobs.features._jit.texture_deviations` and
+:func:`~monoobs.features._jit.texture_cell_stats`): the row passes run only at the sampled
+columns and the column passes only at the sampled rows (half the filter work of whole-frame
+passes at stride 2), the cell means are subtracted in the same pass and the cell statistics
+are summed in float64 (6e-7 from a float64 computation at the defaults, where the float32 box
+means of the OpenCV path were 3e-5 off on 80x80 cells at stride 1).  ``tanh`` is taken as
+``(1 - e) / (1 + e)``, ``e = exp(-2 |d|)`` by :func:`cv2.exp`.  The OpenCV-filter path stays
+as the reference and for frames no larger than half the window.
+
 References
 ----------
 .. [1] M. Tuceryan, "Moment based texture segmentation", Pattern Recognition Letters 15,
@@ -245,7 +254,53 @@ def texture_features(frame: np.ndarray, *, cell_size: int = DEFAULT_CELL_SIZE,
                          f"got {stride}")
     sig = _sigmas(sigma)
     f = np.ascontiguousarray(f, dtype=np.float32)
+    r = window // 2
+    if min(f.shape) <= r:  # reflect-101 padding needs a border narrower than the frame
+        return _texture_features_numpy(f, rows, cols, cell_size, window, sig, stride)
+    from monoobs.features._jit import texture_cell_stats, texture_deviations
 
+    # stages 1-2: sampled moment images times sigma, minus their cell means, as -2 |d|
+    padded, rows_buf, d = _compiled_buffers(f.shape, window, stride)
+    cv2.copyMakeBorder(f, r, r, r, r, cv2.BORDER_REFLECT_101, dst=padded)
+    texture_deviations(padded, _stacked_kernels(window), _ORDERS, sig, stride, cell_size, d,
+                       rows_buf)
+    flat = d.reshape(-1, d.shape[-1])
+    cv2.exp(flat, flat)  # e = exp(-2 |d|): |tanh(d)| = (1 - e) / (1 + e)
+    # stage 3: strength = mean |T| over the cell, plus its spread
+    stats = texture_cell_stats(d, cell_size, stride)  # (6, n_cells, 2)
+    return np.concatenate([stats[:, :, 0].T, stats[:, :, 1].T], axis=1)
+
+
+_ORDERS = np.array(MOMENT_ORDERS, dtype=np.int64)
+_ORDERS.setflags(write=False)
+
+
+@lru_cache(maxsize=16)
+def _stacked_kernels(window: int) -> np.ndarray:
+    out = np.stack(_axis_kernels(window))
+    out.setflags(write=False)
+    return out
+
+
+def _compiled_buffers(shape: tuple[int, int], window: int,
+                      stride: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per-thread work arrays of the compiled path (the padded frame, the row passes, the
+    sampled deviations), reused across calls like :func:`_buffers`."""
+    key = (shape, window, stride)
+    if getattr(_scratch, "compiled_key", None) != key:
+        h, w = shape
+        r = window // 2
+        _scratch.compiled_key = key
+        _scratch.compiled = (np.empty((h + 2 * r, w + 2 * r), np.float32),
+                             np.empty((3, h + 2 * r, w // stride), np.float32),
+                             np.empty((6, h // stride, w // stride), np.float32))
+    return _scratch.compiled
+
+
+def _texture_features_numpy(f: np.ndarray, rows: int, cols: int, cell_size: int, window: int,
+                            sig: np.ndarray, stride: int) -> np.ndarray:
+    """:func:`texture_features` by OpenCV filters and NumPy: the reference of the compiled
+    path, and the path for frames no larger than half the window."""
     # stage 1: moment images (whole frame) times sigma, sampled every `stride` pixels
     m = _moment_images(f, window, stride, scale=sig, reuse=True)
     c = cell_size // stride

@@ -80,15 +80,16 @@ def _reference(frame, *, cell_size=80, window=9, sigma=0.05, stride=1):
     """Plain per-cell loop in float64 over scipy.ndimage.correlate moment images."""
     masks = tex.moment_masks(window)
     ims = [ndi.correlate(frame.astype(np.float64), mk, mode="mirror") for mk in masks]
+    sigmas = np.broadcast_to(np.asarray(sigma, dtype=np.float64), (len(ims),))
     o = stride // 2
     rows = []
     for r in range(frame.shape[0] // cell_size):
         for c in range(frame.shape[1] // cell_size):
             strength, spread = [], []
-            for im in ims:
+            for im, sg in zip(ims, sigmas, strict=True):
                 cell = im[r * cell_size:(r + 1) * cell_size, c * cell_size:(c + 1) * cell_size]
                 cell = cell[o::stride, o::stride]
-                t = np.abs(np.tanh(sigma * (cell - cell.mean())))
+                t = np.abs(np.tanh(sg * (cell - cell.mean())))
                 strength.append(t.mean())
                 spread.append(t.std())
             rows.append(strength + spread)
@@ -185,3 +186,22 @@ def test_abs_tanh_is_float64_tanh_to_float32_rounding():
     np.testing.assert_allclose(got, want, rtol=0, atol=2e-7)
     assert (got >= 0).all() and (got <= 1).all()
     assert got[0, 5000] == 0.0 and got[0, -1] == 1.0  # exactly 0 at 0, exactly 1 far out
+
+
+@pytest.mark.parametrize("window, stride, sigma", [(9, 2, 0.05), (5, 1, 0.1), (7, 4, 0.02),
+                                                   (3, 5, (0.01, 0.02, 0.03, 0.04, 0.05, 0.5))])
+def test_compiled_path_matches_float64_and_the_opencv_path(real_frames, window, stride, sigma):
+    """The compiled pass (moment images at the sampled pixels only, then the transducer's
+    cell statistics, summed in float64) against the float64 per-cell loop, on several real
+    frames, to 5e-6 (float32 moments; 6e-7 at the defaults); the OpenCV-filter path (float32 box means: up to 3.3e-5 off on 80x80
+    cells at stride 1) agrees with both to 5e-5."""
+    for name in sorted(real_frames)[:4]:
+        f = np.ascontiguousarray(crop_to_grid(real_frames[name], cell_size=80)).astype(np.float32)
+        rows, cols = f.shape[0] // 80, f.shape[1] // 80
+        got = tex.texture_features(f, window=window, stride=stride, sigma=sigma)
+        want = _reference(f, window=window, sigma=sigma, stride=stride)
+        opencv = tex._texture_features_numpy(f, rows, cols, 80, window, tex._sigmas(sigma),
+                                             stride)
+        assert got.shape == want.shape == opencv.shape == (rows * cols, 12)
+        np.testing.assert_allclose(got, want, rtol=0, atol=5e-6, err_msg=name)
+        np.testing.assert_allclose(opencv, want, rtol=0, atol=5e-5, err_msg=name)
