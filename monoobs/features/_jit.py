@@ -184,8 +184,12 @@ def hessian_cell_stats(smooth: np.ndarray,
         a = acc[i // cell_size]
         for c in range(cols):
             s0 = s1 = s2 = s3 = s4 = s5 = s6 = s7 = s8 = s9 = 0.0
-            for j in range(c * cell_size, (c + 1) * cell_size):
-                hrr, hrc, hcc = np.float64(rr[j]), np.float64(rc[j]), np.float64(cc[j])
+            # slices, so that the loop runs from 0 and vectorises
+            rr_c = rr[c * cell_size : (c + 1) * cell_size]
+            rc_c = rc[c * cell_size : (c + 1) * cell_size]
+            cc_c = cc[c * cell_size : (c + 1) * cell_size]
+            for j in range(cell_size):
+                hrr, hrc, hcc = np.float64(rr_c[j]), np.float64(rc_c[j]), np.float64(cc_c[j])
                 det = hrr * hcc - hrc * hrc
                 t = (hrr + hcc) * 0.5
                 d = (hrr - hcc) * 0.5
