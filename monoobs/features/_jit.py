@@ -19,6 +19,9 @@ with scikit-learn; the Hessian statistics with ``numpy.gradient`` written out an
 * :func:`texture_deviations` and :func:`texture_cell_stats`: Tuceryan's moment images at the
   sampled pixels only, the transducer's deviations and the cell statistics (the OpenCV-filter
   path, :func:`monoobs.features.texture._texture_features_numpy`: 4.6-5.2 ms; this, 2.4).
+* :func:`cell_raw_moments`: the raw moments of every cell in one pass over the rows (0.66 ->
+  0.14 ms; the two matrix products of :func:`monoobs.features.moments._raw_moments` give the
+  same values, exact on 8-bit frames).
 
 Loops over whole rows from index 0 vectorise; a loop starting elsewhere indexes through
 numba's negative-index check and stays scalar, so the kernels slice first.  Kernels with a
@@ -38,7 +41,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["fastica_2", "gradient_tiles", "hessian_cell_stats", "texture_cell_stats",
+__all__ = ["cell_raw_moments", "fastica_2", "gradient_tiles", "hessian_cell_stats",
+           "texture_cell_stats",
            "texture_deviations"]
 
 
@@ -568,4 +572,57 @@ def texture_cell_stats(e: np.ndarray, cell_size: int,
                 mean = t1 / n
                 out[k, ci * cols + cj, 0] = mean
                 out[k, ci * cols + cj, 1] = np.sqrt(max(t2 / n - mean * mean, 0.0))
+    return out
+
+
+@numba.njit(cache=True, nogil=True, fastmath={"reassoc"})
+def cell_raw_moments(frame: np.ndarray, cell_size: int) -> np.ndarray:  # pragma: no cover
+    """Raw moments ``M[n, i, j] = sum_y sum_x x^i y^j I(x, y)``, ``i, j <= 3``, of every cell.
+
+    ``x`` is the column and ``y`` the row inside the cell (0 .. cell_size - 1), as
+    :func:`cv2.moments`.  Row by row: the four sums ``sum_x x^i I`` over each cell's part of
+    the row (loops from 0 over a slice: they vectorise), then ``y^j`` times them into the
+    cell's sums, all in float64.  On 8-bit frames every product and sum is an integer below
+    2**53, so the result is exact in any order of summation.
+
+    Parameters
+    ----------
+    frame : ndarray of float32, shape (H, W)
+        ``H`` and ``W`` multiples of ``cell_size``.
+    cell_size : int
+
+    Returns
+    -------
+    ndarray of float64, shape (n_cells, 4, 4)
+        Cells row-major.
+    """
+    h, w = frame.shape
+    rows, cols = h // cell_size, w // cell_size
+    out = np.zeros((rows * cols, 4, 4))
+    x1 = np.empty(cell_size)
+    for x in range(cell_size):
+        x1[x] = x
+    for r in range(h):
+        row = frame[r]
+        y = float(r % cell_size)
+        yp = (1.0, y, y * y, y * y * y)
+        base = (r // cell_size) * cols
+        for c in range(cols):
+            seg = row[c * cell_size : (c + 1) * cell_size]
+            s0 = s1 = s2 = s3 = 0.0
+            for x in range(cell_size):
+                v = np.float64(seg[x])
+                xv = x1[x]
+                vx = v * xv
+                vxx = vx * xv
+                s0 += v
+                s1 += vx
+                s2 += vxx
+                s3 += vxx * xv
+            m = out[base + c]
+            for j in range(4):
+                m[0, j] += s0 * yp[j]
+                m[1, j] += s1 * yp[j]
+                m[2, j] += s2 * yp[j]
+                m[3, j] += s3 * yp[j]
     return out

@@ -16,8 +16,10 @@ cell* (0..cell_size-1), intensities as weights (not a binary image):
   reflection).
 
 31 columns.  With ``transform=None`` they equal :func:`cv2.moments` and :func:`cv2.HuMoments` on
-each cell: the raw moments are two matrix products over the whole ``(n_cells, s, s)`` stack
-(``cells @ [x**0..x**3]`` then the row powers), and the central / normalised moments and Hu
+each cell: the raw moments come from one compiled pass over the frame's rows
+(:func:`monoobs.features._jit.cell_raw_moments`; the reference, :func:`_raw_moments`, is two
+matrix products over the ``(n_cells, s, s)`` stack, ``cells @ [x**0..x**3]`` then the row
+powers, and both are exact on 8-bit frames), and the central / normalised moments and Hu
 invariants follow from them with OpenCV's own formulas (``moments.cpp``, ``HuMoments``).
 
 A black cell (``m00 = 0``, or ``|m00| <= DBL_EPSILON`` as OpenCV tests it) has no centroid;
@@ -48,7 +50,7 @@ from functools import lru_cache
 import numpy as np
 
 from monoobs.features._checks import float_frame as _check_frame
-from monoobs.grid import DEFAULT_CELL_SIZE, cell_stack
+from monoobs.grid import DEFAULT_CELL_SIZE
 
 __all__ = ["moment_features", "moment_names", "TRANSFORMS"]
 
@@ -181,7 +183,11 @@ def moment_features(frame: np.ndarray, *, cell_size: int = DEFAULT_CELL_SIZE,
     """
     frame = _check_frame(frame, cell_size)
     _check_transform(transform)
-    out = _from_raw(_raw_moments(cell_stack(frame, cell_size=cell_size)))
+    from monoobs.features._jit import cell_raw_moments
+
+    # one compiled pass over the frame's rows (_raw_moments' two matrix products per chunk
+    # of cells stay the reference: on 8-bit frames both are exact, hence equal)
+    out = _from_raw(cell_raw_moments(np.ascontiguousarray(frame), cell_size))
     if transform == "signed_log":
         out = np.copysign(np.log1p(np.abs(out)), out)
     return out

@@ -175,3 +175,20 @@ def test_same_bits_in_any_thread_and_for_any_alignment(frames):
     shifted = buf[1:].reshape(fs[1].shape)
     shifted[:] = fs[1]
     np.testing.assert_array_equal(mom.moment_features(shifted), want[1])
+
+
+def test_compiled_raw_moments_are_the_matrix_products(frames):
+    """The compiled row pass against the two matrix products it replaced: equal on 8-bit
+    frames (every sum an integer below 2**53), to rounding on non-integer frames and on
+    cells of other sizes."""
+    from monoobs.features._jit import cell_raw_moments
+
+    for name, f in list(frames.items())[:5]:
+        np.testing.assert_array_equal(cell_raw_moments(f, 80),
+                                      mom._raw_moments(cell_stack(f, cell_size=80)), name)
+    rng = np.random.default_rng(2)
+    noisy = rng.uniform(0, 255, (96, 144)).astype(np.float32)
+    for s in (48, 24, 3, 1):
+        np.testing.assert_allclose(cell_raw_moments(noisy, s),
+                                   mom._raw_moments(cell_stack(noisy, cell_size=s)),
+                                   rtol=1e-12, atol=1e-9)
