@@ -217,13 +217,48 @@ def reference_fps(video: Path, n: int) -> tuple[float, float]:
             1000 * (time.process_time() - c0) / len(pairs))
 
 
-def same_output(a: Path, b: Path) -> bool:
-    """Whether two outputs of one command are the same: CSV bytes, or every ``.npz`` array."""
+def compare_outputs(a: Path, b: Path) -> str:
+    """How two outputs of one command differ: "identical", or per ``.npz`` the largest
+    absolute and relative difference, or per CSV column the values that differ (text) or the
+    largest absolute difference (numbers)."""
     if a.suffix == ".csv":
-        return a.read_bytes() == b.read_bytes()
+        if a.read_bytes() == b.read_bytes():
+            return "identical"
+        import csv
+
+        with a.open(newline="") as fa, b.open(newline="") as fb:
+            ra, rb = list(csv.reader(fa)), list(csv.reader(fb))
+        if len(ra) != len(rb) or ra[0] != rb[0]:
+            return f"DIFFER in shape ({len(ra)} against {len(rb)} rows)"
+        parts = []
+        for j, name in enumerate(ra[0]):
+            va, vb = [r[j] for r in ra[1:]], [r[j] for r in rb[1:]]
+            if va == vb:
+                continue
+            try:
+                d = np.abs(np.array(va, float) - np.array(vb, float))
+                parts.append(f"{name} max |diff| {d.max():.2g}")
+            except ValueError:
+                n = sum(x != y for x, y in zip(va, vb, strict=True))
+                parts.append(f"{name} in {n} of {len(va)} rows")
+        return "DIFFER: " + ", ".join(parts)
     with np.load(a, allow_pickle=False) as x, np.load(b, allow_pickle=False) as y:
-        return sorted(x.files) == sorted(y.files) and all(
-            np.array_equal(x[k], y[k]) for k in x.files)
+        if sorted(x.files) != sorted(y.files):
+            return "DIFFER in arrays"
+        parts = []
+        for k in x.files:
+            u, v = x[k], y[k]
+            if u.shape != v.shape:
+                parts.append(f"{k} in shape")
+            elif not np.array_equal(u, v):
+                if u.dtype.kind in "fc":
+                    d = np.abs(u.astype(float) - v.astype(float))
+                    rel = d / np.maximum(np.abs(v.astype(float)), 1e-12)
+                    parts.append(f"{k} max |diff| {d.max():.2g} (relative {rel.max():.2g}, "
+                                 f"{int((rel > 1e-4).sum())} of {d.size} values over 1e-4)")
+                else:
+                    parts.append(f"{k} in {int((u != v).sum())} of {u.size} values")
+        return "identical" if not parts else "DIFFER: " + "; ".join(parts)
 
 
 def main() -> None:
@@ -304,7 +339,7 @@ def main() -> None:
                     print(f"    best of {len(runs['new'])}: new {best['new'][0]:.1f} frames/s, "
                           f"{best['new'][1]:.1f} ms/frame CPU; old {best['old'][0]:.1f} frames/s, "
                           f"{best['old'][1]:.1f} ms/frame CPU; outputs "
-                          + ("identical" if same_output(outs["new"], outs["old"]) else "DIFFER"),
+                          + compare_outputs(outs["new"], outs["old"]),
                           flush=True)
                 for out in outs.values():
                     out.unlink(missing_ok=True)

@@ -187,7 +187,7 @@ class BoostedCellClassifier(VoteClassifier):
         """Per-class log-odds ``(n_cells, n_classes)``; positive = the model claims the cell."""
         check_is_fitted(self, "estimators_")
         X = validate_data(self, X, dtype=np.float64, reset=False)
-        d = np.column_stack([e.decision_function(X) for e in self.estimators_])
+        d = np.column_stack([_tree_decision(e, X) for e in self.estimators_])
         if len(self.classes_) == 2:
             d = np.column_stack([-d[:, 0], d[:, 0]])
         return self._shift_object(d)
@@ -203,3 +203,16 @@ class BoostedCellClassifier(VoteClassifier):
         """``log(predict_proba(X))``."""
         with np.errstate(divide="ignore"):
             return np.log(self.predict_proba(X))
+
+
+def _tree_decision(estimator: HistGradientBoostingClassifier, X: np.ndarray) -> np.ndarray:
+    """``estimator.decision_function(X)`` of a binary model, its trees walked in one compiled
+    call (:mod:`monoobs.classify._trees`, the same sums bit for bit) instead of one Python call
+    per tree; scikit-learn's own path for what that does not pack."""
+    from monoobs.classify._trees import packed_trees, raw_predict
+
+    packed = packed_trees(estimator)
+    if packed is None or X.shape[1] != estimator.n_features_in_:
+        return estimator.decision_function(X)
+    return raw_predict(packed, X)
+

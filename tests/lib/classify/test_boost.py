@@ -123,3 +123,32 @@ def test_tuned_smoothing_weights_are_what_predict_uses():
     assert smoothing_weights(clf) == (1.0, 0.5)  # untuned: smooth_scores' defaults
     clf.set_params(smoothing={"spatial": 0.25, "temporal": 0.1})
     assert smoothing_weights(clf) == (0.25, 0.1)
+
+
+def test_compiled_trees_are_scikit_learns_decision_bit_for_bit():
+    """The packed trees walked in one compiled call give each binary model's
+    ``decision_function`` exactly (same leaves, same summation order), in every mode; and,
+    on a model fitted with missing values, NaN features follow ``missing_go_to_left``."""
+    from monoobs.classify._trees import packed_trees, raw_predict
+
+    rng = np.random.default_rng(4)
+    X = rng.normal(size=(1200, 12))
+    y = rng.choice([WALL, FLOOR, CEILING, OBJECT], size=len(X))
+    y[X[:, 0] + X[:, 1] > 0.5] = OBJECT
+    Xt = rng.normal(size=(300, 12))
+    for mode in ("wall_object", "four"):
+        clf = BoostedCellClassifier(max_iter=40, mode=mode).fit(X, y)
+        for est in clf.estimators_:
+            packed = packed_trees(est)
+            assert packed is not None and len(packed.roots) == est.n_iter_
+            np.testing.assert_array_equal(raw_predict(packed, Xt), est.decision_function(Xt))
+        want = np.column_stack([e.decision_function(Xt) for e in clf.estimators_])
+        got = clf.decision_function(Xt)
+        np.testing.assert_array_equal(got[:, 1:] if mode == "wall_object" else got, want)
+    Xn, Xtn = X.copy(), Xt.copy()
+    Xn[rng.random(Xn.shape) < 0.1] = np.nan
+    Xtn[rng.random(Xtn.shape) < 0.1] = np.nan
+    est = HistGradientBoostingClassifier(max_iter=40, early_stopping=False, random_state=0)
+    est.fit(Xn, np.isnan(Xn[:, 0]) | (np.nan_to_num(Xn[:, 1]) > 0))
+    assert packed_trees(est).missing_left.any() and (~packed_trees(est).missing_left).any()
+    np.testing.assert_array_equal(raw_predict(packed_trees(est), Xtn), est.decision_function(Xtn))
