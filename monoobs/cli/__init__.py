@@ -80,10 +80,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the process exit code."""
-    from monoobs.classify.modelfile import ModelError
-    from monoobs.dataset import DatasetError
-    from monoobs.video import VideoError
-
     parser = build_parser()
     parser.epilog = EXIT_CODES
     parser.formatter_class = argparse.RawDescriptionHelpFormatter
@@ -100,12 +96,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     except CLIError as exc:
         _print_error(exc)
         return exc.exit_code
-    except (VideoError, ModelError, DatasetError, OSError) as exc:  # runtime: before ValueError
-        _print_error(exc)
-        return 1
-    except ValueError as exc:
-        _print_error(exc)
-        return 2
+    except Exception as exc:
+        if isinstance(exc, _runtime_errors()):  # runtime: before ValueError (VideoError is one)
+            _print_error(exc)
+            return 1
+        if isinstance(exc, ValueError):
+            _print_error(exc)
+            return 2
+        raise
     except KeyboardInterrupt:
         print("monoobs: interrupted", file=sys.stderr)
         return 130
@@ -113,6 +111,23 @@ def main(argv: Sequence[str] | None = None) -> int:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
     return int(rc or 0)
+
+
+#: the library's runtime failures, by module: a command that never imported a module cannot
+#: have raised its error, so ``main`` looks them up only in ``sys.modules`` (importing
+#: ``monoobs.classify`` would cost every command scikit-learn's import, ~2.7 s)
+_RUNTIME_ERRORS = (("monoobs.video", "VideoError"), ("monoobs.classify.modelfile", "ModelError"),
+                   ("monoobs.dataset", "DatasetError"))
+
+
+def _runtime_errors() -> tuple[type[BaseException], ...]:
+    """``OSError`` and the runtime error classes of the library modules loaded so far."""
+    kinds: list[type[BaseException]] = [OSError]
+    for module, name in _RUNTIME_ERRORS:
+        loaded = sys.modules.get(module)
+        if loaded is not None:
+            kinds.append(getattr(loaded, name))
+    return tuple(kinds)
 
 
 def _print_error(exc: BaseException) -> None:
