@@ -91,3 +91,23 @@ def test_exit_codes_are_documented_and_kept(tmp_path, capsys):
     assert e.value.code == 2
     assert CLIError("x").exit_code == 2 and CLIRuntimeError("x").exit_code == 1
     assert issubclass(CLIRuntimeError, CLIError)
+
+
+def test_commands_that_need_no_model_do_not_import_scikit_learn(tmp_path):
+    """``main`` catches the library's runtime errors without importing their modules
+    (scikit-learn alone costs every command ~2.7 s), and still maps them to exit code 1."""
+    import subprocess
+    import sys
+
+    probe = ("import sys\nfrom monoobs.cli import main\n"
+             "try:\n    main(['--help'])\nexcept SystemExit:\n    pass\n"
+             "print(sorted(m for m in ('sklearn', 'scipy', 'cv2', 'numba') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                         check=True).stdout
+    assert out.strip().splitlines()[-1] == "[]"
+    bad = tmp_path / "model.joblib"
+    bad.write_bytes(b"not a model")
+    video = tmp_path / "v.mp4"
+    video.write_bytes(b"")
+    assert main(["predict", str(bad), str(video), "--out", str(tmp_path / "p.csv")]) == 1
+    assert not (tmp_path / "p.csv").exists()
