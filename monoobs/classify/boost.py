@@ -215,4 +215,3 @@ def _tree_decision(estimator: HistGradientBoostingClassifier, X: np.ndarray) -> 
     if packed is None or X.shape[1] != estimator.n_features_in_:
         return estimator.decision_function(X)
     return raw_predict(packed, X)
-
