@@ -635,6 +635,18 @@ def gradient_descriptors(frame: np.ndarray, *, cell_size: int = DEFAULT_CELL_SIZ
     return _hog_from_histograms(hist, cells_per_block, block_norm), e1_, ehog_
 
 
+def _check_energy(frame: np.ndarray, cell_size: int, pool: int, orientations: int,
+                  pixels_per_cell: int) -> np.ndarray:
+    """The frame as :func:`_check_frame` gives it, or ``ValueError`` for a bad ``pool``,
+    ``orientations`` or a ``pixels_per_cell`` that does not divide ``cell_size``."""
+    frame = _check_frame(frame, cell_size)
+    _check_pool(cell_size, pool)
+    _check_positive(orientations=orientations, pixels_per_cell=pixels_per_cell)
+    if cell_size % pixels_per_cell:
+        raise ValueError(f"pixels_per_cell={pixels_per_cell} must divide cell_size={cell_size}")
+    return frame
+
+
 def _energy(frame: np.ndarray, cell_size: int, pool: int, orientations: int,
             pixels_per_cell: int, *, with_e1: bool, with_ehog: bool = True,
             with_hog: bool = False) -> tuple[np.ndarray | None, np.ndarray | None,
@@ -653,12 +665,8 @@ def _energy(frame: np.ndarray, cell_size: int, pool: int, orientations: int,
     the per-cell computation's bit for bit; the e1 and eHOG means agree with the NumPy
     reference (:func:`_energy_numpy`, float32 box means) to float32 rounding.
     """
-    frame = _check_frame(frame, cell_size)
-    _check_pool(cell_size, pool)
-    _check_positive(orientations=orientations, pixels_per_cell=pixels_per_cell)
+    frame = _check_energy(frame, cell_size, pool, orientations, pixels_per_cell)
     p = pixels_per_cell
-    if cell_size % p:
-        raise ValueError(f"pixels_per_cell={p} must divide cell_size={cell_size}")
     if min(frame.shape) < 3:
         return _energy_numpy(frame, cell_size, pool, orientations, p, with_e1=with_e1,
                              with_ehog=with_ehog, with_hog=with_hog)
@@ -759,12 +767,8 @@ def _energy_numpy(frame: np.ndarray, cell_size: int, pool: int, orientations: in
     across the cell border is 0), so the frame's bins and votes are reused and only those
     border pixels are binned again (:func:`_hog_tiles`).
     """
-    frame = _check_frame(frame, cell_size)
-    _check_pool(cell_size, pool)
-    _check_positive(orientations=orientations, pixels_per_cell=pixels_per_cell)
+    frame = _check_energy(frame, cell_size, pool, orientations, pixels_per_cell)
     p = pixels_per_cell
-    if cell_size % p:
-        raise ValueError(f"pixels_per_cell={p} must divide cell_size={cell_size}")
 
     h, w = frame.shape
     tc = w // p
