@@ -25,6 +25,7 @@ import time
 import uuid
 from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -338,7 +339,7 @@ def review_list(session: Session, job: Job, reviewer: User, *, step: int | None 
     truth = _consensus(session, project, video.id)
     extracted = set(session.scalars(select(Frame.index).where(Frame.video_id == video.id)))
     reviewed = _reviewed(session, video.id, reviewer)
-    items = []
+    items: list[dict[str, Any]] = []
     for index, labels, margin in session.execute(
             select(PredictionFrame.frame_index, PredictionFrame.labels, PredictionFrame.margin)
             .where(PredictionFrame.job_id == job.id).order_by(PredictionFrame.frame_index)):
@@ -347,7 +348,7 @@ def review_list(session: Session, job: Job, reviewer: User, *, step: int | None 
         pred = np.asarray(labels, np.int64)
         t = truth.get(index)
         wrong = disagreement(pred, t) if t is not None else None
-        item = {"frame_index": index, "margin": round(float(margin), 5),
+        item: dict[str, Any] = {"frame_index": index, "margin": round(float(margin), 5),
                 "labelled": t is not None, "disagreement": wrong,
                 "labelled_cells": int(np.count_nonzero(t != UNLABELLED)) if t is not None else 0,
                 "objects": int(np.count_nonzero(pred == OBJECT)),
