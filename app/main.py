@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import gc
 import time
+from concurrent.futures import Executor
 from contextlib import asynccontextmanager
 from pathlib import Path
 
@@ -117,8 +118,25 @@ class SecurityHeaders:
         await self.app(scope, receive, send_with_headers)
 
 
-def create_app(settings: Settings | None = None, *, migrate: bool = True) -> FastAPI:
-    """Build the app; ``migrate=False`` skips ``alembic upgrade head`` at start-up."""
+def create_app(settings: Settings | None = None, *, migrate: bool = True,
+               executor: Executor | None = None) -> FastAPI:
+    """Build the app.
+
+    Parameters
+    ----------
+    settings : Settings, optional
+        Default: :func:`app.config.get_settings` (the environment).
+    migrate : bool
+        ``False`` skips ``alembic upgrade head`` at start-up.
+    executor : concurrent.futures.Executor, optional
+        Where jobs send their compute, owned by the caller (the app never shuts it down); by
+        default the job runner starts a process pool of its own on the first job
+        (:func:`app.jobs.runner.make_executor`).  Tests pass one warm pool for many apps.
+
+    Returns
+    -------
+    FastAPI
+    """
     settings = settings or get_settings()
     settings.ensure_dirs()
     engine = make_engine(settings, manual_checkpoints=settings.is_sqlite)
@@ -130,7 +148,7 @@ def create_app(settings: Settings | None = None, *, migrate: bool = True) -> Fas
 
             await run_in_threadpool(upgrade, settings)
         checkpointer = Checkpointer(engine).start() if settings.is_sqlite else None
-        runner = JobRunner(settings, app.state.session_factory)
+        runner = JobRunner(settings, app.state.session_factory, executor=executor)
         app.state.job_runner = runner
         await run_in_threadpool(runner.recover)
         # what start-up made (modules, routes, schemas) lives as long as the process: in the

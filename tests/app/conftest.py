@@ -117,13 +117,53 @@ class Ctx:
             return s.scalar(select(func.count()).select_from(model))
 
 
+class _WarmPool:
+    """One job process pool for the apps of a test session (per xdist worker).
+
+    A pool worker imports the library on its first job (scikit-learn, numba's cached kernels:
+    several seconds of CPU), so an app that started a pool of its own for every test paid
+    that again and again.  The apps get this pool instead; it is a real ``spawn`` pool made by
+    :func:`app.jobs.runner.make_executor`, replaced if a worker died.
+    """
+
+    def __init__(self) -> None:
+        self._pool = None
+
+    def get(self):
+        from concurrent.futures.process import ProcessPoolExecutor
+
+        from app.config import Settings
+        from app.jobs.runner import make_executor
+
+        pool = self._pool
+        if isinstance(pool, ProcessPoolExecutor) and getattr(pool, "_broken", False):
+            pool.shutdown(wait=False, cancel_futures=True)
+            pool = None
+        if pool is None:
+            pool, _ = make_executor(Settings(data_dir=Path("/tmp/monoobs-pool-unused"), secret_key="x",
+                                             job_workers=2))
+            self._pool = pool
+        return pool
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+
+
+@pytest.fixture(scope="session")
+def job_pool() -> Iterator[_WarmPool]:
+    pool = _WarmPool()
+    yield pool
+    pool.close()
+
+
 @pytest.fixture
-def ctx(settings) -> Iterator[Ctx]:
+def ctx(settings, job_pool) -> Iterator[Ctx]:
     from fastapi.testclient import TestClient
 
     from app.main import create_app
 
-    app = create_app(settings, migrate=False)
+    app = create_app(settings, migrate=False, executor=job_pool.get())
     with TestClient(app) as client:
         yield Ctx(app, client, settings)
     app.state.engine.dispose()
