@@ -291,7 +291,8 @@ def _sign_by_largest(rows: np.ndarray) -> np.ndarray:
     return np.where(s == 0, 1.0, s)
 
 
-def _whiten(f: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _whiten(f: np.ndarray, k: int, *,
+            eigh: str = "compiled") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """PCA whitening of each ``(m, T)`` matrix of a batch over its columns.
 
     Parameters
@@ -299,6 +300,10 @@ def _whiten(f: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     f : ndarray, shape (n, m, T)
     k : int
         Dimensions kept.
+    eigh : {"compiled", "lapack"}
+        How the top ``k`` eigenpairs of the covariances are found: only those, by
+        :func:`monoobs.features._eigen.top_eigh` (~10 us a 17 x 17 matrix), or all of them by
+        :func:`numpy.linalg.eigh` (LAPACK, ~21 us; the reference the tests compare with).
 
     Returns
     -------
@@ -313,11 +318,17 @@ def _whiten(f: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     t = f.shape[-1]
     fc = f - f.mean(axis=-1, keepdims=True)
     cov = fc @ np.swapaxes(fc, -1, -2) / t
-    evals, evecs = np.linalg.eigh(cov)  # ascending
-    d = evals[:, ::-1][:, :k]
-    e = evecs[:, :, ::-1][:, :, :k]  # (n, m, k)
+    if eigh == "compiled":
+        from monoobs.features._eigen import top_eigh
+
+        d, et = top_eigh(np.ascontiguousarray(cov), k)  # decreasing; (n, k), (n, k, m)
+    elif eigh == "lapack":
+        evals, evecs = np.linalg.eigh(cov)  # ascending
+        d = evals[:, ::-1][:, :k]
+        et = np.swapaxes(evecs[:, :, ::-1][:, :, :k], -1, -2)  # (n, k, m)
+    else:
+        raise ValueError(f"eigh must be 'compiled' or 'lapack', got {eigh!r}")
     valid = (d[:, -1] > _EIG_RTOL * d[:, 0]) & (d[:, 0] > _EIG_ATOL)
-    et = np.swapaxes(e, -1, -2)  # (n, k, m)
     et = et * _sign_by_largest(et)[..., None]
     scale = np.where(valid[:, None], 1.0 / np.sqrt(np.where(valid[:, None], d, 1.0)), 0.0)
     v = scale[..., None] * et
@@ -393,6 +404,50 @@ def _fastica(x: np.ndarray, *, max_iter: int, tol: float,
 
 
 @lru_cache(maxsize=32)
+def _stft_basis(nperseg: int, noverlap: int) -> np.ndarray:
+    """``(nperseg, 2 * n_freq)``: the Hann-windowed DFT of one segment, cosines then sines,
+    with scipy's ``"spectrum"`` scaling (``1 / sum(window)``)."""
+    win = scipy.signal.get_window("hann", nperseg)
+    n_freq = nperseg // 2 + 1
+    ang = 2.0 * np.pi * np.outer(np.arange(nperseg), np.arange(n_freq)) / nperseg
+    basis = np.concatenate([np.cos(ang), -np.sin(ang)], axis=1) * (win / win.sum())[:, None]
+    basis.flags.writeable = False
+    return basis
+
+
+def _stft_magnitudes(p: np.ndarray, nperseg: int, noverlap: int) -> np.ndarray:
+    """``|scipy.signal.stft(p, nperseg=nperseg, noverlap=noverlap, axis=-1)[2]|`` (eq. 7).
+
+    The same transform (Hann window, ``nperseg // 2`` zeros at each end, zero padding to a
+    whole number of segments, one-sided, ``"spectrum"`` scaling) as one matrix product of
+    the segments with the windowed DFT basis instead of an FFT per segment: 0.3 -> ~0.05 ms
+    for a frame's 48 cells; equal to scipy's to ~1e-17 (the tests compare them).
+
+    Parameters
+    ----------
+    p : ndarray of float64, shape (n, bins)
+    nperseg, noverlap : int
+
+    Returns
+    -------
+    ndarray of float64, shape (n, nperseg // 2 + 1, n_seg)
+    """
+    step = nperseg - noverlap
+    half = nperseg // 2
+    length = p.shape[1] + 2 * half
+    extra = (-(length - nperseg) % step) % nperseg
+    x = np.zeros((p.shape[0], length + extra))
+    x[:, half:half + p.shape[1]] = p
+    seg = np.ascontiguousarray(np.lib.stride_tricks.sliding_window_view(x, nperseg, axis=1)[:, ::step])
+    z = seg @ _stft_basis(nperseg, noverlap)  # (n, n_seg, 2 * n_freq): one BLAS product
+    z *= z
+    n_freq = nperseg // 2 + 1
+    mag = z[..., :n_freq] + z[..., n_freq:]  # |z|^2 (np.hypot is 4x slower here; no overflow:
+    np.sqrt(mag, out=mag)  # the histogram is normalised, |z| <= 1)
+    return np.swapaxes(mag, 1, 2)
+
+
+@lru_cache(maxsize=32)
 def _bss_shapes(bins: int, nperseg: int, noverlap: int) -> tuple[int, int]:
     """``(n_freq, n_seg)`` of the STFT scipy.signal.stft gives a length-``bins`` signal."""
     _, _, z = scipy.signal.stft(np.zeros(bins), nperseg=nperseg, noverlap=noverlap)
@@ -419,7 +474,8 @@ def _check_bss(bins: int, nperseg: int, noverlap: int, n_sources: int, max_iter:
 
 
 def bss_stages(counts: np.ndarray, *, nperseg: int = 32, noverlap: int = 16,
-               n_sources: int = 2, max_iter: int = 50, tol: float = 1e-4) -> dict[str, np.ndarray]:
+               n_sources: int = 2, max_iter: int = 50, tol: float = 1e-4,
+               reference: bool = False) -> dict[str, np.ndarray]:
     """Every stage of the blind source separation of per-cell histograms (eqs. 7-12).
 
     Parameters
@@ -428,6 +484,13 @@ def bss_stages(counts: np.ndarray, *, nperseg: int = 32, noverlap: int = 16,
         Histogram counts (any non-negative scale: rows are normalised to sum 1).
     nperseg, noverlap, n_sources, max_iter, tol
         As for :func:`bss_features`.
+    reference : bool
+        Compute each stage the plain way, for the tests: :func:`scipy.signal.stft`, every
+        eigenpair by LAPACK (:func:`numpy.linalg.eigh`) and the batched NumPy FastICA
+        (:func:`_fastica`).  By default: the STFT as one matrix product
+        (:func:`_stft_magnitudes`), the two eigenpairs by :func:`monoobs.features._eigen.top_eigh`
+        and, for two sources, the compiled FastICA (:func:`monoobs.features._jit.fastica_2`);
+        the same values to rounding.
 
     Returns
     -------
@@ -453,15 +516,17 @@ def bss_stages(counts: np.ndarray, *, nperseg: int = 32, noverlap: int = 16,
     p = c / np.where(totals > 0, totals, 1.0)
 
     # eq. 7: STFT of each cell's histogram (scipy semantics), magnitudes
-    _, _, z = scipy.signal.stft(p, nperseg=nperseg, noverlap=noverlap, axis=-1)
-    f = np.abs(z)  # (n, n_freq, n_seg)
+    if reference:
+        f = np.abs(scipy.signal.stft(p, nperseg=nperseg, noverlap=noverlap, axis=-1)[2])
+    else:
+        f = _stft_magnitudes(p, nperseg, noverlap)  # (n, n_freq, n_seg)
 
     # eqs. 8-9: PCA whitening over the segments
-    v, fw, valid = _whiten(f, k)
+    v, fw, valid = _whiten(f, k, eigh="lapack" if reference else "compiled")
 
     # FastICA on the whitened STFT -> W = H^T (two sources: the compiled per-cell kernel,
     # the same iteration as _fastica to rounding)
-    if k == 2:
+    if k == 2 and not reference:
         from monoobs.features._jit import fastica_2
 
         w, n_iter = fastica_2(np.ascontiguousarray(fw), valid, max_iter, tol)

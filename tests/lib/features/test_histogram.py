@@ -148,9 +148,46 @@ def test_bss_stft_is_scipy_stft(frames):
     f = next(iter(frames.values()))
     counts = hist.cell_histograms(f)
     parts = hist.bss_stages(counts)
+    ref = hist.bss_stages(counts, reference=True)
     for i in (0, 7, 20):
         _, _, z = scipy.signal.stft(counts[i] / counts[i].sum(), nperseg=32, noverlap=16)
-        np.testing.assert_array_equal(parts["F"][i], np.abs(z))
+        np.testing.assert_array_equal(ref["F"][i], np.abs(z))
+        np.testing.assert_allclose(parts["F"][i], np.abs(z), rtol=0, atol=1e-15)
+    # the matrix-product STFT for other segmentings, padded ones included (256 + 30 - 30 is
+    # no multiple of 23, 256 + 16 - 16 is one of 12)
+    p = counts[:5] / counts[:5].sum(axis=1, keepdims=True)
+    for nperseg, noverlap in ((32, 16), (16, 8), (30, 7), (17, 5), (64, 0)):
+        _, _, z = scipy.signal.stft(p, nperseg=nperseg, noverlap=noverlap, axis=-1)
+        got = hist._stft_magnitudes(p, nperseg, noverlap)
+        assert got.shape == z.shape, (nperseg, noverlap)
+        np.testing.assert_allclose(got, np.abs(z), rtol=0, atol=1e-15,
+                                   err_msg=f"{nperseg}, {noverlap}")
+
+
+def test_bss_default_path_is_the_reference_path(frames):
+    """The compiled path (matrix-product STFT, top-two eigenpairs, compiled FastICA) against
+    the plain one (scipy's STFT, every eigenpair by LAPACK, the NumPy FastICA loop) on every
+    real frame: the same valid cells and iteration counts, and the same stages to rounding on
+    cells whose FastICA converged (one that stops at the cap has its rounding-dependent last
+    iterate, so only its whitening is compared)."""
+    cells = 0
+    for name, f in frames.items():
+        counts = hist.cell_histograms(f)
+        got = hist.bss_stages(counts)
+        want = hist.bss_stages(counts, reference=True)
+        np.testing.assert_array_equal(got["valid"], want["valid"], err_msg=name)
+        np.testing.assert_array_equal(got["n_iter"], want["n_iter"], err_msg=name)
+        ok = want["n_iter"] < 50
+        for key in ("F", "V", "FW"):
+            scale = max(np.abs(want[key]).max(), 1e-300)
+            np.testing.assert_allclose(got[key], want[key], rtol=0, atol=1e-11 * scale,
+                                       err_msg=f"{name} {key}")
+        for key in ("W", "DM", "SI"):
+            scale = max(np.abs(want[key]).max(), 1e-300)
+            np.testing.assert_allclose(got[key][ok], want[key][ok], rtol=0, atol=1e-9 * scale,
+                                       err_msg=f"{name} {key}")
+        cells += int(ok.sum())
+    assert cells >= 200
 
 
 def test_bss_whitening_matches_sklearn_pca(frames):
