@@ -22,6 +22,8 @@ with scikit-learn; the Hessian statistics with ``numpy.gradient`` written out an
 * :func:`cell_raw_moments`: the raw moments of every cell in one pass over the rows (0.66 ->
   0.14 ms; the two matrix products of :func:`monoobs.features.moments._raw_moments` give the
   same values, exact on 8-bit frames).
+* :func:`cell_level_counts`: the 256-level histogram of every cell (the one ``cv2.calcHist``
+  call over (cell id, level) took 0.43 ms a frame; this, 0.13).
 
 Loops over whole rows from index 0 vectorise; a loop starting elsewhere indexes through
 numba's negative-index check and stays scalar, so the kernels slice first.  Kernels with a
@@ -41,7 +43,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["cell_raw_moments", "fastica_2", "gradient_tiles", "hessian_cell_stats",
+__all__ = ["cell_level_counts", "cell_raw_moments", "fastica_2", "gradient_tiles", "hessian_cell_stats",
            "texture_cell_stats",
            "texture_deviations"]
 
@@ -625,4 +627,47 @@ def cell_raw_moments(frame: np.ndarray, cell_size: int) -> np.ndarray:  # pragma
                 m[1, j] += s1 * yp[j]
                 m[2, j] += s2 * yp[j]
                 m[3, j] += s3 * yp[j]
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def cell_level_counts(q: np.ndarray, cell_size: int) -> np.ndarray:  # pragma: no cover
+    """The 256-level histogram of every cell of an 8-bit frame, in float64.
+
+    Row by row, each cell's part of the row is counted into four sub-histograms in turn
+    (consecutive pixels of one level would otherwise wait on each other's increments), summed
+    at the end.  The same counts as ``cv2.calcHist`` over (cell id, level) (tested).
+
+    Parameters
+    ----------
+    q : ndarray of uint8, shape (H, W)
+        ``H`` and ``W`` multiples of ``cell_size``.
+    cell_size : int
+
+    Returns
+    -------
+    ndarray of float64, shape (n_cells, 256)
+        Cells row-major.
+    """
+    h, w = q.shape
+    rows, cols = h // cell_size, w // cell_size
+    sub = np.zeros((rows * cols, 4, 256), np.int32)
+    quads = cell_size // 4
+    for r in range(h):
+        row = q[r]
+        base = (r // cell_size) * cols
+        for c in range(cols):
+            seg = row[c * cell_size : (c + 1) * cell_size]
+            hist = sub[base + c]
+            for j in range(quads):
+                hist[0, seg[4 * j]] += 1
+                hist[1, seg[4 * j + 1]] += 1
+                hist[2, seg[4 * j + 2]] += 1
+                hist[3, seg[4 * j + 3]] += 1
+            for j in range(4 * quads, cell_size):
+                hist[0, seg[j]] += 1
+    out = np.empty((rows * cols, 256))
+    for i in range(rows * cols):
+        for b in range(256):
+            out[i, b] = sub[i, 0, b] + sub[i, 1, b] + sub[i, 2, b] + sub[i, 3, b]
     return out

@@ -96,6 +96,11 @@ def cell_histograms(frame: np.ndarray, *, cell_size: int = DEFAULT_CELL_SIZE,
         raise ValueError(f"bins must be in 1..256, got {bins}")
     n = rows * cols
     q = _levels(frame)
+    if bins == 256:
+        # compiled: 0.13 ms a 640x480 frame against 0.43 for the calcHist call below
+        from monoobs.features._jit import cell_level_counts
+
+        return cell_level_counts(np.ascontiguousarray(q), cell_size)
     if n <= 256:
         # a 2-D histogram over (cell id, level) in one OpenCV call: same counts, half the time
         cid = _cell_ids(rows, cols, cell_size)

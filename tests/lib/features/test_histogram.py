@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import warnings
 
+import cv2
 import numpy as np
 import pytest
 import scipy.signal
@@ -45,6 +46,28 @@ def test_bincount_path_matches_calchist_path(frames):
     h = hist.cell_histograms(big)
     assert h.shape == (272, 256)
     np.testing.assert_array_equal(h, np.tile(h[:1], (272, 1)))
+
+
+def test_compiled_counts_match_calchist_and_bincount(frames):
+    """The compiled 256-level counts (the default) against the two NumPy / OpenCV paths, for
+    cell sides that are and are not multiples of the kernel's four sub-histograms."""
+    from monoobs.features._jit import cell_level_counts
+
+    f = next(iter(frames.values()))
+    q = np.ascontiguousarray(hist._levels(f))
+    for cs in (80, 30, 7, 1):
+        h, w = q.shape[0] // cs * cs, q.shape[1] // cs * cs
+        sub = np.ascontiguousarray(q[:h, :w])
+        rows, cols = h // cs, w // cs
+        got = cell_level_counts(sub, cs)
+        assert got.dtype == np.float64 and got.shape == (rows * cols, 256)
+        np.testing.assert_array_equal(got.sum(axis=1), cs * cs)
+        np.testing.assert_array_equal(got, hist._bincount_histograms(sub, rows, cols, cs, 256))
+        if rows * cols <= 256:
+            cid = hist._cell_ids(rows, cols, cs)
+            want = cv2.calcHist([cid, sub], [0, 1], None, [rows * cols, 256],
+                                [0, rows * cols, 0, 256])
+            np.testing.assert_array_equal(got, want)
 
 
 def test_histograms_fewer_bins_match_np_histogram(frames):
