@@ -8,11 +8,12 @@ computes just those, the way LAPACK's subset drivers do (``dsyevx``: ``dsytrd``,
 
 1. Householder tridiagonalisation ``T = Q^T A Q`` (Golub & Van Loan, Algorithm 8.3.1),
    keeping the reflectors.
-2. Each wanted eigenvalue of ``T`` by bisection on Sturm counts (the number of negative
+2. Each wanted eigenvalue of ``T`` by trisection on Sturm counts (the number of negative
    pivots of ``T - x I``), from Gershgorin bounds down to the width
    ``2 eps max(|lo|, |hi|) + eps ||T||``: the accuracy of LAPACK's ``dstebz`` with its default
-   tolerance, ``eps ||T||`` absolute.  The bisections of the ``k``
-   eigenvalues run interleaved, so their chains of divisions overlap.
+   tolerance, ``eps ||T||`` absolute.  Each Sturm count is a chain of dependent
+   divisions; two points an interval and the ``k`` intervals together make independent chains
+   that overlap (about 34 rounds of a third instead of 53 of a half).
 3. Its eigenvector of ``T`` by inverse iteration (Gaussian elimination with partial pivoting
    of the tridiagonal ``T - lambda I``, three solves from a fixed start vector of its own), each solve
    orthogonalised against the vectors found before (as ``dstein`` does within a cluster).
@@ -42,25 +43,39 @@ def _pivot(v: float, pivmin: float) -> float:  # pragma: no cover
 def _sturm_counts(d: np.ndarray, e2: np.ndarray, x: np.ndarray, pivmin: float,
                   counts: np.ndarray) -> None:  # pragma: no cover
     """``counts[t]``: how many eigenvalues of the tridiagonal ``(d, e)`` are below ``x[t]``
-    (the negative pivots of ``T - x[t] I``, ``e2 = e**2``).  Two shifts at a time side by
-    side, so that their chains of divisions overlap."""
+    (the negative pivots of ``T - x[t] I``, ``e2 = e**2``).  Four shifts at a time side by
+    side: each recurrence is a chain of dependent divisions, and four chains overlap."""
     k = x.size
-    for t in range(0, k, 2):
+    for t in range(0, k, 4):
         x0 = x[t]
-        x1 = x[t + 1] if t + 1 < k else x0
+        x1 = x[min(t + 1, k - 1)]
+        x2 = x[min(t + 2, k - 1)]
+        x3 = x[min(t + 3, k - 1)]
         q0 = _pivot(d[0] - x0, pivmin)
         q1 = _pivot(d[0] - x1, pivmin)
+        q2 = _pivot(d[0] - x2, pivmin)
+        q3 = _pivot(d[0] - x3, pivmin)
         c0 = 1 if q0 < 0.0 else 0
         c1 = 1 if q1 < 0.0 else 0
+        c2 = 1 if q2 < 0.0 else 0
+        c3 = 1 if q3 < 0.0 else 0
         for i in range(1, d.size):
             di, ei = d[i], e2[i - 1]
             q0 = _pivot(di - x0 - ei / q0, pivmin)
             q1 = _pivot(di - x1 - ei / q1, pivmin)
+            q2 = _pivot(di - x2 - ei / q2, pivmin)
+            q3 = _pivot(di - x3 - ei / q3, pivmin)
             c0 += 1 if q0 < 0.0 else 0
             c1 += 1 if q1 < 0.0 else 0
+            c2 += 1 if q2 < 0.0 else 0
+            c3 += 1 if q3 < 0.0 else 0
         counts[t] = c0
         if t + 1 < k:
             counts[t + 1] = c1
+        if t + 2 < k:
+            counts[t + 2] = c2
+        if t + 3 < k:
+            counts[t + 3] = c3
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -161,9 +176,9 @@ def top_eigh(a: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:  # pragma:
             start[t, i] = 1.0 + 0.37 * np.sin(1.7 * i + 0.3 + 2.1 * t)
     lo = np.empty(k)
     hi = np.empty(k)
-    mid = np.empty(k)
+    mid = np.empty(2 * k)
     todo = np.zeros(k, np.bool_)
-    counts = np.zeros(k, np.int64)
+    counts = np.zeros(2 * k, np.int64)
     lu = np.zeros((4, m))
     swap = np.zeros(m, np.bool_)
     for c in range(n):
@@ -243,19 +258,24 @@ def top_eigh(a: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:  # pragma:
             busy = False
             for t in range(k):
                 lo_t, hi_t = lo[t], hi[t]
-                mid[t] = 0.5 * (lo_t + hi_t)
+                third = (hi_t - lo_t) / 3.0
+                mid[2 * t] = lo_t + third
+                mid[2 * t + 1] = hi_t - third
                 tol = 2.0 * _EPS * max(abs(lo_t), abs(hi_t)) + _EPS * tnorm + pivmin
-                todo[t] = hi_t - lo_t > tol and lo_t < mid[t] < hi_t
+                todo[t] = (hi_t - lo_t > tol and lo_t < mid[2 * t] < mid[2 * t + 1] < hi_t)
                 busy |= todo[t]
             if not busy:
                 break
             _sturm_counts(d, e2, mid, pivmin, counts)
             for t in range(k):
-                if todo[t]:
-                    if counts[t] > m - 1 - t:
-                        hi[t] = mid[t]
+                if todo[t]:  # split at the two thirds: keep the third holding the eigenvalue
+                    below = m - 1 - t
+                    if counts[2 * t] > below:
+                        hi[t] = mid[2 * t]
+                    elif counts[2 * t + 1] > below:
+                        lo[t], hi[t] = mid[2 * t], mid[2 * t + 1]
                     else:
-                        lo[t] = mid[t]
+                        lo[t] = mid[2 * t + 1]
         # 3. inverse iteration on T, 4. back through the reflectors
         for t in range(k):
             lam = 0.5 * (lo[t] + hi[t])
