@@ -15,6 +15,7 @@ the first step, before :class:`monoobs.classify.CellClassifier`, with ``y`` give
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Sequence
+from contextlib import nullcontext
 from functools import lru_cache
 from typing import Any
 
@@ -25,6 +26,7 @@ from sklearn.decomposition import PCA
 from sklearn.utils.validation import check_is_fitted
 
 from monoobs.features import FAMILIES
+from monoobs.features._checks import known_finite
 from monoobs.grid import EdgePolicy, crop_to_grid
 
 #: named feature sets: the paper's three models, and a brightness-only baseline
@@ -181,7 +183,6 @@ def raw_cell_features(frame: np.ndarray, prev: np.ndarray | None = None, *,
     -------
     dict of family -> ndarray (n_cells, k)
     """
-    import time
 
     want_levels = not _LEVEL_FAMILIES.isdisjoint(families)
     f, q = _gray_and_levels(frame, cell_size=cell_size, edge=edge, levels=want_levels)
@@ -192,6 +193,16 @@ def raw_cell_features(frame: np.ndarray, prev: np.ndarray | None = None, *,
                                  levels="flow" in families, gray=False)
         if p.shape != f.shape:
             raise ValueError(f"previous frame is {p.shape[::-1]} but the frame is {f.shape[::-1]}")
+    # a frame made from 8-bit levels holds no NaN: the families need not scan it again
+    with (known_finite(f) if np.asarray(frame).dtype == np.uint8 else nullcontext()):
+        return _family_blocks(f, q, p, qp, families, cell_size, timings)
+
+
+def _family_blocks(f: np.ndarray, q: np.ndarray | None, p: np.ndarray | None,
+                   qp: np.ndarray | None, families: Sequence[str], cell_size: int,
+                   timings: dict[str, float] | None) -> dict[str, np.ndarray]:
+    import time
+
     fns = _family_functions()
     out: dict[str, np.ndarray] = {}
     # work shared between families: one gradient for e1 + eHOG, one histogram pass for

@@ -2,7 +2,13 @@
 
 from __future__ import annotations
 
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+
 import numpy as np
+
+_LOCAL = threading.local()
 
 
 def grid_dims(frame: np.ndarray, cell_size: int) -> tuple[int, int]:
@@ -25,6 +31,20 @@ def float_frame(frame: np.ndarray, cell_size: int) -> np.ndarray:
     """The frame as a finite 2-D ``float32`` array on the grid, or ``ValueError``."""
     grid_dims(frame, cell_size)
     out = np.asarray(frame).astype(np.float32, copy=False)
-    if not np.isfinite(out).all():
+    if out is not getattr(_LOCAL, "finite", None) and not np.isfinite(out).all():
         raise ValueError("frame holds NaN or infinite values")
     return out
+
+
+@contextmanager
+def known_finite(frame: np.ndarray) -> Iterator[None]:
+    """Within the block, in this thread, :func:`float_frame` does not scan this very array for
+    NaN and infinities: its maker knows it holds none (a frame converted from 8-bit levels by
+    :func:`monoobs.extract.raw_cell_features`, which four families would otherwise scan, 0.04
+    ms each).  Any other array is scanned as usual."""
+    saved = getattr(_LOCAL, "finite", None)
+    _LOCAL.finite = frame
+    try:
+        yield
+    finally:
+        _LOCAL.finite = saved

@@ -130,3 +130,31 @@ def test_the_projection_is_pca_transform_bit_for_bit(tum_pairs):
     bad[0, 0] = np.nan
     with pytest.raises(ValueError, match="NaN"):
         _project(ext.pca_["e1"], bad, "e1")
+
+
+def test_only_frames_made_from_8_bit_levels_skip_the_nan_scan():
+    """raw_cell_features tells the families that the float frame it made from an 8-bit frame
+    holds no NaN (known_finite); a float frame with a NaN is still refused, and so is any
+    other array inside that block."""
+    from monoobs.extract import raw_cell_features
+    from monoobs.features import gradient, hessian, moments
+    from monoobs.features._checks import _LOCAL, float_frame, known_finite
+
+    rng = np.random.default_rng(4)
+    frame = rng.integers(0, 256, (160, 240), dtype=np.uint8)
+    want = raw_cell_features(frame.astype(np.float32))
+    got = raw_cell_features(frame)
+    for fam in want:
+        np.testing.assert_array_equal(got[fam], want[fam], err_msg=fam)
+    bad = frame.astype(np.float32)
+    bad[5, 7] = np.nan
+    for fam in ("hog", "hessian", "moments"):
+        with pytest.raises(ValueError, match="NaN"):
+            raw_cell_features(bad, families=(fam,))
+    trusted = frame.astype(np.float32)
+    with known_finite(trusted):
+        assert float_frame(trusted, 80) is trusted
+        for fn in (gradient.hog_features, hessian.hessian_features, moments.moment_features):
+            with pytest.raises(ValueError, match="NaN"):
+                fn(bad, cell_size=80)
+    assert getattr(_LOCAL, "finite", None) is None  # the block ended: nothing stays trusted
