@@ -204,7 +204,8 @@ def _cache_get(digest: str, source: Any) -> tuple[Any, Any]:
 def _worker_init(digest: str | None = None, blob: bytes | None = None, *,
                  opencv_threads: bool = True) -> None:
     """Worker set-up: one thread for BLAS / OpenMP (and OpenCV, with ``opencv_threads``) per
-    worker, as frames are the parallel unit; and the model loaded once, if given.
+    worker, as frames are the parallel unit; freed frame buffers kept in the heap
+    (:func:`monoobs.heap.keep_freed_memory`); and the model loaded once, if given.
 
     ``cv2.setNumThreads`` can hang in a child *forked* from a process whose OpenCV thread pool
     was running, so it is only called in the clean workers of :func:`process_pool`
@@ -213,6 +214,9 @@ def _worker_init(digest: str | None = None, blob: bytes | None = None, *,
     global _WORKER_READY
     from threadpoolctl import threadpool_limits
 
+    from monoobs.heap import keep_freed_memory
+
+    keep_freed_memory()
     if opencv_threads:
         import cv2
 

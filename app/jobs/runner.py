@@ -146,12 +146,16 @@ def default_workers() -> int:
 
 
 def _lower_priority() -> None:  # pragma: no cover - runs in the worker processes
-    """Pool workers yield the CPU to the web server (label saves stay fast during a job), and
-    exit when the server is gone (a SIGKILLed server must not leave idle workers behind)."""
+    """Pool workers yield the CPU to the web server (label saves stay fast during a job), keep
+    freed frame buffers in their heap (:func:`monoobs.heap.keep_freed_memory`), and exit when
+    the server is gone (a SIGKILLed server must not leave idle workers behind)."""
     try:
         os.nice(5)
     except OSError:
         pass
+    from monoobs.heap import keep_freed_memory
+
+    keep_freed_memory()  # a job's frames reuse the heap's buffers (monoobs.heap)
     parent = os.getppid()
 
     def watch() -> None:

@@ -87,6 +87,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
+    from monoobs.heap import keep_freed_memory
+
+    keep_freed_memory()  # frame-sized temporaries reused from the heap, not faulted in anew
     previous = _terminate_like_interrupt(args.func)
     try:
         rc = args.func(args)
