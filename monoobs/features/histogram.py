@@ -96,8 +96,9 @@ def cell_histograms(frame: np.ndarray, *, cell_size: int = DEFAULT_CELL_SIZE,
         raise ValueError(f"bins must be in 1..256, got {bins}")
     n = rows * cols
     q = _levels(frame)
-    if bins == 256:
-        # compiled: 0.13 ms a 640x480 frame against 0.43 for the calcHist call below
+    if bins == 256 and n <= 1024:
+        # compiled: 0.13 ms a 640x480 frame against 0.43 for the calcHist call below (its
+        # four sub-histograms a cell are 4 KB of counts: many tiny cells go to bincount)
         from monoobs.features._jit import cell_level_counts
 
         return cell_level_counts(np.ascontiguousarray(q), cell_size)

@@ -55,7 +55,7 @@ def test_compiled_counts_match_calchist_and_bincount(frames):
 
     f = next(iter(frames.values()))
     q = np.ascontiguousarray(hist._levels(f))
-    for cs in (80, 30, 7, 1):
+    for cs in (80, 30, 7, 3):
         h, w = q.shape[0] // cs * cs, q.shape[1] // cs * cs
         sub = np.ascontiguousarray(q[:h, :w])
         rows, cols = h // cs, w // cs
