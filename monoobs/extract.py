@@ -183,7 +183,6 @@ def raw_cell_features(frame: np.ndarray, prev: np.ndarray | None = None, *,
     -------
     dict of family -> ndarray (n_cells, k)
     """
-
     want_levels = not _LEVEL_FAMILIES.isdisjoint(families)
     f, q = _gray_and_levels(frame, cell_size=cell_size, edge=edge, levels=want_levels)
     p = qp = None
@@ -201,6 +200,8 @@ def raw_cell_features(frame: np.ndarray, prev: np.ndarray | None = None, *,
 def _family_blocks(f: np.ndarray, q: np.ndarray | None, p: np.ndarray | None,
                    qp: np.ndarray | None, families: Sequence[str], cell_size: int,
                    timings: dict[str, float] | None) -> dict[str, np.ndarray]:
+    """The blocks of :func:`raw_cell_features` from its grey frame ``f``, levels ``q`` and the
+    previous frame's ``p`` / ``qp``."""
     import time
 
     fns = _family_functions()

@@ -426,7 +426,7 @@ def _stft_magnitudes(p: np.ndarray, nperseg: int, noverlap: int) -> np.ndarray:
 
     The same transform (Hann window, ``nperseg // 2`` zeros at each end, zero padding to a
     whole number of segments, one-sided, ``"spectrum"`` scaling) as one matrix product of
-    the segments with the windowed DFT basis instead of an FFT per segment: 0.3 -> ~0.05 ms
+    the segments with the windowed DFT basis instead of an FFT per segment: 0.30 -> 0.18 ms
     for a frame's 48 cells; equal to scipy's to ~1e-17 (the tests compare them).
 
     Parameters
