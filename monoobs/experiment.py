@@ -29,6 +29,7 @@ from monoobs.training import (
     BOOSTING_GRID,
     CellTable,
     cell_table,
+    concat_tables,
     evaluate_table,
     make_classifier,
     predict_table,
@@ -224,22 +225,6 @@ def run_experiment(train_dirs: Sequence[Path], test_dirs: Sequence[Path], *, eve
     return out
 
 
-def _concat_tables(a: CellTable, b: CellTable) -> CellTable:
-    """Rows of ``a`` then ``b`` (the same feature families)."""
-    missing = sorted(set(a.raw) ^ set(b.raw))
-    if missing:
-        raise ValueError(f"the two cell tables hold different families: {missing}")
-
-    def cat(x: np.ndarray | None, y: np.ndarray | None) -> np.ndarray | None:
-        return None if x is None or y is None else np.concatenate([x, y])
-
-    return CellTable({k: np.concatenate([a.raw[k], b.raw[k]]) for k in a.raw},
-                     np.concatenate([a.y, b.y]), np.concatenate([a.frames, b.frames]),
-                     np.concatenate([a.rows, b.rows]), np.concatenate([a.cols, b.cols]),
-                     np.concatenate([a.groups, b.groups]), {**a.is_video, **b.is_video},
-                     cat(a.object_fraction, b.object_fraction), cat(a.background, b.background))
-
-
 def best_constant_pct(y: np.ndarray) -> float | None:
     """Percent misclassification of the best single answer (all wall or all object) on the
     labelled cells ``y``: the share of the minority class."""
@@ -257,7 +242,7 @@ def _loro_fold(real: CellTable, extra: CellTable | None, spec: Mapping[str, Any]
     held = real.groups == name
     train = real.subset(~held)
     if extra is not None:
-        train = _concat_tables(train, extra)
+        train = concat_tables(train, extra)
     test = real.subset(held)
     model = train_spec(train, spec)
     pred = predict_table(model, test, smooth=smooth)

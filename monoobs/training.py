@@ -14,8 +14,10 @@ one layer between the classifiers and the protocols; model files are
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -42,6 +44,7 @@ __all__ = [
     "PAPER_RECIPE",
     "CellTable",
     "cell_table",
+    "concat_tables",
     "domain_weights",
     "evaluate_table",
     "load_cell_model",
@@ -60,6 +63,8 @@ __all__ = [
     "train_spec",
     "training_majority",
     "tune_smoothing_weights",
+    "unlabelled_video_rows",
+    "unlabelled_video_table",
 ]
 
 Progress = Callable[[int], None]
@@ -150,6 +155,82 @@ def cell_table(sets: Sequence[LabelledSet], extractor: FeatureExtractor, *,
                      bg.astype(np.int64))
 
 
+def concat_tables(a: CellTable, b: CellTable) -> CellTable:
+    """Rows of ``a`` then ``b`` (the same feature families)."""
+    missing = sorted(set(a.raw) ^ set(b.raw))
+    if missing:
+        raise ValueError(f"the two cell tables hold different families: {missing}")
+
+    def cat(x: np.ndarray | None, y: np.ndarray | None) -> np.ndarray | None:
+        return None if x is None or y is None else np.concatenate([x, y])
+
+    return CellTable({k: np.concatenate([a.raw[k], b.raw[k]]) for k in a.raw},
+                     np.concatenate([a.y, b.y]), np.concatenate([a.frames, b.frames]),
+                     np.concatenate([a.rows, b.rows]), np.concatenate([a.cols, b.cols]),
+                     np.concatenate([a.groups, b.groups]), {**a.is_video, **b.is_video},
+                     cat(a.object_fraction, b.object_fraction), cat(a.background, b.background))
+
+
+def unlabelled_video_table(videos: Sequence[str | os.PathLike[str]],
+                           extractor: FeatureExtractor, *, every: int = 5,
+                           as_stills: bool = False,
+                           progress: Progress | None = None) -> CellTable:
+    """The cells of every ``every``-th frame of unlabelled videos, for self-training.
+
+    Each video (a file or an image folder, :class:`monoobs.video.VideoReader`) is one video set
+    named after its file (``unlabelled:<stem>``), every cell ``UNLABELLED``; each sampled frame
+    is paired with the frame before it for the flow features, as in a labelled video, or, with
+    ``as_stills``, with none (flow takes its no-previous-frame value, as for a still image: for
+    a model that will be scored on stills).
+
+    Parameters
+    ----------
+    videos : video files or image folders
+    extractor : its families, cell size and edge policy are used (nothing is fitted)
+    every : sample every Nth frame
+    as_stills : no previous frame for the flow features
+    progress : called with 1 after each frame
+
+    Returns
+    -------
+    CellTable
+
+    Raises
+    ------
+    monoobs.video.VideoError
+        A missing or undecodable video.
+    ValueError
+        Two videos of one name, or ``every`` < 1.
+    """
+    from monoobs.grid import grid_shape
+    from monoobs.video import VideoReader
+
+    if every < 1:
+        raise ValueError(f"every must be >= 1, got {every}")
+    names = [f"unlabelled:{Path(v).stem}" for v in videos]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise ValueError(f"unlabelled videos must have distinct names; repeated: {', '.join(dup)}")
+    metas: list[tuple[np.ndarray, ...]] = []
+    size, edge = int(extractor.cell_size), extractor.edge
+
+    def inputs():
+        for v, name in zip(videos, names, strict=True):
+            for frame, prev in VideoReader(v).pairs(every=every):
+                g = grid_shape(*frame.image.shape[:2], cell_size=size, edge=edge)
+                n = g.rows * g.cols
+                r, c = np.divmod(np.arange(n), g.cols)
+                metas.append((np.full(n, frame.index), r, c, np.full(n, name, dtype=object)))
+                yield frame.image, (None if as_stills else prev)
+
+    raw = extractor.raw_blocks(inputs(), progress=progress)
+    frames, rows, cols, groups = (np.concatenate([m[i] for m in metas]) for i in range(4))
+    n = len(frames)
+    return CellTable(raw, np.full(n, UNLABELLED, dtype=np.int64), frames.astype(np.int64),
+                     rows.astype(np.int64), cols.astype(np.int64), groups,
+                     dict.fromkeys(names, True), np.zeros(n), np.full(n, UNLABELLED, np.int64))
+
+
 CONTEXT_SUFFIX = "+context"
 
 
@@ -207,7 +288,8 @@ def train_model(table: CellTable, *, features: str | Sequence[str] = "all",
                 smoothing_grid: Mapping[str, Sequence[float]] | None = None,
                 context_candidates: Sequence[str | None] | None = None,
                 min_object_recall: float | None = None,
-                still_weight: float | None = None) -> Pipeline:
+                still_weight: float | None = None,
+                self_training: Mapping[str, float] | None = None) -> Pipeline:
     """Fit the PCA bases and the classifier on a cell table; returns the fitted pipeline.
 
     ``features`` selects the families used (a subset of those computed in ``table``); a
@@ -232,6 +314,18 @@ def train_model(table: CellTable, *, features: str | Sequence[str] = "all",
     (:func:`oof_object_margins`, folds grouped by set; the still-image sets' cells when there
     are any, else all) by :func:`choose_object_threshold`, then stored in the classifier (so in
     the model file) and applied by every prediction.
+
+    ``self_training`` (``{"fraction": f, "weight": w}``, a classifier whose ``fit`` takes
+    ``sample_weight``, wall / object mode): when ``table`` holds **unlabelled video sets** (video
+    sets with no labelled cell, e.g. :func:`unlabelled_video_table`), the fitted classifier
+    labels their cells, the steady and most confident share ``f`` of them become pseudo-labels
+    (:func:`monoobs.selftrain.select_pseudo_labels`), and the classifier is fitted again on the
+    labelled cells plus those, which together weigh ``w`` times the labelled video cells
+    (:func:`monoobs.selftrain.pseudo_label_weights`); what was chosen is kept in the
+    classifier's ``search_results["self_training"]``.  The PCA bases are fitted on every row of
+    ``table``, unlabelled ones included (label-free).  Without unlabelled video sets it does
+    nothing.  The operating point and the smoothing weights are chosen after it, on the
+    labelled cells.
     """
     base, ctx_from_name = split_feature_spec(features)
     context_scores = None
@@ -268,6 +362,9 @@ def train_model(table: CellTable, *, features: str | Sequence[str] = "all",
     else:
         fit_kw = {} if weights is None else {"sample_weight": weights[keep]}
         clf.fit(X[keep], table.y[keep], **fit_kw)
+    pseudo = None
+    if self_training is not None:
+        clf, pseudo = _self_train(clf, X, table, weights, self_training)
     if min_object_recall is not None:
         margins = oof_object_margins(clf, X[keep], table.y[keep], table.groups[keep],
                                      sample_weight=None if weights is None else weights[keep])
@@ -281,6 +378,10 @@ def train_model(table: CellTable, *, features: str | Sequence[str] = "all",
                                   "object_threshold": t, "cells": int(on.sum()),
                                   "on": "still-image sets" if stills.any() else "all sets"}
         clf.set_params(search_results=res)
+    if pseudo is not None:
+        res = dict(clf.search_results or {})
+        res["self_training"] = pseudo
+        clf.set_params(search_results=res)
     if context_scores is not None:
         res = dict(clf.search_results or {})
         res["context"] = {"chosen": context, "cv_scores": context_scores}
@@ -289,6 +390,58 @@ def train_model(table: CellTable, *, features: str | Sequence[str] = "all",
     if tune_smoothing:
         clf.set_params(smoothing=tune_smoothing_weights(model, table, X=X, grid=smoothing_grid))
     return model
+
+
+def unlabelled_video_rows(table: CellTable) -> np.ndarray:
+    """Rows of the table's unlabelled video sets: video sets none of whose cells is labelled."""
+    labelled_groups = set(table.groups[table.y != UNLABELLED].tolist())
+    names = [g for g in dict.fromkeys(table.groups.tolist())
+             if table.is_video.get(str(g), False) and g not in labelled_groups]
+    return np.isin(table.groups, np.asarray(names, dtype=object)) if names else \
+        np.zeros(len(table.y), dtype=bool)
+
+
+def _self_train(clf: VoteClassifier, X: np.ndarray, table: CellTable,
+                weights: np.ndarray | None, spec: Mapping[str, float],
+                ) -> tuple[VoteClassifier, dict[str, Any] | None]:
+    """The ``self_training`` step of :func:`train_model`: ``(refitted classifier, what was
+    chosen)``, or ``(clf, None)`` when the table holds no unlabelled video."""
+    from sklearn.base import clone
+
+    from monoobs.selftrain import pseudo_label_weights, select_pseudo_labels
+
+    unknown = set(spec) - {"fraction", "weight"}
+    if unknown:
+        raise ValueError(f"self_training takes fraction and weight, not {sorted(unknown)}")
+    if getattr(clf, "mode", "wall_object") != "wall_object":
+        raise ValueError("self-training gives wall / object pseudo-labels: it needs "
+                         "mode='wall_object'")
+    unl = unlabelled_video_rows(table)
+    if not unl.any():
+        return clf, None
+    fraction, weight = float(spec.get("fraction", 0.3)), float(spec.get("weight", 0.5))
+    idx = np.flatnonzero(unl)
+    margins = clf.object_margin(clf.decision_function(X[idx]))
+    chosen, labels = select_pseudo_labels(margins, table.frames[idx], table.rows[idx],
+                                          table.cols[idx], table.groups[idx], fraction=fraction)
+    info: dict[str, Any] = {
+        "fraction": fraction, "weight": weight, "unlabelled_cells": int(len(idx)),
+        "videos": [str(g) for g in dict.fromkeys(table.groups[idx].tolist())],
+        "pseudo_labelled": int(chosen.sum()),
+        "pseudo_object_share": float(np.mean(labels[chosen] == OBJECT)) if chosen.any() else None,
+    }
+    if not chosen.any():
+        return clf, info
+    keep = table.y != UNLABELLED
+    w_lab = np.ones(int(keep.sum())) if weights is None else weights[keep]
+    video = np.array([table.is_video.get(str(g), False) for g in table.groups[keep]])
+    reference = float(w_lab[video].sum() if video.any() else w_lab.sum())
+    w_pseudo = pseudo_label_weights(int(chosen.sum()), reference, weight)
+    rows = np.concatenate([np.flatnonzero(keep), idx[chosen]])
+    y = np.concatenate([table.y[keep], labels[chosen]])
+    w = np.concatenate([w_lab, np.full(int(chosen.sum()), w_pseudo)])
+    refit = clone(clf).fit(X[rows], y, sample_weight=w)
+    return refit, info
 
 
 def domain_weights(table: CellTable, still_weight: float) -> np.ndarray:
@@ -402,15 +555,20 @@ PAPER_RECIPE: dict[str, Any] = {"name": "paper", "features": "all",
 #: step), still-image (real) cells weighted as much as all video cells together, no unknown
 #: label.  The operating point (``"min_object_recall": 0.9``: object recall >= 0.90 on
 #: out-of-fold margins) is built and tested but off: on the real rooms it overshot (object
-#: recall 0.96, wall recall 0.34, 25.8 % against 20.7 % without it; docs/results-notes.md)
+#: recall 0.96, wall recall 0.34, 25.8 % against 20.7 % without it; docs/results-notes.md).
+#: Self-training (default-2): when unlabelled video is among the training sets
+#: (``monoobs train --unlabelled VIDEO``), the steady, most confident 30 % of its cells become
+#: pseudo-labels weighing half as much as the labelled video cells (:func:`train_model`);
+#: without unlabelled video the recipe trains exactly as default-1 did.
 DEFAULT_RECIPE: dict[str, Any] = {
-    "name": "default-1",
+    "name": "default-2",
     "features": "all",
     "context_parts": "position",
     "clf": {"model": "boosting", "max_iter": 50, "max_leaf_nodes": 15, "learning_rate": 0.2,
             "unknown_threshold": None},
     "still_weight": 1.0,
     "min_object_recall": None,
+    "self_training": {"fraction": 0.3, "weight": 0.5},
 }
 
 
@@ -440,7 +598,8 @@ def train_spec(table: CellTable, spec: Mapping[str, Any]) -> Pipeline:
                        context_candidates=spec.get("context_candidates"),
                        tune_smoothing=bool(spec.get("tune_smoothing", False)),
                        min_object_recall=spec.get("min_object_recall"),
-                       still_weight=spec.get("still_weight"))
+                       still_weight=spec.get("still_weight"),
+                       self_training=spec.get("self_training"))
 
 
 def select_context(table: CellTable, features: str | Sequence[str],

@@ -70,6 +70,15 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="default recipe: choose the operating point (a threshold on the object "
                         "margin) by grouped CV so out-of-fold object recall is >= R (needs >= 2 "
                         "sets); stored in the model file")
+    t.add_argument("--unlabelled", nargs="+", default=None, metavar="VIDEO",
+                   help="default recipe: unlabelled real videos (files or image folders) for "
+                        "its self-training step (the steady, most confident 30%% of their "
+                        "cells become pseudo-labels; docs/classify.md)")
+    t.add_argument("--unlabelled-every", type=_positive, default=5, metavar="N",
+                   help="--unlabelled: sample every Nth frame (default 5)")
+    t.add_argument("--unlabelled-stills", action="store_true",
+                   help="--unlabelled: take each sampled frame as a still (no previous frame "
+                        "for the flow features), for a model that will score still images")
     t.add_argument("--quiet", action="store_true")
     t.set_defaults(func=run_train)
 
@@ -174,6 +183,24 @@ _SCHEME_OPTIONS = ("features", "classifier", "kernel", "C", "gamma", "coef0", "c
                    "mode", "unknown_threshold")
 
 
+def _unlabelled_table(args: argparse.Namespace, extractor):
+    """The cells of ``--unlabelled`` videos (every ``--unlabelled-every``-th frame)."""
+    from monoobs.training import unlabelled_video_table
+    from monoobs.video import VideoError, VideoReader
+
+    total = sum(len(VideoReader(v).sample_indices(args.unlabelled_every))
+                for v in args.unlabelled)
+    with tqdm(total=total, desc="unlabelled", unit="frame", disable=args.quiet) as bar:
+        try:
+            return unlabelled_video_table(args.unlabelled, extractor,
+                                          every=args.unlabelled_every,
+                                          as_stills=args.unlabelled_stills, progress=bar.update)
+        except ValueError as exc:
+            if isinstance(exc, VideoError):
+                raise
+            raise CLIError(f"--unlabelled: {exc}") from None
+
+
 def run_train(args: argparse.Namespace) -> int:
     from monoobs.experiment import DEFAULT_GRID
     from monoobs.extract import FeatureExtractor, resolve_families
@@ -181,6 +208,7 @@ def run_train(args: argparse.Namespace) -> int:
         BOOSTING_GRID,
         DEFAULT_RECIPE,
         PAPER_RECIPE,
+        concat_tables,
         make_classifier,
         recipe_families,
         save_cell_model,
@@ -196,6 +224,12 @@ def run_train(args: argparse.Namespace) -> int:
         raise CLIError("--search needs at least 2 sets (folds are grouped by set)")
     if args.min_object_recall is not None and (args.paper or custom):
         raise CLIError("--min-object-recall applies to the default recipe only")
+    if args.unlabelled and (args.paper or custom):
+        raise CLIError("--unlabelled applies to the default recipe only (the paper's scheme "
+                       "has no self-training step)")
+    for v in args.unlabelled or ():
+        if not Path(v).exists():
+            raise CLIError(f"--unlabelled {v}: no such file or folder")
     if not args.paper and not custom:
         # the default recipe (docs/classify.md): fixed hyper-parameters, the operating point
         # chosen by grouped CV when there are >= 2 sets
@@ -207,7 +241,10 @@ def run_train(args: argparse.Namespace) -> int:
                 raise CLIError("--min-object-recall needs at least 2 sets (folds are grouped by set)")
             recipe["min_object_recall"] = args.min_object_recall
         sets = _read_sets(args.sets)
-        table = _table(sets, FeatureExtractor(recipe_families(recipe)), args.quiet)
+        extractor = FeatureExtractor(recipe_families(recipe))
+        table = _table(sets, extractor, args.quiet)
+        if args.unlabelled:
+            table = concat_tables(table, _unlabelled_table(args, extractor))
         if not args.quiet:
             print(f"training the default recipe on {int((table.y != 255).sum())} labelled "
                   "cells ...", file=sys.stderr)
@@ -218,8 +255,12 @@ def run_train(args: argparse.Namespace) -> int:
         save_cell_model(model, out, table=table, sets=[s.name for s in sets],
                         extra={"recipe": recipe})
         ext, clf = model.named_steps["features"], model.named_steps["classifier"]
+        st = (clf.search_results or {}).get("self_training")
+        pseudo = "" if st is None else (
+            f", {st['pseudo_labelled']} of {st['unlabelled_cells']} unlabelled cells "
+            "pseudo-labelled")
         print(f"{out}: default recipe ({recipe['name']}) on {ext.n_features_out_} features "
-              f"from {len(sets)} set(s), object threshold {clf.object_threshold:.3g}")
+              f"from {len(sets)} set(s){pseudo}, object threshold {clf.object_threshold:.3g}")
         return 0
     features = args.features or "all"
     base_features, _ = split_feature_spec(features)

@@ -15,6 +15,7 @@ from monoobs.labels import OBJECT, WALL
 from monoobs.training import (
     cell_table,
     choose_object_threshold,
+    concat_tables,
     domain_weights,
     evaluate_table,
     frame_groups,
@@ -78,9 +79,7 @@ def test_object_threshold_shifts_the_vote_by_the_margin(table):
 def test_domain_weights_by_hand(table):
     stills = frame_groups(table.subset(table.groups == "c"))
     stills.is_video = {g: False for g in stills.is_video}
-    from monoobs.experiment import _concat_tables
-
-    both = _concat_tables(table.subset(table.groups != "c"), stills)
+    both = concat_tables(table.subset(table.groups != "c"), stills)
     lab = both.y != 255
     video = np.isin(both.groups, ["a", "b"])
     w = domain_weights(both, 1.0)
