@@ -15,6 +15,13 @@ standard deviation, HSV saturation mean and standard deviation, chroma, the Lab 
 frame's median cell, its chroma distance and lightness distance): not part of the library's
 grey-level features, screened to see whether colour would be worth adding.
 
+``--synthetic-mix`` screens the synthetic side instead: the two plain training videos of
+section 0 beside more of them (``--extra`` more training videos of other seeds, each its own
+palette, every 16th frame), rendered plain or under a domain-randomisation preset
+(``monoobs synth --randomise``), alone or mixed; the real cells keep the default's weight (all
+real cells together weigh as all synthetic cells), so what changes is the variety of the
+synthetic half, not its weight.
+
 ``--self-training`` screens self-training instead: each fold's model labels the cells of every
 5th frame of the unlabelled bedroom video (``sam2-bedroom-video``, 40 frames, 2,880 cells, scored
 as stills like the test rooms), keeps the cells whose label agrees with the previous and next
@@ -135,9 +142,18 @@ def main() -> None:
     ap.add_argument("--only", nargs="*", help="variant names to run (default: all)")
     ap.add_argument("--self-training", action="store_true",
                     help="screen self-training on the unlabelled bedroom video instead")
+    ap.add_argument("--strict", action="store_true",
+                    help="--self-training: PCA bases fitted per fold without the test room")
+    ap.add_argument("--synthetic-mix", action="store_true",
+                    help="screen mixes of plain and domain-randomised synthetic video instead")
+    ap.add_argument("--extra", type=int, default=6,
+                    help="--synthetic-mix: extra training videos a rendering (default 6)")
     args = ap.parse_args()
+    if args.synthetic_mix:
+        synthetic_mix(Path(args.work), extra=args.extra)
+        return
     if args.self_training:
-        self_training(Path(args.work))
+        self_training(Path(args.work), strict=args.strict)
         return
     import results as R
     from threadpoolctl import threadpool_limits
@@ -145,12 +161,12 @@ def main() -> None:
     from monoobs.context import ContextFeatureExtractor
     from monoobs.dataset import read_labelled_set
     from monoobs.evaluate import evaluate
-    from monoobs.experiment import _concat_tables
     from monoobs.extract import FeatureExtractor
     from monoobs.labels import UNLABELLED
     from monoobs.training import (
         DEFAULT_RECIPE,
         CellTable,
+        concat_tables,
         domain_weights,
         make_classifier,
         table_features,
@@ -159,7 +175,7 @@ def main() -> None:
     threadpool_limits(1)
     work = Path(args.work)
     real, synth = R.real_rooms_tables(work)
-    table = _concat_tables(real, synth)
+    table = concat_tables(real, synth)
     n_real = len(real.y)
     # the table without its feature blocks: what domain_weights reads, cheap to subset per fold
     meta = CellTable({}, table.y, table.frames, table.rows, table.cols, table.groups,
@@ -200,19 +216,100 @@ def main() -> None:
         _report(name, evals, t0)
 
 
+def synthetic_mix(work: Path, *, extra: int = 6,
+                  presets: tuple[str, ...] = ("home", "strong")) -> None:
+    """The ``--synthetic-mix`` screen (module docstring)."""
+    import results as R
+    from threadpoolctl import threadpool_limits
+
+    from monoobs.context import ContextFeatureExtractor
+    from monoobs.dataset import read_labelled_set
+    from monoobs.evaluate import evaluate
+    from monoobs.experiment import synth_sets
+    from monoobs.extract import FeatureExtractor
+    from monoobs.labels import UNLABELLED
+    from monoobs.training import (
+        DEFAULT_RECIPE,
+        CellTable,
+        cell_table,
+        concat_tables,
+        domain_weights,
+        make_classifier,
+        table_features,
+    )
+
+    threadpool_limits(1)
+    real, plain = R.real_rooms_tables(work)
+
+    def videos(tag: str, preset: str | None) -> dict[str, Any]:
+        """name -> cell table (every 16th frame) of the 2 + ``extra`` training videos."""
+        t0 = time.time()
+        dirs, _ = synth_sets(work / f"mix-{tag}", n_videos=2, n_train=2, frames=400, every=50,
+                             train_every=8, seed=1, extra_train=extra, randomisation=preset)
+        out = {}
+        for d in dirs:
+            t = R._cached_table(work / "cache" / f"mix-{tag}-{d.name}.pkl",
+                                {"v": R._REAL_CACHE, "dir": str(d), "preset": preset},
+                                lambda d=d: cell_table([read_labelled_set(d)],
+                                                       FeatureExtractor(R.ALL_FAMILIES)))
+            t = t.subset(t.frames % 16 == 0)
+            name = f"{tag}/{d.name}"  # the plain and randomised renderings share set names
+            out[name] = CellTable(t.raw, t.y, t.frames, t.rows, t.cols,
+                                  np.full(len(t.y), name, dtype=object), {name: True},
+                                  t.object_fraction, t.background)
+        print(f"{tag}: {len(dirs)} videos in {time.time() - t0:.0f} s", flush=True)
+        return out
+
+    pool = {**videos("plain", None), **{k: v for p in presets for k, v in videos(p, p).items()}}
+    first2 = [k for k in pool if k.startswith("plain/train-") and "/train-x" not in k]
+    mixes: dict[str, list[str]] = {
+        "default: 2 plain videos": first2,
+        f"{2 + extra} plain videos": [k for k in pool if k.startswith("plain/")],
+    }
+    for p in presets:
+        mine = [k for k in pool if k.startswith(f"{p}/")]
+        mixes[f"2 plain + {len(mine)} randomised ({p})"] = first2 + mine
+        mixes[f"{len(mine)} randomised ({p}) only"] = mine
+    mixes[f"{2 + extra} plain + all randomised ({', '.join(presets)})"] = list(pool)
+    print(f"load average {os.getloadavg()[0]:.1f}; {len(real.y)} real cells", flush=True)
+    for name, keys in mixes.items():
+        t0 = time.time()
+        synth = pool[keys[0]]
+        for k in keys[1:]:
+            synth = concat_tables(synth, pool[k])
+        table = concat_tables(real, synth)
+        ext = ContextFeatureExtractor("all", context=DEFAULT_RECIPE["context_parts"])
+        X = table_features(ext.fit_raw(table.raw), table)
+        evals = []
+        for _, test in _test_masks(real, len(table.y)):
+            train = ~test & (table.y != UNLABELLED)
+            w = domain_weights(table.subset(train), DEFAULT_RECIPE["still_weight"])
+            clf = make_classifier(DEFAULT_RECIPE["clf"]).fit(X[train], table.y[train],
+                                                             sample_weight=w)
+            evals.append(evaluate(table.y[test], clf.predict(X[test])))
+        _report(f"{name} ({int((synth.y != UNLABELLED).sum())} cells)", evals, t0)
+
+
 def self_training(work: Path, *, fractions: tuple[float, ...] = (0.3, 0.6),
-                  pseudo_weights: tuple[float, ...] = (0.5, 1.0)) -> None:
-    """The ``--self-training`` screen (module docstring)."""
+                  pseudo_weights: tuple[float, ...] = (0.5, 1.0), strict: bool = False) -> None:
+    """The ``--self-training`` screen (module docstring); with ``strict``, each fold fits the
+    feature extractor's PCA bases on its own training rows and the bedroom cells only (the
+    test room unseen, as section 0 does), at the cost of one fit a fold."""
     import results as R
     from threadpoolctl import threadpool_limits
 
     from monoobs.context import ContextFeatureExtractor
     from monoobs.evaluate import evaluate
-    from monoobs.experiment import _concat_tables
     from monoobs.extract import FeatureExtractor
     from monoobs.grid import grid_shape
     from monoobs.labels import OBJECT, UNLABELLED, WALL
-    from monoobs.training import DEFAULT_RECIPE, CellTable, make_classifier, table_features
+    from monoobs.training import (
+        DEFAULT_RECIPE,
+        CellTable,
+        concat_tables,
+        make_classifier,
+        table_features,
+    )
     from monoobs.video import read_image
 
     threadpool_limits(1)
@@ -227,13 +324,25 @@ def self_training(work: Path, *, fractions: tuple[float, ...] = (0.3, 0.6),
                     np.repeat(np.arange(n_f), per), np.tile(r, n_f), np.tile(c, n_f),
                     np.full(n_f * per, "bedroom", dtype=object), {"bedroom": False},
                     np.zeros(n_f * per), np.full(n_f * per, UNLABELLED, dtype=np.int64))
-    table = _concat_tables(_concat_tables(real, synth), bed)
+    table = concat_tables(concat_tables(real, synth), bed)
     n_real, n_synth = len(real.y), len(synth.y)
     kind = np.zeros(len(table.y), dtype=np.int64)  # 0 real, 1 synthetic, 2 bedroom
     kind[n_real:n_real + n_synth], kind[n_real + n_synth:] = 1, 2
     ext = ContextFeatureExtractor("all", context=DEFAULT_RECIPE["context_parts"])
-    X = table_features(ext.fit_raw(table.raw), table)
+    X_all = None if strict else table_features(ext.fit_raw(table.raw), table)
     bed_rows = np.flatnonzero(kind == 2)
+    fold_X: dict[str, np.ndarray] = {}
+
+    def features(held: str, test: np.ndarray) -> np.ndarray:
+        """The feature rows of ``table`` for the fold that holds out ``held``."""
+        if X_all is not None:
+            return X_all
+        if held not in fold_X:
+            seen = ~test
+            e = ContextFeatureExtractor("all", context=DEFAULT_RECIPE["context_parts"])
+            fold_X[held] = table_features(e.fit_raw({k: v[seen] for k, v in table.raw.items()}),
+                                          table)
+        return fold_X[held]
 
     def weights(rows: np.ndarray, pw: float) -> np.ndarray:
         k = kind[rows]
@@ -243,13 +352,15 @@ def self_training(work: Path, *, fractions: tuple[float, ...] = (0.3, 0.6),
         w[k == 2] = pw * n_v / max(int((k == 2).sum()), 1)
         return w
 
-    print(f"load average {os.getloadavg()[0]:.1f}; {len(bed_rows)} unlabelled bedroom cells",
+    print(f"load average {os.getloadavg()[0]:.1f}; {len(bed_rows)} unlabelled bedroom cells"
+          f"{'; PCA bases per fold, test room unseen' if strict else ''}",
           flush=True)
     for frac in (None, *fractions):
         for pw in pseudo_weights if frac is not None else (0.0,):
             t0 = time.time()
             evals = []
-            for _, test in _test_masks(real, len(table.y)):
+            for held, test in _test_masks(real, len(table.y)):
+                X = features(held, test)
                 train = np.flatnonzero(~test & (table.y != UNLABELLED))
                 clf = make_classifier(DEFAULT_RECIPE["clf"]).fit(
                     X[train], table.y[train], sample_weight=weights(train, pw))

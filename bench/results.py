@@ -447,17 +447,50 @@ def real_rooms_tables(work: Path, *, frames: int = 400, train_every: int = 8,
     return real, synth
 
 
+#: the unlabelled real video of section 0's self-training row, and its sampling
+UNLABELLED_VIDEO = DATA / "sam2-bedroom-video" / "bedroom.mp4"
+UNLABELLED_EVERY = 5
+
+
+def unlabelled_table(work: Path):
+    """The cells of every 5th frame of the unlabelled bedroom video (cached under ``work``),
+    each frame taken as a still (no previous frame for the flow features), as the test frames
+    are: the pseudo-labels are meant to bring real rooms' appearance to a model that is scored
+    on stills (with each frame's previous frame for the flow: 20.5 % against 20.0 %,
+    docs/results-notes.md)."""
+    from monoobs.training import unlabelled_video_table
+
+    if not UNLABELLED_VIDEO.is_file():
+        raise FileNotFoundError(f"the unlabelled real video is missing: {UNLABELLED_VIDEO}")
+    key = {"v": _REAL_CACHE, "video": str(UNLABELLED_VIDEO), "as_stills": True,
+           "mtime": UNLABELLED_VIDEO.stat().st_mtime, "every": UNLABELLED_EVERY}
+    return _cached_table(work / "cache" / "real-rooms-unlabelled.pkl", key,
+                         lambda: unlabelled_video_table([UNLABELLED_VIDEO],
+                                                        FeatureExtractor(ALL_FAMILIES),
+                                                        every=UNLABELLED_EVERY, as_stills=True))
+
+
 def real_rooms_section(say, out_json: dict, work: Path, recipes: dict[str, dict], *,
-                       workers: int = 5, randomised: str | None = "home") -> None:
+                       workers: int = 5, randomised: str | None = "home",
+                       self_training: bool = True) -> None:
     """Section 0: leave one room out over the 10 real frames (+ synthetic training video);
     the folds run on ``workers`` processes.  With ``randomised`` (a preset name), the first
     recipe is also trained with the training videos rendered under that domain randomisation
-    (a sim-to-real row, issue 16)."""
+    (a sim-to-real row, issue 16).  With ``self_training``, the first recipe is also trained
+    with the unlabelled bedroom video beside its training sets (its self-training step,
+    :func:`monoobs.training.train_model`)."""
     from monoobs.evaluate import Evaluation
     from monoobs.experiment import leave_one_frame_out
+    from monoobs.training import concat_tables
 
     real, synth = real_rooms_tables(work)
     extras = {label: synth for label in recipes}
+    if self_training:
+        first = next(iter(recipes))
+        label_u = f"{first} + unlabelled real video ({UNLABELLED_VIDEO.parent.name})"
+        recipes = {first: recipes[first], label_u: recipes[first],
+                   **{k: v for k, v in recipes.items() if k != first}}
+        extras[label_u] = concat_tables(synth, unlabelled_table(work))
     if randomised is not None:
         first = next(iter(recipes))
         _, synth_r = real_rooms_tables(work, randomisation=randomised)
@@ -487,6 +520,12 @@ def real_rooms_section(say, out_json: dict, work: Path, recipes: dict[str, dict]
            f" The row marked 'synthetic video randomised ({randomised})' trains the same recipe "
            "with those two training videos rendered under `monoobs synth --randomise "
            f"{randomised}` (same seeds; domain randomisation, docs/synth.md).")
+        + ("" if not self_training else
+           f" The row marked '+ unlabelled real video ({UNLABELLED_VIDEO.parent.name})' trains "
+           f"the same recipe with `--unlabelled {UNLABELLED_VIDEO.name} --unlabelled-every "
+           f"{UNLABELLED_EVERY} --unlabelled-stills` (200 frames of a bedroom that is none of "
+           "the test rooms, no labels): its self-training step (docs/classify.md) turns the "
+           "steady, most confident 30 % of those cells into pseudo-labels.")
         + " Findings: [results-notes.md](results-notes.md).")
     say("")
     from concurrent.futures import ProcessPoolExecutor
