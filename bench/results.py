@@ -526,6 +526,10 @@ def real_rooms_section(say, out_json: dict, work: Path, recipes: dict[str, dict]
            f"{UNLABELLED_EVERY} --unlabelled-stills` (200 frames of a bedroom that is none of "
            "the test rooms, no labels): its self-training step (docs/classify.md) turns the "
            "steady, most confident 30 % of those cells into pseudo-labels.")
+        + " Smoothed: the same fold models, each test frame MRF-smoothed as `monoobs predict "
+        "--smooth` does (Potts over the 4-neighbour cells, ICM; a still has no temporal term; "
+        "the recipes here do not tune the weights, so the spatial weight is the default 1.0, "
+        "not chosen on these frames)."
         + " Findings: [results-notes.md](results-notes.md).")
     say("")
     from concurrent.futures import ProcessPoolExecutor
@@ -541,28 +545,38 @@ def real_rooms_section(say, out_json: dict, work: Path, recipes: dict[str, dict]
             print(f"  {label}: LORO {r['pooled'].misclassification_pct:.1f}% in "
                   f"{time.time() - t0:.0f}s", flush=True)
     const = next(iter(results.values()))["best_constant_pct"]
-    say("| recipe | miscl.% | best constant% | object recall | wall recall | 4-class acc. | unknown % | LORO time (s) |")
-    say("|---|---:|---:|---:|---:|---:|---:|---:|")
+    say("| recipe | miscl.% | best constant% | object recall | wall recall | 4-class acc. | "
+        "unknown % | smoothed miscl.% | smoothed object recall | smoothed wall recall | "
+        "smoothed 4-class acc. | LORO time (s) |")
+    say("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for label, r in results.items():
         p: Evaluation = r["pooled"]
+        q: Evaluation = r["smoothed"]["pooled"]
         say(f"| {label} | {_pct(p.misclassification_pct)} | {_pct(const['pooled'])} | "
             f"{_ratio(p.object_recall)} | {_ratio(p.wall_recall)} | {_ratio(p.accuracy_4)} | "
-            f"{_pct(p.unknown_pct)} | {r['seconds']:.0f} |")
-    say("| target | <= 15.0 | | >= 0.90 | >= 0.70 | >= 0.85 | | |")
+            f"{_pct(p.unknown_pct)} | {_pct(q.misclassification_pct)} | "
+            f"{_ratio(q.object_recall)} | {_ratio(q.wall_recall)} | {_ratio(q.accuracy_4)} | "
+            f"{r['seconds']:.0f} |")
+    say("| target | <= 15.0 | | >= 0.90 | >= 0.70 | >= 0.85 | | <= 15.0 | >= 0.90 | >= 0.70 | "
+        ">= 0.85 | |")
     say("")
-    say("Per frame (percent misclassification; cells = labelled cells of the frame):")
-    say("")
-    say("| frame | cells | best constant% | " + " | ".join(f"{k}%" for k in results) + " |")
-    say("|---|---:|---:|" + "---:|" * len(results))
-    for g in names:
-        ev0 = next(iter(results.values()))["frames"][g]
-        say(f"| {g} | {ev0.n} | {_pct(const[g])} | "
-            + " | ".join(_pct(r["frames"][g].misclassification_pct) for r in results.values())
-            + " |")
-    say("")
+    for title, key in (("", None), (", MRF-smoothed", "smoothed")):
+        say(f"Per frame{title} (percent misclassification; cells = labelled cells of the frame):")
+        say("")
+        say("| frame | cells | best constant% | " + " | ".join(f"{k}%" for k in results) + " |")
+        say("|---|---:|---:|" + "---:|" * len(results))
+        for g in names:
+            ev0 = next(iter(results.values()))["frames"][g]
+            per = [(r[key] if key else r)["frames"][g] for r in results.values()]
+            say(f"| {g} | {ev0.n} | {_pct(const[g])} | "
+                + " | ".join(_pct(e.misclassification_pct) for e in per) + " |")
+        say("")
     out_json["real_rooms"] = {
         label: {"pooled": r["pooled"].summary(), "seconds": r["seconds"],
                 "frames": {g: e.summary() for g, e in r["frames"].items()},
+                "smoothed": {"pooled": r["smoothed"]["pooled"].summary(),
+                             "frames": {g: e.summary()
+                                        for g, e in r["smoothed"]["frames"].items()}},
                 "best_constant_pct": r["best_constant_pct"]}
         for label, r in results.items()}
 

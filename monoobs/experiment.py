@@ -237,16 +237,18 @@ def best_constant_pct(y: np.ndarray) -> float | None:
 
 
 def _loro_fold(real: CellTable, extra: CellTable | None, spec: Mapping[str, Any], name: str,
-               smooth: bool) -> tuple[Evaluation, float | None]:
-    """One fold of :func:`leave_one_frame_out`: train without frame ``name``, score it."""
+               ) -> tuple[Evaluation, Evaluation, float | None]:
+    """One fold of :func:`leave_one_frame_out`: train without frame ``name``, score it as
+    predicted and MRF-smoothed."""
     held = real.groups == name
     train = real.subset(~held)
     if extra is not None:
         train = concat_tables(train, extra)
     test = real.subset(held)
     model = train_spec(train, spec)
-    pred = predict_table(model, test, smooth=smooth)
-    return evaluate(test.y, pred), best_constant_pct(test.y)
+    raw = evaluate(test.y, predict_table(model, test))
+    smoothed = evaluate(test.y, predict_table(model, test, smooth=True))
+    return raw, smoothed, best_constant_pct(test.y)
 
 
 def leave_one_frame_out(real: CellTable, spec: Mapping[str, Any], *,
@@ -262,7 +264,7 @@ def leave_one_frame_out(real: CellTable, spec: Mapping[str, Any], *,
     ----------
     real, extra : cell tables (``extra`` is added to every fold's training set)
     spec : the recipe
-    smooth : MRF-smooth each test frame (spatially)
+    smooth : ``"frames"`` and ``"pooled"`` score the MRF-smoothed predictions instead
     progress : called with one line per finished fold
     executor : a ``concurrent.futures.Executor`` to run the folds on (they are independent);
         ``None``: one after the other in this process
@@ -270,8 +272,11 @@ def leave_one_frame_out(real: CellTable, spec: Mapping[str, Any], *,
     Returns
     -------
     dict
-        ``{"frames": {group: Evaluation}, "pooled": Evaluation, "best_constant_pct":
-        {group: pct, "pooled": pct}, "seconds"}``; every labelled cell is scored.
+        ``{"frames": {group: Evaluation}, "pooled": Evaluation, "smoothed": {"frames",
+        "pooled"}, "best_constant_pct": {group: pct, "pooled": pct}, "seconds"}``; every
+        labelled cell is scored.  ``"smoothed"`` scores each test frame MRF-smoothed
+        (:func:`monoobs.training.predict_table` with ``smooth=True``: spatially, with the
+        model's tuned weights or the defaults), from the same fold models.
     """
     say = progress or (lambda s: None)
     names = [str(n) for n in dict.fromkeys(real.groups.tolist())]
@@ -279,15 +284,17 @@ def leave_one_frame_out(real: CellTable, spec: Mapping[str, Any], *,
         raise ValueError("leave-one-frame-out needs at least 2 frames (one group per frame)")
     t0 = time.perf_counter()
     if executor is None:
-        results = [_loro_fold(real, extra, spec, n, smooth) for n in names]
+        results = [_loro_fold(real, extra, spec, n) for n in names]
     else:
-        futures = [executor.submit(_loro_fold, real, extra, dict(spec), n, smooth) for n in names]
+        futures = [executor.submit(_loro_fold, real, extra, dict(spec), n) for n in names]
         results = [f.result() for f in futures]
-    frames = {n: r[0] for n, r in zip(names, results, strict=True)}
-    const: dict[str, float | None] = {n: r[1] for n, r in zip(names, results, strict=True)}
+    raw = {n: r[0] for n, r in zip(names, results, strict=True)}
+    smoothed = {n: r[1] for n, r in zip(names, results, strict=True)}
+    const: dict[str, float | None] = {n: r[2] for n, r in zip(names, results, strict=True)}
+    frames = smoothed if smooth else raw
     for n, ev in frames.items():
         say(f"  {n}: {ev.misclassification_pct:.1f}%")
-    pooled = Evaluation.pool(list(frames.values()))
     const["pooled"] = best_constant_pct(real.y)
-    return {"frames": frames, "pooled": pooled, "best_constant_pct": const,
-            "seconds": time.perf_counter() - t0}
+    return {"frames": frames, "pooled": Evaluation.pool(list(frames.values())),
+            "smoothed": {"frames": smoothed, "pooled": Evaluation.pool(list(smoothed.values()))},
+            "best_constant_pct": const, "seconds": time.perf_counter() - t0}

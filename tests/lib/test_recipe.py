@@ -25,6 +25,7 @@ from monoobs.training import (
     save_cell_model,
     table_features,
     train_model,
+    train_spec,
 )
 
 FEATS = ["brightness", "entropy", "hessian"]
@@ -211,3 +212,39 @@ def test_experiment_defaults_are_the_documented_protocol(tmp_path, monkeypatch):
     assert (kw["n_videos"], kw["frames"], kw["train_every"], kw["every"], kw["building"]) == (
         parsed["videos"], parsed["frames"], parsed["train_every"], parsed["every"],
         parsed["building"])
+
+
+def test_leave_one_frame_out_scores_each_frame_by_a_model_without_it(table):
+    """Section 0's protocol: each still is scored by the recipe trained on the other stills
+    plus ``extra``, as predicted and MRF-smoothed; pooled over the frames; best constant."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from monoobs.evaluate import Evaluation
+    from monoobs.experiment import best_constant_pct, leave_one_frame_out
+
+    c = table.subset(table.groups == "c")
+    c.is_video = {"c": False}
+    stills = frame_groups(c)
+    extra = table.subset(table.groups != "c")
+    spec = {"features": FEATS, "clf": {"model": "boosting", "max_iter": 10,
+                                       "unknown_threshold": None}, "still_weight": 1.0}
+    res = leave_one_frame_out(stills, spec, extra=extra)
+    names = list(dict.fromkeys(stills.groups.tolist()))
+    assert list(res["frames"]) == names and len(names) == 3
+    for name in names:
+        held = stills.groups == name
+        model = train_spec(concat_tables(stills.subset(~held), extra), spec)
+        test = stills.subset(held)
+        want = evaluate(test.y, predict_table(model, test))
+        want_s = evaluate(test.y, predict_table(model, test, smooth=True))
+        assert res["frames"][name].summary() == want.summary()
+        assert res["smoothed"]["frames"][name].summary() == want_s.summary()
+        assert res["best_constant_pct"][name] == best_constant_pct(test.y)
+    assert res["pooled"].summary() == Evaluation.pool(list(res["frames"].values())).summary()
+    assert res["best_constant_pct"]["pooled"] == best_constant_pct(stills.y)
+    # smooth=True puts the smoothed scores first; an executor gives the same folds
+    with ThreadPoolExecutor(2) as ex:
+        both = leave_one_frame_out(stills, spec, extra=extra, smooth=True, executor=ex)
+    assert both["pooled"].summary() == res["smoothed"]["pooled"].summary()
+    with pytest.raises(ValueError, match="at least 2 frames"):
+        leave_one_frame_out(stills.subset(stills.groups == names[0]), spec)
