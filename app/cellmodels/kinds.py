@@ -13,7 +13,12 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from app.cellmodels import service as model_svc
-from app.cellmodels.training import CLASSIFIERS, check_model_file, train_from_sets
+from app.cellmodels.training import (
+    CLASSIFIERS,
+    Unlabelled,
+    check_model_file,
+    train_from_sets,
+)
 from app.config import Settings
 from app.errors import Invalid
 from app.exports import service as export_svc
@@ -48,17 +53,44 @@ def _number(params: dict, key: str, default: float) -> float:
 
 # -- train -------------------------------------------------------------------------------------
 TRAIN_KEYS = {"videos", "labels", "features", "classifier", "kernel", "C", "gamma", "coef0",
-              "mode", "search", "min_votes", "name"}
+              "mode", "search", "min_votes", "name", "self_training"}
+#: the options of the paper's scheme that the default recipe does not take (it fixes them);
+#: those of :data:`RECIPE_FIXED` are accepted with the value the recipe has
+SCHEME_KEYS = ("features", "kernel", "C", "gamma", "coef0", "mode", "search")
+RECIPE_FIXED = {"features": "all", "mode": "wall_object", "search": False}
+#: at most this many frames of unlabelled video, over all videos, feed one training job's
+#: self-training step (the step raised where needed; bounds time and memory)
+MAX_UNLABELLED_FRAMES = 400
+#: the finest step of that unlabelled video (``monoobs train --unlabelled-every``'s default)
+UNLABELLED_EVERY = 5
 
 
 def validate_train(session: Session, project: Project, params: dict,
                    settings: Settings) -> dict:
     """``{"videos": [ids] | None, "labels": "consensus" | "gold" | "annotator:NAME",
-    "features": "all", "classifier": "svm" | "boosting", "kernel", "C", "gamma", "coef0",
-    "mode": "wall_object" | "four", "search": bool, "min_votes": 1, "name": str}``."""
+    "classifier": "default" | "svm" | "boosting", "self_training": true, "features": "all",
+    "kernel", "C", "gamma", "coef0", "mode": "wall_object" | "four", "search": bool,
+    "min_votes": 1, "name": str}``.
+
+    ``classifier`` ``"default"`` (the default) is the library's default recipe, as
+    ``monoobs train`` with no options trains it; it fixes its own features and
+    hyper-parameters, so the scheme's options are refused with it, and ``self_training``
+    (default true) pseudo-labels the chosen videos' frames (docs/app.md, "Training")."""
     unknown = sorted(set(params) - TRAIN_KEYS)
     if unknown:
         raise Invalid(f"unknown train parameters: {', '.join(unknown)}")
+    classifier = params.get("classifier", "default")
+    if classifier not in CLASSIFIERS:
+        raise Invalid(f"classifier must be one of {', '.join(CLASSIFIERS)}")
+    if classifier == "default":
+        fixed = [k for k in SCHEME_KEYS if k in params
+                 and not (k in RECIPE_FIXED and type(params[k]) is type(RECIPE_FIXED[k])
+                          and params[k] == RECIPE_FIXED[k])]
+        if fixed:
+            raise Invalid(f"the default recipe fixes {', '.join(fixed)}; choose classifier "
+                          "svm or boosting to set them")
+    elif "self_training" in params:
+        raise Invalid("self_training applies to the default recipe only (classifier default)")
     from monoobs.extract import resolve_families
     from monoobs.training import split_feature_spec
 
@@ -68,9 +100,6 @@ def validate_train(session: Session, project: Project, params: dict,
         resolve_families(base)
     except ValueError as exc:
         raise Invalid(f"features {features!r}: {exc}") from None
-    classifier = params.get("classifier", "svm")
-    if classifier not in CLASSIFIERS:
-        raise Invalid(f"classifier must be one of {', '.join(CLASSIFIERS)}")
     kernel = params.get("kernel", "sigmoid")
     if kernel not in ("sigmoid", "rbf", "linear"):
         raise Invalid("kernel must be sigmoid, rbf or linear")
@@ -100,6 +129,7 @@ def validate_train(session: Session, project: Project, params: dict,
             "classifier": classifier, "kernel": kernel, "C": C, "gamma": gamma,
             "coef0": _number(params, "coef0", 0.0), "mode": mode,
             "search": _flag(params, "search", False), "min_votes": min_votes, "name": name,
+            "self_training": classifier == "default" and _flag(params, "self_training", True),
             "labelled_frames": len(grids)}
 
 
@@ -133,6 +163,31 @@ def split_holdout(by_video: dict[int, list[tuple[Frame, np.ndarray]]]
     return {v: frames[:len(frames) - k]}, ({v: frames[len(frames) - k:]} if k else {})
 
 
+def unlabelled_sources(videos: list[Video], uploads_dir: Path, train: dict[int, list],
+                       hold: dict[int, list], limit: int = MAX_UNLABELLED_FRAMES,
+                       ) -> list[Unlabelled]:
+    """The self-training step's unlabelled video (:data:`Unlabelled`), for each chosen video
+    file (image sets have no time order: none of theirs): every
+    :data:`UNLABELLED_EVERY`-th frame, the step raised so that all videos together give at
+    most ``limit`` frames, without the frames that carry labels (they train as labelled
+    cells).  The hold-out (:func:`split_holdout`) stays unseen: a held-out video gives no
+    frame, and a video whose last labelled frames are held out gives only frames before the
+    first of them.  A video with fewer than 3 such frames gives none (a steady cell needs a
+    previous and a next frame)."""
+    files = [v for v in videos if v.kind == "video" and v.stored_name
+             and (uploads_dir / v.stored_name).is_file()
+             and (v.id not in hold or v.id in train)]
+    out: list[Unlabelled] = []
+    for v in files:
+        stop = min(f.index for f, _ in hold[v.id]) if v.id in hold else None
+        span = v.frame_count if stop is None else stop
+        every = max(UNLABELLED_EVERY, -(-span * len(files) // limit))
+        skip = sorted({f.index for f, _ in train.get(v.id, [])})
+        if len(set(range(0, span, every)) - set(skip)) >= 3:
+            out.append((str(uploads_dir / v.stored_name), every, stop, skip))
+    return out
+
+
 def run_train(ctx: JobContext) -> Publish:
     p = ctx.params
     with ctx.session_factory() as session:
@@ -148,9 +203,13 @@ def run_train(ctx: JobContext) -> Publish:
             by_video[frames[fid].video_id].append((frames[fid], grid))
         cell_size = project.cell_size
         project_name = project.name
+        chosen = list(session.scalars(select(Video).where(Video.id.in_(p["videos"]))
+                                      .order_by(Video.id)))
     if not by_video:
         raise JobError("the chosen labels were removed before the job started")
     train, hold = split_holdout(by_video)
+    unlabelled = (unlabelled_sources(chosen, Path(ctx.settings.uploads_dir), train, hold)
+                  if p.get("self_training") else [])
     folder = job_folder(ctx)
     train_dirs, hold_dirs = [], []
     for v, items in train.items():
@@ -163,21 +222,32 @@ def run_train(ctx: JobContext) -> Publish:
             f"{sum(len(i) for i in hold.values())} held out")
     ctx.check_cancelled()
     final, tmp = model_svc.new_model_path(ctx.settings)
+    if unlabelled:
+        ctx.log(f"self-training on {len(unlabelled)} video(s): "
+                + ", ".join(f"every {e}" + ("" if s is None else f" before frame {s}")
+                            for _, e, s, _ in unlabelled))
     spec = {k: p[k] for k in ("features", "classifier", "kernel", "C", "gamma", "coef0", "mode",
                               "search")}
+    if p["classifier"] == "default":
+        spec = {"classifier": "default", "self_training": bool(p.get("self_training"))}
     try:
         info = run_in_worker(ctx, train_from_sets, train_dirs, hold_dirs, spec, str(tmp),
-                             folder=folder)
+                             unlabelled, folder=folder)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
     finally:
         shutil.rmtree(folder, ignore_errors=True)
     ev = info["evaluation"]
+    st = info["training_summary"].get("self_training")
+    if st:
+        ctx.log(f"{st['pseudo_labelled']} of {st['unlabelled_cells']} unlabelled cells "
+                "pseudo-labelled")
     if ev:
         ctx.log(f"held-out misclassification {ev['misclassification_pct']:.1f}% "
                 f"(majority {ev['majority_baseline_pct']:.1f}%)")
-    info.update(feature_set=p["features"], classifier=p["classifier"],
+    info.update(feature_set=info["recipe"].get("features", p["features"]),
+                classifier=p["classifier"],
                 params={**spec, "labels": p["labels"], "videos": p["videos"]})
     info["training_summary"].update(videos=sorted(train), holdout_videos=sorted(hold),
                                     labels=p["labels"])
@@ -306,5 +376,5 @@ def register() -> None:
     register_kind("predict", validate_predict, run_predict)
 
 
-__all__ = ["register", "run_predict", "run_train", "split_holdout", "validate_predict",
-           "validate_train"]
+__all__ = ["register", "run_predict", "run_train", "split_holdout", "unlabelled_sources",
+           "validate_predict", "validate_train"]

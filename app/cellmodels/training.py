@@ -11,12 +11,47 @@ from typing import Any
 
 import numpy as np
 
-#: the training recipes a job may ask for; ``svm`` is the paper's per-class sigmoid SVMs
-CLASSIFIERS = ("svm", "boosting")
+#: the training recipes a job may ask for: ``default`` is the library's default recipe
+#: (``monoobs train`` with no options: :data:`monoobs.training.DEFAULT_RECIPE`, with its
+#: self-training step on the videos' unlabelled frames), ``svm`` the paper's per-class sigmoid
+#: SVMs, ``boosting`` boosted trees in the paper's vote
+CLASSIFIERS = ("default", "svm", "boosting")
+
+
+#: one unlabelled video for the default recipe's self-training step: ``(file, every, stop,
+#: skip)``: every ``every``-th frame before frame ``stop`` (``None``: to the end), without
+#: the frames ``skip`` (those that carry labels)
+Unlabelled = tuple[str, int, int | None, Sequence[int]]
+
+
+def unlabelled_frame_count(path: str, every: int, stop: int | None, skip: Sequence[int]) -> int:
+    """How many frames :func:`train_from_sets` reads from one :data:`Unlabelled` video."""
+    from monoobs.video import VideoReader
+
+    return sum(1 for i in VideoReader(path).sample_indices(every)
+               if (stop is None or i < stop) and i not in set(skip))
+
+
+def _unlabelled_table(unlabelled: Sequence[Unlabelled], extractor: Any,
+                      step: Callable[[int], None]) -> Any:
+    """The cells of the unlabelled videos (one video set each, every cell unlabelled; each
+    frame paired with the one before it for the flow), ``None`` when there are none."""
+    from monoobs.training import concat_tables, unlabelled_video_table
+
+    table = None
+    for path, every, stop, skip in unlabelled:
+        part = unlabelled_video_table([path], extractor, every=every, progress=step)
+        keep = ~np.isin(part.frames, np.asarray(list(skip), dtype=np.int64))
+        if stop is not None:
+            keep &= part.frames < stop
+        part = part.subset(keep)
+        table = part if table is None else concat_tables(table, part)
+    return table
 
 
 def train_from_sets(train_dirs: Sequence[str], holdout_dirs: Sequence[str], spec: dict,
-                    out_path: str, *, progress: Callable[[int, int | None], None]) -> dict:
+                    out_path: str, unlabelled: Sequence[Unlabelled] = (), *,
+                    progress: Callable[[int, int | None], None]) -> dict:
     """Train on ``train_dirs``, score on ``holdout_dirs``, write the model to ``out_path``.
 
     Parameters
@@ -25,38 +60,50 @@ def train_from_sets(train_dirs: Sequence[str], holdout_dirs: Sequence[str], spec
         Labelled-set folders (``images/``, ``masks/``, optional ``prev/``); the hold-out may
         be empty (then no evaluation).
     spec
-        ``{"features", "classifier", "kernel", "C", "gamma", "coef0", "mode", "search"}``.
+        ``{"features", "classifier", "kernel", "C", "gamma", "coef0", "mode", "search"}``;
+        with ``classifier`` ``"default"`` the library's default recipe is trained as
+        ``monoobs train`` trains it (its features, trees and weights; the other keys unused)
+        and ``spec["self_training"]`` (default true) keeps its self-training step.
     out_path
         Where the model file goes (the caller publishes it under its final name).
+    unlabelled
+        The videos whose frames the default recipe's self-training step pseudo-labels
+        (:data:`Unlabelled`); ignored by the other classifiers and without
+        ``self_training``.
     progress
         ``progress(done, total)`` over frames read (features), then the fit.
 
     Returns
     -------
     dict
-        ``training_summary`` (sets, frames, cells, class balance), ``evaluation`` (the
-        library's metrics on the hold-out: percent misclassification, majority baseline,
-        object and wall recall, ...), ``training_seconds``, ``n_features``.
+        ``training_summary`` (sets, frames, cells, class balance, and for the default recipe
+        ``self_training``: unlabelled cells, pseudo-labelled cells, their object share),
+        ``evaluation`` (the library's metrics on the hold-out: percent misclassification,
+        majority baseline, object and wall recall, ...), ``training_seconds``,
+        ``n_features``, ``recipe`` (what was trained).
     """
     from monoobs.dataset import read_sets
     from monoobs.evaluate import Evaluation
-    from monoobs.experiment import DEFAULT_GRID
     from monoobs.extract import FeatureExtractor
     from monoobs.labels import UNLABELLED
     from monoobs.training import (
-        BOOSTING_GRID,
+        DEFAULT_RECIPE,
         cell_table,
+        concat_tables,
         evaluate_table,
-        make_classifier,
+        recipe_families,
         save_cell_model,
-        split_feature_spec,
-        train_model,
+        train_spec,
     )
 
     start = time.perf_counter()
     train_sets = read_sets(list(train_dirs))
     hold_sets = read_sets(list(holdout_dirs)) if holdout_dirs else []
+    default = spec.get("classifier", "svm") == "default"
+    self_training = default and bool(spec.get("self_training", True))
+    unlabelled = list(unlabelled) if self_training else []
     n_frames = sum(len(s) for s in train_sets) + sum(len(s) for s in hold_sets)
+    n_frames += sum(unlabelled_frame_count(*u) for u in unlabelled)
     total = n_frames + 1  # the fit counts as one step
     done = 0
 
@@ -66,25 +113,23 @@ def train_from_sets(train_dirs: Sequence[str], holdout_dirs: Sequence[str], spec
         progress(done, total)
 
     progress(0, total)
-    base, _ = split_feature_spec(spec.get("features", "all"))
-    table = cell_table(train_sets, FeatureExtractor(base), progress=step)
-    y = table.y[table.y != UNLABELLED]
-    if len(y) == 0:
-        raise ValueError("the chosen labels give no labelled cell to train on")
-    common: dict[str, Any] = {"mode": spec.get("mode", "wall_object")}
-    if spec.get("classifier", "svm") == "boosting":
-        clf = make_classifier({"model": "boosting", **common})
-        grid = BOOSTING_GRID
+    if default:
+        recipe: dict[str, Any] = dict(DEFAULT_RECIPE)
+        if not self_training:
+            recipe["self_training"] = None
+        extractor = FeatureExtractor(recipe_families(recipe))
+        table = cell_table(train_sets, extractor, progress=step)
+        if not (table.y != UNLABELLED).any():
+            raise ValueError("the chosen labels give no labelled cell to train on")
+        extra = _unlabelled_table(unlabelled, extractor, step)
+        if extra is not None:
+            table = concat_tables(table, extra)
+        y = table.y[table.y != UNLABELLED]
+        model = train_spec(table, recipe)
     else:
-        clf = make_classifier({"kernel": spec.get("kernel", "sigmoid"), "C": spec.get("C", 1.0),
-                               "gamma": spec.get("gamma", "scale"),
-                               "coef0": spec.get("coef0", 0.0), **common})
-        grid = DEFAULT_GRID
-    search = bool(spec.get("search")) and len(train_sets) >= 2
-    model = train_model(table, features=spec.get("features", "all"), classifier=clf,
-                        param_grid=grid if search else None)
+        model, recipe, table, y = _train_scheme(train_sets, spec, step)
     save_cell_model(model, out_path, table=table, sets=[s.name for s in train_sets],
-                    extra={"recipe": {k: spec[k] for k in sorted(spec)}})
+                    extra={"recipe": recipe})
     seconds = time.perf_counter() - start
     evaluation: dict[str, Any] = {}
     if hold_sets:
@@ -97,19 +142,62 @@ def train_from_sets(train_dirs: Sequence[str], holdout_dirs: Sequence[str], spec
     step()
     labels, counts = np.unique(y, return_counts=True)
     ext = model.named_steps["features"]
+    summary: dict[str, Any] = {
+        "sets": [s.name for s in train_sets],
+        "frames": sum(len(s) for s in train_sets),
+        "cells": int(len(y)),
+        "class_balance": {str(int(k)): int(v) for k, v in zip(labels, counts, strict=True)},
+        "search": bool(recipe.get("grid")),
+    }
+    if default:
+        clf = model.named_steps["classifier"]
+        summary["self_training"] = (clf.search_results or {}).get("self_training")
     return {
-        "training_summary": {
-            "sets": [s.name for s in train_sets],
-            "frames": sum(len(s) for s in train_sets),
-            "cells": int(len(y)),
-            "class_balance": {str(int(k)): int(v) for k, v in zip(labels, counts, strict=True)},
-            "search": search,
-        },
+        "training_summary": summary,
         "evaluation": evaluation,
         "training_seconds": round(seconds, 3),
         "n_features": int(ext.n_features_out_),
         "families": list(ext.families_),
+        "recipe": recipe,
     }
+
+
+def _train_scheme(train_sets: Sequence[Any], spec: dict, step: Callable[[int], None]
+                  ) -> tuple[Any, dict[str, Any], Any, np.ndarray]:
+    """The ``svm`` and ``boosting`` classifiers of :func:`train_from_sets`: ``(model, recipe,
+    cell table, labelled cells' labels)``."""
+    from monoobs.experiment import DEFAULT_GRID
+    from monoobs.extract import FeatureExtractor
+    from monoobs.labels import UNLABELLED
+    from monoobs.training import (
+        BOOSTING_GRID,
+        cell_table,
+        make_classifier,
+        split_feature_spec,
+        train_model,
+    )
+
+    base, _ = split_feature_spec(spec.get("features", "all"))
+    table = cell_table(train_sets, FeatureExtractor(base), progress=step)
+    y = table.y[table.y != UNLABELLED]
+    if len(y) == 0:
+        raise ValueError("the chosen labels give no labelled cell to train on")
+    common: dict[str, Any] = {"mode": spec.get("mode", "wall_object")}
+    params: dict[str, Any]
+    if spec.get("classifier", "svm") == "boosting":
+        params = {"model": "boosting", **common}
+        grid = BOOSTING_GRID
+    else:
+        params = {"model": "svm", "kernel": spec.get("kernel", "sigmoid"),
+                  "C": spec.get("C", 1.0), "gamma": spec.get("gamma", "scale"),
+                  "coef0": spec.get("coef0", 0.0), **common}
+        grid = DEFAULT_GRID
+    search = bool(spec.get("search")) and len(train_sets) >= 2
+    model = train_model(table, features=spec.get("features", "all"),
+                        classifier=make_classifier(params), param_grid=grid if search else None)
+    recipe = {"name": spec.get("classifier", "svm"), "features": spec.get("features", "all"),
+              "clf": params, "grid": grid if search else None}
+    return model, recipe, table, y
 
 
 def check_model_file(path: str) -> dict:
