@@ -125,12 +125,16 @@ def validate_train(session: Session, project: Project, params: dict,
     name = params.get("name", "")
     if not isinstance(name, str) or len(name) > 128:
         raise Invalid("name must be text of at most 128 characters")
-    return {"videos": videos, "labels": labels, "features": str(features),
-            "classifier": classifier, "kernel": kernel, "C": C, "gamma": gamma,
-            "coef0": _number(params, "coef0", 0.0), "mode": mode,
-            "search": _flag(params, "search", False), "min_votes": min_votes, "name": name,
-            "self_training": classifier == "default" and _flag(params, "self_training", True),
-            "labelled_frames": len(grids)}
+    out = {"videos": videos, "labels": labels, "features": str(features),
+           "classifier": classifier, "kernel": kernel, "C": C, "gamma": gamma,
+           "coef0": _number(params, "coef0", 0.0), "mode": mode,
+           "search": _flag(params, "search", False), "min_votes": min_votes, "name": name,
+           "labelled_frames": len(grids)}
+    if classifier == "default":  # the scheme's SVM options do not apply: not shown as used
+        for key in ("kernel", "C", "gamma", "coef0"):
+            del out[key]
+        out["self_training"] = _flag(params, "self_training", True)
+    return out
 
 
 def _write_set(settings, frames: list[tuple[Frame, np.ndarray]], cell_size: int,
@@ -222,14 +226,17 @@ def run_train(ctx: JobContext) -> Publish:
             f"{sum(len(i) for i in hold.values())} held out")
     ctx.check_cancelled()
     final, tmp = model_svc.new_model_path(ctx.settings)
+    by_file = {str(Path(ctx.settings.uploads_dir) / v.stored_name): v for v in chosen}
     if unlabelled:
-        ctx.log(f"self-training on {len(unlabelled)} video(s): "
-                + ", ".join(f"every {e}" + ("" if s is None else f" before frame {s}")
-                            for _, e, s, _ in unlabelled))
-    spec = {k: p[k] for k in ("features", "classifier", "kernel", "C", "gamma", "coef0", "mode",
-                              "search")}
+        ctx.log("self-training on the unlabelled frames of "
+                + ", ".join(f"{by_file[f].original_name} (every {e}"
+                            + ("" if s is None else f", before frame {s}") + ")"
+                            for f, e, s, _ in unlabelled))
     if p["classifier"] == "default":
         spec = {"classifier": "default", "self_training": bool(p.get("self_training"))}
+    else:
+        spec = {k: p[k] for k in ("features", "classifier", "kernel", "C", "gamma", "coef0",
+                                  "mode", "search")}
     try:
         info = run_in_worker(ctx, train_from_sets, train_dirs, hold_dirs, spec, str(tmp),
                              unlabelled, folder=folder)
@@ -241,12 +248,13 @@ def run_train(ctx: JobContext) -> Publish:
     ev = info["evaluation"]
     st = info["training_summary"].get("self_training")
     if st:
+        st["video_ids"] = [by_file[f].id for f, _, _, _ in unlabelled]
         ctx.log(f"{st['pseudo_labelled']} of {st['unlabelled_cells']} unlabelled cells "
                 "pseudo-labelled")
     if ev:
         ctx.log(f"held-out misclassification {ev['misclassification_pct']:.1f}% "
                 f"(majority {ev['majority_baseline_pct']:.1f}%)")
-    info.update(feature_set=info["recipe"].get("features", p["features"]),
+    info.update(feature_set=info["recipe"].get("features", p.get("features", "all")),
                 classifier=p["classifier"],
                 params={**spec, "labels": p["labels"], "videos": p["videos"]})
     info["training_summary"].update(videos=sorted(train), holdout_videos=sorted(hold),

@@ -91,6 +91,8 @@ def test_a_train_job_without_options_trains_the_default_recipe_self_trained(
     job, model = _train(ctx, labelled60, {"labels": "consensus", "features": "all",
                                           "mode": "wall_object"})
     assert model["classifier"] == "default"
+    params = ctx.client.get(f"/api/jobs/{job['id']}", headers=labelled60["H"]).json()["params"]
+    assert params["self_training"] is True and not {"kernel", "C", "gamma", "coef0"} & set(params)
     summary = model["training_summary"]
     # frame 40 is held out (the last fifth, at least one frame); frames 0 and 20 train; the
     # unlabelled frames are every 5th before 40 without the labelled 0 and 20: 5, 10, 15, 25,
@@ -102,7 +104,8 @@ def test_a_train_job_without_options_trains_the_default_recipe_self_trained(
     # steady cells are in the 4 inner frames only (48 cells); the most confident 30 % of them
     assert 1 <= st["pseudo_labelled"] <= 48
     log = _log(ctx, labelled60, job)
-    assert "every 5 before frame 40" in log
+    assert st["video_ids"] == [labelled60["vid"]]
+    assert "self-training on the unlabelled frames of clip60.mp4 (every 5, before frame 40)" in log
     assert f"{st['pseudo_labelled']} of 72 unlabelled cells pseudo-labelled" in log
     assert model["evaluation"]["n"] == 12  # the held-out frame 40
 
