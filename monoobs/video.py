@@ -19,6 +19,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+# FFmpeg's own log lines (e.g. "moov atom not found" for a broken mp4) go straight to the
+# process's stderr beside this module's one-line VideoError; quiet unless the user set a level
+os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
+
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
 
 

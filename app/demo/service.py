@@ -6,8 +6,6 @@ Used by ``monoobs serve --demo`` (:mod:`app.cli`); plain functions on a session,
 from __future__ import annotations
 
 import secrets
-import shutil
-import uuid
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 
@@ -17,7 +15,6 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from app.config import Settings
 from app.constants import DEFAULT_EVERY
-from app.db import write_transaction
 from app.jobs.runner import VALIDATORS
 from app.labels import service as label_svc
 from app.models import Project, User, Video
@@ -73,13 +70,7 @@ def create_demo(settings: Settings, session: Session, *, frames: int = 250, seed
     video = video_svc.ingest_folder(session, settings, project, src / "video.mp4",
                                     display_name=f"synthetic corridor (seed {seed})",
                                     every=every)
-    # keep the video file like an upload, so prediction jobs can read it
-    stored = f"{uuid.uuid4().hex}.mp4"
-    settings.uploads_dir.mkdir(parents=True, exist_ok=True)
-    shutil.copyfile(src / "video.mp4", settings.uploads_dir / stored)
-    with write_transaction(session):
-        video.stored_name = stored
-        video.size_bytes = (settings.uploads_dir / stored).stat().st_size
+    # (the video file is kept like an upload, so prediction jobs can read it)
     project_svc.add_member(session, project, admin)
     synth_user = user_svc.ensure_user(session, DEMO_ANNOTATOR, Role.ANNOTATOR)
     project_svc.add_member(session, project, synth_user)

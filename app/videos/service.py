@@ -471,11 +471,31 @@ def save_upload_rows(session: Session, project: Project, ex: Extracted, *, origi
 def ingest_folder(session: Session, settings: Settings, project: Project, source: Path, *,
                   display_name: str, kind: str = "video", every: int | None = None,
                   stems: list[str] | None = None) -> Video:
-    """Like :func:`ingest_upload` for a server-side video file or image folder (CLI, demo)."""
+    """Like :func:`ingest_upload` for a server-side video file or image folder (CLI, demo).
+
+    A video file is copied into ``data_dir/uploads`` as an upload is kept (prediction jobs
+    and the training job's self-training step read it there); an image folder is not kept.
+    All or nothing: a failure leaves neither rows nor files."""
     step = every or (1 if source.is_dir() else project.every)
     ex = _extract(settings, source, display_name, step, project.cell_size, stems)
-    return save_extracted(session, project, ex, original_name=display_name, kind=kind,
-                          every=step, sha256="" if source.is_dir() else file_sha256(source))
+    if source.is_dir() or kind != "video":
+        return save_extracted(session, project, ex, original_name=display_name, kind=kind,
+                              every=step, sha256="" if source.is_dir() else file_sha256(source))
+    stored = f"{uuid.uuid4().hex}{source.suffix.lower()}"
+    target = settings.uploads_dir / stored
+    partial = settings.uploads_dir / f".{stored}.part"
+    try:
+        settings.uploads_dir.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(source, partial)
+        video = _save_rows(session, project, ex, original_name=display_name[:255],
+                           stored_name=stored, kind=kind, every=step,
+                           size=partial.stat().st_size, sha256=file_sha256(source))
+    except BaseException:
+        shutil.rmtree(ex.folder, ignore_errors=True)
+        partial.unlink(missing_ok=True)
+        raise
+    partial.replace(target)
+    return video
 
 
 def extract_folder(settings: Settings, project: Project, source: Path, *, error_name: str,

@@ -43,3 +43,46 @@ def test_cli_deletes_a_video_then_the_project(ctx, project, video, small_video):
     assert ctx.count(Project) == ctx.count(Video) == ctx.count(Frame) == 0
     assert list(ctx.settings.frames_dir.iterdir()) == []
     assert list(ctx.settings.uploads_dir.iterdir()) == []
+
+
+def _add_video(ctx, *args):
+    env = {"MONOOBS_DATABASE_URL": ctx.settings.db_url, "PATH": "/usr/bin:/bin"}
+    return subprocess.run([sys.executable, "-m", "monoobs", "project", "add-video", *args,
+                           "--data", str(ctx.settings.data_dir)], capture_output=True,
+                          text=True, env=env, timeout=120)
+
+
+def test_cli_added_video_is_kept_like_an_upload(ctx, project, small_video, tmp_path):
+    """`monoobs project add-video` keeps the video file beside the uploads, so prediction jobs
+    and the training job's self-training step can read it; a bad file leaves nothing."""
+    H = project["admin"]["headers"]
+    r = _add_video(ctx, "p1", str(small_video))
+    assert r.returncode == 0, r.stderr
+    with ctx.session() as s:
+        (v,) = s.query(Video).all()
+        vid, stored, size = v.id, v.stored_name, v.size_bytes
+    kept = ctx.settings.uploads_dir / stored
+    assert stored.endswith(".mp4") and kept.read_bytes() == small_video.read_bytes()
+    assert size == kept.stat().st_size
+    assert [p.name for p in ctx.settings.uploads_dir.iterdir()] == [stored]
+
+    # a predict job accepts the video (it would refuse a video without its file)
+    from tests.app.test_models_train_predict import _label_frames, _wait
+
+    frames = ctx.client.get(f"/api/videos/{vid}/frames", headers=H).json()
+    ctx.client.post(f"/api/projects/{project['id']}/members", json={"user": "ann1"}, headers=H)
+    _label_frames(ctx, {"frames": frames}, project["ann1"])
+    train = _wait(ctx, ctx.client.post(f"/api/projects/{project['id']}/jobs", headers=H, json={
+        "kind": "train", "params": {"classifier": "boosting"}}).json()["url"], H)
+    assert train["status"] == "done", train["error"]
+    r = ctx.client.post(f"/api/projects/{project['id']}/jobs", headers=H, json={
+        "kind": "predict", "params": {"model_id": train["result"]["model_id"], "video_id": vid}})
+    assert r.status_code == 202, r.text
+    assert _wait(ctx, r.json()["url"], H)["status"] == "done"
+
+    bad = tmp_path / "broken.mp4"
+    bad.write_bytes(b"\x00\x00\x00\x18ftypmp42" + bytes(200))
+    r = _add_video(ctx, "p1", str(bad))
+    assert r.returncode == 2 and len(r.stderr.splitlines()) == 1, r.stderr
+    assert ctx.count(Video) == 1
+    assert [p.name for p in ctx.settings.uploads_dir.iterdir()] == [stored]
