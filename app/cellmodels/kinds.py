@@ -75,7 +75,8 @@ def validate_train(session: Session, project: Project, params: dict,
     ``classifier`` ``"default"`` (the default) is the library's default recipe, as
     ``monoobs train`` with no options trains it; it fixes its own features and
     hyper-parameters, so the scheme's options are refused with it, and ``self_training``
-    (default true) pseudo-labels the chosen videos' frames (docs/app.md, "Training")."""
+    (default true) pseudo-labels the chosen videos' frames (docs/jobs.md, "The default
+    recipe")."""
     unknown = sorted(set(params) - TRAIN_KEYS)
     if unknown:
         raise Invalid(f"unknown train parameters: {', '.join(unknown)}")
