@@ -51,6 +51,7 @@ from monoobs.training import (  # noqa: E402
     cell_table,
     evaluate_table,
     make_classifier,
+    mirrored_rows,
     model_size,
     train_model,
     training_majority,
@@ -416,21 +417,27 @@ def _cached_table(path: Path, key: dict, build):
 
 
 def real_rooms_tables(work: Path, *, frames: int = 400, train_every: int = 8,
-                      synth_every: int = 16, randomisation: str | None = None):
+                      synth_every: int = 16, randomisation: str | None = None,
+                      mirror: bool = False):
     """(real frames, one group per frame; synthetic training cells): the inputs of the
     leave-one-room-out protocol, cached under ``work`` (features of 10 real frames and of the two
     unseen-building training videos, every ``synth_every``-th frame; with ``randomisation``, the
-    same two videos rendered with that domain-randomisation preset, :mod:`monoobs.synth.randomise`)."""
+    same two videos rendered with that domain-randomisation preset, :mod:`monoobs.synth.randomise`).
+    With ``mirror`` the real table also holds each frame mirrored left-right (``cell_table``'s
+    ``mirror``), in its source frame's group: :func:`monoobs.experiment.leave_one_frame_out`
+    trains on them only for recipes with ``"mirror"`` and never scores them."""
     from monoobs.training import frame_groups
 
     real_dirs = [DATA / n for n in REAL_SETS if (DATA / n).is_dir()]
     missing = [n for n in REAL_SETS if not (DATA / n).is_dir()]
     if missing:
         raise FileNotFoundError(f"real labelled sets missing from {DATA}: {', '.join(missing)}")
-    key = {"v": _REAL_CACHE, "sets": [str(p) for p in real_dirs],
+    key = {"v": _REAL_CACHE, "sets": [str(p) for p in real_dirs], "mirror": mirror,
            "mtimes": [max(f.stat().st_mtime for f in p.rglob("*")) for p in real_dirs]}
-    real = _cached_table(work / "cache" / "real-rooms.pkl", key, lambda: frame_groups(
-        cell_table([read_labelled_set(p) for p in real_dirs], FeatureExtractor(ALL_FAMILIES))))
+    real = _cached_table(
+        work / "cache" / f"real-rooms{'-mirror' if mirror else ''}.pkl", key,
+        lambda: frame_groups(cell_table([read_labelled_set(p) for p in real_dirs],
+                                        FeatureExtractor(ALL_FAMILIES), mirror=mirror)))
     tag = "" if randomisation is None else f"-{randomisation}"
     # the test videos are not used here: only the two training videos are generated
     u_train, _ = synth_sets(work / f"unseen{tag}", n_videos=2, n_train=2, frames=frames,
@@ -483,7 +490,7 @@ def real_rooms_section(say, out_json: dict, work: Path, recipes: dict[str, dict]
     from monoobs.experiment import leave_one_frame_out
     from monoobs.training import concat_tables
 
-    real, synth = real_rooms_tables(work)
+    real, synth = real_rooms_tables(work, mirror=True)
     extras = {label: synth for label in recipes}
     if self_training:
         first = next(iter(recipes))
@@ -498,7 +505,7 @@ def real_rooms_section(say, out_json: dict, work: Path, recipes: dict[str, dict]
         recipes = {first: recipes[first], label_r: recipes[first],
                    **{k: v for k, v in recipes.items() if k != first}}
         extras[label_r] = synth_r
-    n_real = int((real.y != UNLABELLED).sum())
+    n_real = int(((real.y != UNLABELLED) & ~mirrored_rows(real)).sum())
     n_syn = int((synth.y != UNLABELLED).sum())
     names = list(dict.fromkeys(real.groups.tolist()))
     say("## 0. Real rooms: leave one room out")
@@ -510,7 +517,10 @@ def real_rooms_section(say, out_json: dict, work: Path, recipes: dict[str, dict]
         "two unseen-building training videos of section 3, every 16th frame), with the recipe "
         "as `monoobs train` runs it (the operating point, where the recipe has one, chosen by "
         "grouped CV inside the training set: the test frame is never seen). Every labelled "
-        "cell is scored; flow takes its no-previous-frame value (stills). Best constant% is "
+        "cell is scored; flow takes its no-previous-frame value (stills). Recipes that mirror "
+        "(`\"mirror\"`, the default recipe since default-3) also train on each training frame "
+        "mirrored left-right (its whole cells; the test frame's mirror image is left out with "
+        "it and never scored). Best constant% is "
         "the better of all-wall and all-object on the test cells (chosen knowing them: the "
         "strongest trivial baseline). Targets (issue 16): <= 15 % misclassification, object "
         "recall >= 0.90, wall recall >= 0.70, 4-class accuracy >= 0.85. A recipe that answers "

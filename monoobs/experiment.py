@@ -32,6 +32,7 @@ from monoobs.training import (
     concat_tables,
     evaluate_table,
     make_classifier,
+    mirrored_rows,
     predict_table,
     train_model,
     train_spec,
@@ -238,13 +239,16 @@ def best_constant_pct(y: np.ndarray) -> float | None:
 
 def _loro_fold(real: CellTable, extra: CellTable | None, spec: Mapping[str, Any], name: str,
                ) -> tuple[Evaluation, Evaluation, float | None]:
-    """One fold of :func:`leave_one_frame_out`: train without frame ``name``, score it as
-    predicted and MRF-smoothed."""
+    """One fold of :func:`leave_one_frame_out`: train without frame ``name`` (nor its mirrored
+    copy), score it as predicted and MRF-smoothed.  Mirrored copies in ``real`` train only
+    recipes with ``"mirror"``; they are never scored."""
     held = real.groups == name
-    train = real.subset(~held)
+    mirrored = mirrored_rows(real)
+    usable = np.ones(len(real), dtype=bool) if spec.get("mirror") else ~mirrored
+    train = real.subset(~held & usable)
     if extra is not None:
         train = concat_tables(train, extra)
-    test = real.subset(held)
+    test = real.subset(held & ~mirrored)
     model = train_spec(train, spec)
     raw = evaluate(test.y, predict_table(model, test))
     smoothed = evaluate(test.y, predict_table(model, test, smooth=True))
@@ -294,7 +298,7 @@ def leave_one_frame_out(real: CellTable, spec: Mapping[str, Any], *,
     frames = smoothed if smooth else raw
     for n, ev in frames.items():
         say(f"  {n}: {ev.misclassification_pct:.1f}%")
-    const["pooled"] = best_constant_pct(real.y)
+    const["pooled"] = best_constant_pct(real.y[~mirrored_rows(real)])
     return {"frames": frames, "pooled": Evaluation.pool(list(frames.values())),
             "smoothed": {"frames": smoothed, "pooled": Evaluation.pool(list(smoothed.values()))},
             "best_constant_pct": const, "seconds": time.perf_counter() - t0}

@@ -47,11 +47,16 @@ __all__ = [
     "concat_tables",
     "domain_weights",
     "evaluate_table",
+    "MIRROR_OFFSET",
     "load_cell_model",
     "make_classifier",
+    "mirrored_rows",
     "model_size",
     "predict_table",
     "recipe_families",
+    "recipe_frame_count",
+    "recipe_table",
+    "source_frames",
     "resolve_grid",
     "save_cell_model",
     "scored_overlays",
@@ -112,14 +117,54 @@ class CellTable:
         return len(self.y)
 
 
+#: frame index offset of the mirrored copies :func:`cell_table` adds with ``mirror``: the copy
+#: of frame ``f`` is frame ``MIRROR_OFFSET + f`` of the same set
+MIRROR_OFFSET = 1_000_000_000
+
+
+def mirrored_rows(table: CellTable) -> np.ndarray:
+    """Which rows of a table are mirrored copies (``cell_table(..., mirror=True)``)."""
+    return np.asarray(table.frames) >= MIRROR_OFFSET
+
+
+def source_frames(frames: np.ndarray) -> np.ndarray:
+    """The frame each row's image came from: a mirrored copy's source frame, else itself."""
+    f = np.asarray(frames)
+    return np.where(f >= MIRROR_OFFSET, f - MIRROR_OFFSET, f)
+
+
+def _mirrored(image: np.ndarray | None, rows: int, cols: int, size: int) -> np.ndarray | None:
+    """The whole cells of an image (``rows x cols`` cells of ``size``), mirrored left-right."""
+    if image is None:
+        return None
+    return np.ascontiguousarray(image[: rows * size, : cols * size][:, ::-1])
+
+
+def _mirrored_cells(values: np.ndarray, shape: tuple[int, ...], rows: int, cols: int
+                    ) -> np.ndarray:
+    """Per-cell values of a ``shape`` grid (row-major), its first ``rows x cols`` cells
+    mirrored left-right, row-major again."""
+    return np.asarray(values).reshape(shape)[:rows, :cols][:, ::-1].reshape(-1)
+
+
 def cell_table(sets: Sequence[LabelledSet], extractor: FeatureExtractor, *,
-               progress: Progress | None = None, object_min_fraction: float = 0.0) -> CellTable:
+               progress: Progress | None = None, object_min_fraction: float = 0.0,
+               mirror: bool = False) -> CellTable:
     """Compute the raw feature blocks of every frame of ``sets`` (one pass over the pixels).
 
     Cell labels follow :func:`monoobs.grid.mask_to_cell_labels` with ``object_min_fraction``
     (default 0: the paper's "any object pixel" rule); the table also keeps each cell's object
     pixel share and background label, so :meth:`CellTable.relabel` can apply another threshold
     without recomputing features.
+
+    With ``mirror`` every frame of a still-image set (not a video set) is read a second time
+    mirrored left-right (its whole cells only; its mask and its previous frame, if any,
+    mirrored with it), its features computed again, as frame ``MIRROR_OFFSET + index`` of the
+    same set: a cell at column ``c`` of ``C`` becomes column ``C - 1 - c`` with the same label.
+    A room seen in a mirror is still a room (walls stay walls), so the copies double the few
+    labelled real frames without new labelling; :func:`mirrored_rows` finds them and
+    :func:`frame_groups` keeps each copy in its source frame's group.  ``progress`` counts the
+    copies as frames too.
     """
     names = [ls.name for ls in sets]
     dup = sorted({n for n in names if names.count(n) > 1})
@@ -145,7 +190,19 @@ def cell_table(sets: Sequence[LabelledSet], extractor: FeatureExtractor, *,
                 index = int(item.stem) if item.stem.isdigit() else i
                 metas.append((flat, np.full(n, index), r, c, np.full(n, ls.name, dtype=object),
                               np.where(flat == UNLABELLED, 0.0, frac), bg))
-                yield (item.image(), item.prev())
+                image = item.image()
+                yield (image, item.prev())
+                if mirror and not is_video[ls.name]:
+                    # whole cells only (``edge="pad"`` grids have a partial last row / column)
+                    n_r, n_c = image.shape[0] // size, image.shape[1] // size
+                    m_lab, m_frac, m_bg = (_mirrored_cells(a, labels.shape, n_r, n_c)
+                                           for a in (flat, frac, bg))
+                    m_r, m_c = np.divmod(np.arange(n_r * n_c), n_c)
+                    metas.append((m_lab, np.full(n_r * n_c, MIRROR_OFFSET + index), m_r, m_c,
+                                  np.full(n_r * n_c, ls.name, dtype=object),
+                                  np.where(m_lab == UNLABELLED, 0.0, m_frac), m_bg))
+                    yield (_mirrored(image, n_r, n_c, size),
+                           _mirrored(item.prev(), n_r, n_c, size))
 
     raw = extractor.raw_blocks(inputs(), progress=progress)
     y, frames, rows, cols, groups, frac, bg = (np.concatenate([m[i] for m in metas])
@@ -532,9 +589,11 @@ def choose_object_threshold(margins: np.ndarray, y: np.ndarray, *,
 def frame_groups(table: CellTable) -> CellTable:
     """The same cells with every still image its own group (``"set/frame"``): for
     leave-one-frame-out protocols over still-image sets of several rooms; video sets keep
-    their set name."""
+    their set name.  A mirrored copy (:func:`cell_table` ``mirror``) joins its source frame's
+    group."""
+    src = source_frames(table.frames)
     groups = np.array([g if table.is_video.get(str(g), False) else f"{g}/{f}"
-                       for g, f in zip(table.groups.tolist(), table.frames.tolist(), strict=True)],
+                       for g, f in zip(table.groups.tolist(), src.tolist(), strict=True)],
                       dtype=object)
     is_video = {str(g): table.is_video.get(str(g), False) for g in table.groups.tolist()}
     is_video.update({str(g): False for g in groups.tolist() if "/" in str(g)})
@@ -560,8 +619,11 @@ PAPER_RECIPE: dict[str, Any] = {"name": "paper", "features": "all",
 #: (``monoobs train --unlabelled VIDEO``), the steady, most confident 30 % of its cells become
 #: pseudo-labels weighing half as much as the labelled video cells (:func:`train_model`);
 #: without unlabelled video the recipe trains exactly as default-1 did.
+#: Mirrored stills (default-3, ``"mirror"``): the table a recipe is trained on holds each
+#: still-image frame twice, as it is and mirrored left-right (:func:`cell_table` ``mirror``;
+#: whoever builds the table reads the key: :func:`recipe_table`).
 DEFAULT_RECIPE: dict[str, Any] = {
-    "name": "default-2",
+    "name": "default-3",
     "features": "all",
     "context_parts": "position",
     "clf": {"model": "boosting", "max_iter": 50, "max_leaf_nodes": 15, "learning_rate": 0.2,
@@ -569,7 +631,22 @@ DEFAULT_RECIPE: dict[str, Any] = {
     "still_weight": 1.0,
     "min_object_recall": None,
     "self_training": {"fraction": 0.3, "weight": 0.5},
+    "mirror": True,
 }
+
+
+def recipe_table(sets: Sequence[LabelledSet], extractor: FeatureExtractor,
+                 spec: Mapping[str, Any], *, progress: Progress | None = None) -> CellTable:
+    """The training table of a recipe: :func:`cell_table` of ``sets``, with the mirrored
+    copies of the still-image frames when the recipe has ``"mirror"``."""
+    return cell_table(sets, extractor, progress=progress, mirror=bool(spec.get("mirror")))
+
+
+def recipe_frame_count(sets: Sequence[LabelledSet], spec: Mapping[str, Any]) -> int:
+    """How many frames :func:`recipe_table` reads (a progress bar's total): each frame once,
+    each still-image frame twice when the recipe mirrors."""
+    twice = bool(spec.get("mirror"))
+    return sum(len(s) * (2 if twice and not s.manifest.get("indices") else 1) for s in sets)
 
 
 def recipe_families(spec: Mapping[str, Any]) -> str | Sequence[str]:

@@ -62,7 +62,8 @@ def train_from_sets(train_dirs: Sequence[str], holdout_dirs: Sequence[str], spec
     spec
         ``{"features", "classifier", "kernel", "C", "gamma", "coef0", "mode", "search"}``;
         with ``classifier`` ``"default"`` the library's default recipe is trained as
-        ``monoobs train`` trains it (its features, trees and weights; the other keys unused)
+        ``monoobs train`` trains it (its features, mirrored stills, trees and weights; the
+        other keys unused)
         and ``spec["self_training"]`` (default true) keeps its self-training step.
     out_path
         Where the model file goes (the caller publishes it under its final name).
@@ -91,7 +92,10 @@ def train_from_sets(train_dirs: Sequence[str], holdout_dirs: Sequence[str], spec
         cell_table,
         concat_tables,
         evaluate_table,
+        mirrored_rows,
         recipe_families,
+        recipe_frame_count,
+        recipe_table,
         save_cell_model,
         train_spec,
     )
@@ -102,7 +106,8 @@ def train_from_sets(train_dirs: Sequence[str], holdout_dirs: Sequence[str], spec
     default = spec.get("classifier", "svm") == "default"
     self_training = default and bool(spec.get("self_training", True))
     unlabelled = list(unlabelled) if self_training else []
-    n_frames = sum(len(s) for s in train_sets) + sum(len(s) for s in hold_sets)
+    n_frames = (recipe_frame_count(train_sets, DEFAULT_RECIPE if default else {})
+                + sum(len(s) for s in hold_sets))
     n_frames += sum(unlabelled_frame_count(*u) for u in unlabelled)
     total = n_frames + 1  # the fit counts as one step
     done = 0
@@ -118,13 +123,13 @@ def train_from_sets(train_dirs: Sequence[str], holdout_dirs: Sequence[str], spec
         if not self_training:
             recipe["self_training"] = None
         extractor = FeatureExtractor(recipe_families(recipe))
-        table = cell_table(train_sets, extractor, progress=step)
+        table = recipe_table(train_sets, extractor, recipe, progress=step)
         if not (table.y != UNLABELLED).any():
             raise ValueError("the chosen labels give no labelled cell to train on")
+        y = table.y[(table.y != UNLABELLED) & ~mirrored_rows(table)]  # the labelled cells
         extra = _unlabelled_table(unlabelled, extractor, step)
         if extra is not None:
             table = concat_tables(table, extra)
-        y = table.y[table.y != UNLABELLED]
         model = train_spec(table, recipe)
     else:
         model, recipe, table, y = _train_scheme(train_sets, spec, step)

@@ -141,12 +141,14 @@ def _read_sets(paths: list[str]):
     return read_sets(paths)
 
 
-def _table(sets, extractor, quiet: bool):
-    from monoobs.training import cell_table
+def _table(sets, extractor, quiet: bool, recipe: dict | None = None):
+    """The training cells of ``sets`` with a progress bar (the recipe's mirrored stills too)."""
+    from monoobs.training import recipe_frame_count, recipe_table
 
-    total = sum(len(s) for s in sets)
-    with tqdm(total=total, desc="features", unit="frame", disable=quiet) as bar:
-        return cell_table(sets, extractor, progress=bar.update)
+    spec = recipe or {}
+    with tqdm(total=recipe_frame_count(sets, spec), desc="features", unit="frame",
+              disable=quiet) as bar:
+        return recipe_table(sets, extractor, spec, progress=bar.update)
 
 
 def _output_file(path: str, flag: str) -> Path:
@@ -210,6 +212,7 @@ def run_train(args: argparse.Namespace) -> int:
         PAPER_RECIPE,
         concat_tables,
         make_classifier,
+        mirrored_rows,
         recipe_families,
         save_cell_model,
         split_feature_spec,
@@ -242,12 +245,14 @@ def run_train(args: argparse.Namespace) -> int:
             recipe["min_object_recall"] = args.min_object_recall
         sets = _read_sets(args.sets)
         extractor = FeatureExtractor(recipe_families(recipe))
-        table = _table(sets, extractor, args.quiet)
+        table = _table(sets, extractor, args.quiet, recipe)
         if args.unlabelled:
             table = concat_tables(table, _unlabelled_table(args, extractor))
         if not args.quiet:
-            print(f"training the default recipe on {int((table.y != 255).sum())} labelled "
-                  "cells ...", file=sys.stderr)
+            labelled = table.y != 255
+            n_mirror = int((labelled & mirrored_rows(table)).sum())
+            print(f"training the default recipe on {int(labelled.sum()) - n_mirror} labelled "
+                  f"cells (+ {n_mirror} mirrored) ...", file=sys.stderr)
         try:
             model = train_spec(table, recipe)
         except ValueError as exc:
