@@ -38,6 +38,7 @@ __all__ = [
     "CLASSIFIER_KINDS",
     "choose_object_threshold",
     "frame_groups",
+    "is_video_set",
     "oof_object_margins",
     "CONTEXT_SUFFIX",
     "DEFAULT_RECIPE",
@@ -133,6 +134,12 @@ def source_frames(frames: np.ndarray) -> np.ndarray:
     return np.where(f >= MIRROR_OFFSET, f - MIRROR_OFFSET, f)
 
 
+def is_video_set(labelled_set: LabelledSet) -> bool:
+    """Whether a set's frames are consecutive samples of one video (its manifest lists their
+    indices), not still images."""
+    return bool(labelled_set.manifest.get("indices"))
+
+
 def _mirrored(image: np.ndarray | None, rows: int, cols: int, size: int) -> np.ndarray | None:
     """The whole cells of an image (``rows x cols`` cells of ``size``), mirrored left-right."""
     if image is None:
@@ -176,7 +183,7 @@ def cell_table(sets: Sequence[LabelledSet], extractor: FeatureExtractor, *,
 
     def inputs():
         for ls in sets:
-            is_video[ls.name] = bool(ls.manifest.get("indices"))
+            is_video[ls.name] = is_video_set(ls)
             for i, item in enumerate(ls):
                 labels = item.cell_labels(cell_size=size, edge=edge,
                                           object_min_fraction=object_min_fraction)
@@ -646,7 +653,7 @@ def recipe_frame_count(sets: Sequence[LabelledSet], spec: Mapping[str, Any]) -> 
     """How many frames :func:`recipe_table` reads (a progress bar's total): each frame once,
     each still-image frame twice when the recipe mirrors."""
     twice = bool(spec.get("mirror"))
-    return sum(len(s) * (2 if twice and not s.manifest.get("indices") else 1) for s in sets)
+    return sum(len(s) * (2 if twice and not is_video_set(s) else 1) for s in sets)
 
 
 def recipe_families(spec: Mapping[str, Any]) -> str | Sequence[str]:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import time
 
 import pytest
 
@@ -29,3 +30,16 @@ def page_login(client, name: str, password: str) -> str:
                     follow_redirects=False)
     assert r.status_code == 303
     return re.search(r'<meta name="csrf-token" content="([^"]+)"', client.get("/").text).group(1)
+
+
+def wait_job(ctx, url: str, headers: dict, timeout: float = 180) -> dict:
+    """Poll a job's URL on a test client until it has ended; returns the job (fails after
+    ``timeout`` seconds)."""
+    end = time.monotonic() + timeout
+    job: dict = {}
+    while time.monotonic() < end:
+        job = ctx.client.get(url, headers=headers).json()
+        if job["status"] in ("done", "failed", "cancelled"):
+            return job
+        time.sleep(0.1)
+    raise AssertionError(f"{url} did not end: {job}")

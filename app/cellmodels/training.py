@@ -28,8 +28,9 @@ def unlabelled_frame_count(path: str, every: int, stop: int | None, skip: Sequen
     """How many frames :func:`train_from_sets` reads from one :data:`Unlabelled` video."""
     from monoobs.video import VideoReader
 
+    skipped = set(skip)
     return sum(1 for i in VideoReader(path).sample_indices(every)
-               if (stop is None or i < stop) and i not in set(skip))
+               if (stop is None or i < stop) and i not in skipped)
 
 
 def _unlabelled_table(unlabelled: Sequence[Unlabelled], extractor: Any,

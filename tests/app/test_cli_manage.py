@@ -9,11 +9,16 @@ import sys
 from app.models import Frame, Project, Video
 
 
-def _cli(ctx, *args):
+def _project(ctx, command, *args):
+    """``monoobs project COMMAND ARGS --data DIR`` on the test's database."""
     env = {"MONOOBS_DATABASE_URL": ctx.settings.db_url, "PATH": "/usr/bin:/bin"}
-    return subprocess.run([sys.executable, "-m", "monoobs", "project", "delete", *args,
+    return subprocess.run([sys.executable, "-m", "monoobs", "project", command, *args,
                            "--data", str(ctx.settings.data_dir)], capture_output=True,
                           text=True, env=env, timeout=120)
+
+
+def _cli(ctx, *args):
+    return _project(ctx, "delete", *args)
 
 
 def test_cli_deletes_a_video_then_the_project(ctx, project, video, small_video):
@@ -46,10 +51,7 @@ def test_cli_deletes_a_video_then_the_project(ctx, project, video, small_video):
 
 
 def _add_video(ctx, *args):
-    env = {"MONOOBS_DATABASE_URL": ctx.settings.db_url, "PATH": "/usr/bin:/bin"}
-    return subprocess.run([sys.executable, "-m", "monoobs", "project", "add-video", *args,
-                           "--data", str(ctx.settings.data_dir)], capture_output=True,
-                          text=True, env=env, timeout=120)
+    return _project(ctx, "add-video", *args)
 
 
 def test_cli_added_video_is_kept_like_an_upload(ctx, project, small_video, tmp_path):
@@ -67,18 +69,19 @@ def test_cli_added_video_is_kept_like_an_upload(ctx, project, small_video, tmp_p
     assert [p.name for p in ctx.settings.uploads_dir.iterdir()] == [stored]
 
     # a predict job accepts the video (it would refuse a video without its file)
-    from tests.app.test_models_train_predict import _label_frames, _wait
+    from tests.app.test_models_train_predict import _label_frames
+    from tests.support import wait_job
 
     frames = ctx.client.get(f"/api/videos/{vid}/frames", headers=H).json()
     ctx.client.post(f"/api/projects/{project['id']}/members", json={"user": "ann1"}, headers=H)
     _label_frames(ctx, {"frames": frames}, project["ann1"])
-    train = _wait(ctx, ctx.client.post(f"/api/projects/{project['id']}/jobs", headers=H, json={
+    train = wait_job(ctx, ctx.client.post(f"/api/projects/{project['id']}/jobs", headers=H, json={
         "kind": "train", "params": {"classifier": "boosting"}}).json()["url"], H)
     assert train["status"] == "done", train["error"]
     r = ctx.client.post(f"/api/projects/{project['id']}/jobs", headers=H, json={
         "kind": "predict", "params": {"model_id": train["result"]["model_id"], "video_id": vid}})
     assert r.status_code == 202, r.text
-    assert _wait(ctx, r.json()["url"], H)["status"] == "done"
+    assert wait_job(ctx, r.json()["url"], H)["status"] == "done"
 
     bad = tmp_path / "broken.mp4"
     bad.write_bytes(b"\x00\x00\x00\x18ftypmp42" + bytes(200))

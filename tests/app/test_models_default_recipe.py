@@ -3,7 +3,6 @@ unlabelled frames with the hold-out kept unseen (docs/jobs.md, "The default reci
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -11,16 +10,7 @@ import numpy as np
 import pytest
 
 from app.cellmodels.kinds import MAX_UNLABELLED_FRAMES, unlabelled_sources
-
-
-def _wait(ctx, url, H, timeout=180):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        job = ctx.client.get(url, headers=H).json()
-        if job["status"] in ("done", "failed", "cancelled"):
-            return job
-        time.sleep(0.1)
-    raise AssertionError(f"{url} did not end: {job}")
+from tests.support import wait_job
 
 
 @pytest.fixture(scope="module")
@@ -67,7 +57,7 @@ def _train(ctx, lab, params):
     r = ctx.client.post(f"/api/projects/{lab['pid']}/jobs", headers=lab["H"],
                         json={"kind": "train", "params": params})
     assert r.status_code == 202, r.text
-    job = _wait(ctx, r.json()["url"], lab["H"])
+    job = wait_job(ctx, r.json()["url"], lab["H"])
     assert job["status"] == "done", job["error"]
     model = ctx.client.get(f"/api/models/{job['result']['model_id']}", headers=lab["H"]).json()
     return job, model

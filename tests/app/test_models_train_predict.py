@@ -6,21 +6,11 @@ from __future__ import annotations
 
 import csv
 import io
-import time
 
 import pytest
 
 from monoobs.classify import save_model
-
-
-def _wait(ctx, url, H, timeout=180):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        job = ctx.client.get(url, headers=H).json()
-        if job["status"] in ("done", "failed", "cancelled"):
-            return job
-        time.sleep(0.1)
-    raise AssertionError(f"{url} did not end: {job}")
+from tests.support import wait_job
 
 
 def _label_frames(ctx, video, who):
@@ -44,7 +34,7 @@ def trained(ctx, project, video):
     r = ctx.client.post(f"/api/projects/{project['id']}/jobs", headers=H, json={
         "kind": "train", "params": {"labels": "consensus", "features": "all"}})
     assert r.status_code == 202, r.text
-    job = _wait(ctx, r.json()["url"], H)
+    job = wait_job(ctx, r.json()["url"], H)
     assert job["status"] == "done", job["error"]
     return job
 
@@ -67,7 +57,7 @@ def test_train_then_predict_through_the_api(ctx, project, video, trained):
     r = ctx.client.post(f"/api/projects/{pid}/jobs", headers=H, json={
         "kind": "predict", "params": {"model_id": m["id"], "video_id": vid, "every": 5}})
     assert r.status_code == 202, r.text
-    job = _wait(ctx, r.json()["url"], H)
+    job = wait_job(ctx, r.json()["url"], H)
     assert job["status"] == "done", job["error"]
     assert job["total"] == job["done"] == 6 and job["result"]["frames"] == 6
     pred = ctx.client.get(f"/api/jobs/{job['id']}/predictions?scores=true", headers=H).json()

@@ -4,20 +4,9 @@ through the API on both backends."""
 
 from __future__ import annotations
 
-import time
-
 import pytest
 
-
-def wait_job(ctx, url, H, timeout=180):
-    end = time.monotonic() + timeout
-    job: dict = {}
-    while time.monotonic() < end:
-        job = ctx.client.get(url, headers=H).json()
-        if job["status"] in ("done", "failed", "cancelled"):
-            return job
-        time.sleep(0.1)
-    raise AssertionError(f"{url} did not end: {job}")
+from tests.support import wait_job
 
 
 def square(index: int, r: int, c: int) -> bool:
