@@ -183,8 +183,10 @@ def profile(model_path: Path, video: Path, n: int) -> tuple[float, float]:
             t2 = time.thread_time()
             d = clf.decision_function(X)
             lab = clf.labels_from_decision(d).reshape(6, 8)
+            surf = clf.surface_labels(X)  # the surface split's answer (None without one)
+            surf = None if surf is None else surf.reshape(6, 8)
             t3 = time.thread_time()
-            ready = smoother.push((fr.index, lab, d.reshape(6, 8, -1), 0.0))
+            ready = smoother.push((fr.index, lab, d.reshape(6, 8, -1), 0.0, surf))
             t4 = time.thread_time()
             for p in ready:
                 _csv_rows(p.index, p.labels, p.scores, PREDICTION_NAMES)

@@ -207,6 +207,8 @@ def _time_frames(what: str, ext: FeatureExtractor, clf, pairs: list) -> None:
         t1 = time.perf_counter()
         d = clf.decision_function(Xf)
         clf.labels_from_decision(d)  # the labels from the same decision values (as the pipeline)
+        if hasattr(clf, "surface_labels"):
+            clf.surface_labels(Xf)  # the surface split, where the model has one
         t2 = time.perf_counter()
         scores.append(d.reshape(6, 8, -1))
         smooth_scores(np.stack(scores[-2:]), classes=list(clf.classes_))

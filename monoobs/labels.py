@@ -7,6 +7,8 @@ the labelled-set layout (``../shared/data/README.md``) use the same integer code
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 import numpy as np
 
 WALL = 0
@@ -43,6 +45,32 @@ def collapse_wall_object(labels: np.ndarray) -> np.ndarray:
     out = labels.copy()
     out[(labels == FLOOR) | (labels == CEILING)] = WALL
     return out
+
+
+def name_in_label_set(code: int, label_set: Iterable[str]) -> str | None:
+    """The label a predicted cell gives in a project that labels ``label_set``.
+
+    Parameters
+    ----------
+    code : a prediction code (WALL, FLOOR, CEILING, OBJECT, UNKNOWN)
+    label_set : the label names a project uses (e.g. ``["wall", "object"]``)
+
+    Returns
+    -------
+    str or None
+        The prediction's own name when the set has it; ``"wall"`` for floor or ceiling in a
+        set without them that has wall (the paper's wall: every surface that is not an
+        obstacle); ``None`` for unknown and for any other class outside the set.
+    """
+    names = set(label_set)
+    name = PREDICTION_NAMES.get(int(code))
+    if name is None or name == "unknown":
+        return None
+    if name in names:
+        return name
+    if int(code) in (FLOOR, CEILING) and "wall" in names:
+        return "wall"
+    return None
 
 
 def label_name(code: int) -> str:

@@ -373,7 +373,7 @@ class _Shipment:
 Chunk = tuple[list[Any], list[tuple[int, int, int]]]
 #: a chunk's result per frame: (index, labels (rows, cols) -- or the feature rows (n_cells, k)
 #: without a classifier --, scores (rows, cols, k) or None, seconds)
-RawResult = tuple[int, np.ndarray, np.ndarray | None, float]
+RawResult = tuple[int, np.ndarray, np.ndarray | None, float, np.ndarray | None]
 
 
 class _Shared(tuple[str, int, int, int, int]):
@@ -438,31 +438,50 @@ def _classify_frames(ext: Any, clf: Any, chunk: Chunk) -> list[RawResult]:
         frame = images[i_frame]
         X = ext.transform_frame(frame, images[i_prev] if i_prev >= 0 else None)
         if clf is None:  # features only (iter_features)
-            out.append((index, X, None, time.perf_counter() - t0))
+            out.append((index, X, None, time.perf_counter() - t0, None))
             continue
         g = grid_shape(frame.shape[0], frame.shape[1], cell_size=cell_size, edge=edge)  # type: ignore[arg-type]
-        labels, scores = classify_cells(clf, X, (g.rows, g.cols), has_decision)
-        out.append((index, labels, scores, time.perf_counter() - t0))
+        labels, scores, surfaces = _cells(clf, X, (g.rows, g.cols), has_decision)
+        out.append((index, labels, scores, time.perf_counter() - t0, surfaces))
     return out
 
 
 def classify_cells(clf: Any, X: np.ndarray, shape: tuple[int, int],
                    has_decision: bool | None = None) -> tuple[np.ndarray, np.ndarray | None]:
     """One frame's cell rows -> ``(labels (rows, cols), scores (rows, cols, k) or None)``: the
-    decision values once, and the labels from them (the max vote with the unknown rule)."""
+    decision values once, and the labels from them (the max vote with the unknown rule; with
+    a surface model, :mod:`monoobs.classify.surfaces`, wall cells named wall, floor or
+    ceiling)."""
+    labels, scores, _ = _cells(clf, X, shape, has_decision)
+    return labels, scores
+
+
+def _cells(clf: Any, X: np.ndarray, shape: tuple[int, int], has_decision: bool | None,
+           ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+    """:func:`classify_cells` and the surface model's answer for every cell ((rows, cols), or
+    ``None`` without one), which smoothing needs to name the walls it makes."""
+    from monoobs.classify.surfaces import split_walls
+
     rows, cols = shape
     if has_decision is None:
         has_decision = hasattr(clf, "decision_function")
     scores = None
+    surfaces = None
     if has_decision:
         d = np.asarray(clf.decision_function(X))
         scores = d.reshape(rows, cols, -1)
         # the labels from the same decision values: one kernel product per frame, not two
-        pred = (clf.labels_from_decision(d) if hasattr(clf, "labels_from_decision")
-                else clf.predict(X))
+        if hasattr(clf, "labels_from_decision"):
+            pred = clf.labels_from_decision(d)
+            s = clf.surface_labels(X) if hasattr(clf, "surface_labels") else None
+            if s is not None:
+                surfaces = np.asarray(s, dtype=np.int64).reshape(rows, cols)
+                pred = split_walls(pred, surfaces.ravel())
+        else:
+            pred = clf.predict(X)
     else:
         pred = clf.predict(X)
-    return np.asarray(pred, dtype=np.int64).reshape(rows, cols), scores
+    return np.asarray(pred, dtype=np.int64).reshape(rows, cols), scores, surfaces
 
 
 def _run_chunk(digest: str, source: Any, chunk: Chunk) -> list[RawResult]:
@@ -670,10 +689,13 @@ class _WindowSmoother:
             method=self.s.method, classes=self.classes, unknown_threshold=self.thr))
 
     def _emit(self, n: int) -> list[FramePrediction]:
+        from monoobs.classify.surfaces import split_walls
+
         frames = self.left + self.pending
         lab = self._solve(frames)
         k = len(self.left)
-        out = [FramePrediction(r[0], lab[k + i], r[2], r[3])
+        # the MRF smooths the wall / object decision; a surface model then names its walls
+        out = [FramePrediction(r[0], split_walls(lab[k + i], r[4]), r[2], r[3])
                for i, r in enumerate(self.pending[:n])]
         done, self.pending = self.pending[:n], self.pending[n:]
         self.left = (self.left + done)[-self.s.overlap:] if self.s.overlap else []
@@ -887,8 +909,8 @@ def iter_features(frames: Iterable[tuple[int, np.ndarray, np.ndarray | None]], e
                                     chunk_size, max_in_flight)
     done = 0
     try:
-        for index, X, _, _ in _raw_results(source, extractor, None, executor, cancel,
-                                           max_in_flight, what, ring):
+        for index, X, *_ in _raw_results(source, extractor, None, executor, cancel,
+                                       max_in_flight, what, ring):
             done += 1
             yield index, X
             if _cancelled(cancel):

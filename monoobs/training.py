@@ -353,7 +353,8 @@ def train_model(table: CellTable, *, features: str | Sequence[str] = "all",
                 context_candidates: Sequence[str | None] | None = None,
                 min_object_recall: float | None = None,
                 still_weight: float | None = None,
-                self_training: Mapping[str, float] | None = None) -> Pipeline:
+                self_training: Mapping[str, float] | None = None,
+                surfaces: bool | Mapping[str, Any] | None = None) -> Pipeline:
     """Fit the PCA bases and the classifier on a cell table; returns the fitted pipeline.
 
     ``features`` selects the families used (a subset of those computed in ``table``); a
@@ -390,6 +391,13 @@ def train_model(table: CellTable, *, features: str | Sequence[str] = "all",
     ``table``, unlabelled ones included (label-free).  Without unlabelled video sets it does
     nothing.  The operating point and the smoothing weights are chosen after it, on the
     labelled cells.
+
+    ``surfaces`` (``True``, or :class:`~monoobs.classify.BoostedCellClassifier` parameters; a
+    wall / object classifier): the surface split (:mod:`monoobs.classify.surfaces`): a second
+    model, fitted on the labelled non-object cells (weighted as the classifier's rows), names
+    each cell the classifier calls wall as wall, floor or ceiling; kept as the classifier's
+    ``surfaces_`` and applied by every prediction.  ``True`` takes the classifier's own tree
+    parameters where it has them.  The wall / object decision is not changed.
     """
     base, ctx_from_name = split_feature_spec(features)
     context_scores = None
@@ -450,10 +458,30 @@ def train_model(table: CellTable, *, features: str | Sequence[str] = "all",
         res = dict(clf.search_results or {})
         res["context"] = {"chosen": context, "cv_scores": context_scores}
         clf.set_params(search_results=res)
+    if surfaces:
+        _fit_surfaces(clf, X[keep], table.y[keep], None if weights is None else weights[keep],
+                      surfaces)
     model = Pipeline([("features", ext), ("classifier", clf)])
     if tune_smoothing:
         clf.set_params(smoothing=tune_smoothing_weights(model, table, X=X, grid=smoothing_grid))
     return model
+
+
+def _fit_surfaces(clf: VoteClassifier, X: np.ndarray, y: np.ndarray,
+                  weights: np.ndarray | None, spec: bool | Mapping[str, Any]) -> None:
+    """The ``surfaces`` step of :func:`train_model`: fit the surface model and keep it (and
+    what it was fitted on, in ``search_results["surfaces"]``) on ``clf``."""
+    from monoobs.classify.surfaces import fit_surface_model
+
+    if getattr(clf, "mode", "wall_object") != "wall_object":
+        raise ValueError("the surface split names the walls of a wall / object classifier: it "
+                         "needs mode='wall_object'")
+    params = dict(spec) if isinstance(spec, Mapping) else clf.get_params()
+    model, summary = fit_surface_model(X, y, sample_weight=weights, params=params)
+    clf.surfaces_ = model
+    res = dict(clf.search_results or {})
+    res["surfaces"] = summary
+    clf.set_params(search_results=res)
 
 
 def unlabelled_video_rows(table: CellTable) -> np.ndarray:
@@ -629,8 +657,13 @@ PAPER_RECIPE: dict[str, Any] = {"name": "paper", "features": "all",
 #: Mirrored stills (default-3, ``"mirror"``): the table a recipe is trained on holds each
 #: still-image frame twice, as it is and mirrored left-right (:func:`cell_table` ``mirror``;
 #: whoever builds the table reads the key: :func:`recipe_table`).
+#: Four classes, smoothed (default-4): the surface split (``"surfaces"``,
+#: :mod:`monoobs.classify.surfaces`) names each wall cell wall, floor or ceiling without
+#: changing the wall / object decision, and ``"smooth"`` makes MRF smoothing the model's
+#: default answer (``monoobs predict`` / ``evaluate`` smooth unless ``--no-smooth``; the app's
+#: predict job smooths by default too).
 DEFAULT_RECIPE: dict[str, Any] = {
-    "name": "default-3",
+    "name": "default-4",
     "features": "all",
     "context_parts": "position",
     "clf": {"model": "boosting", "max_iter": 50, "max_leaf_nodes": 15, "learning_rate": 0.2,
@@ -639,6 +672,8 @@ DEFAULT_RECIPE: dict[str, Any] = {
     "min_object_recall": None,
     "self_training": {"fraction": 0.3, "weight": 0.5},
     "mirror": True,
+    "surfaces": True,
+    "smooth": True,
 }
 
 
@@ -670,7 +705,9 @@ def train_spec(table: CellTable, spec: Mapping[str, Any]) -> Pipeline:
     table : the training cells
     spec : ``{"features", "clf": classifier parameters (:func:`make_classifier`), "grid",
         "context_parts", "context_candidates", "tune_smoothing", "min_object_recall",
-        "still_weight"}``, every key optional (``"name"`` and other keys are ignored)
+        "still_weight", "self_training", "surfaces"}``, every key optional (``"name"``,
+        ``"mirror"`` (read by :func:`recipe_table`), ``"smooth"`` (read by the predicting
+        commands) and other keys are ignored here)
 
     Returns
     -------
@@ -683,7 +720,8 @@ def train_spec(table: CellTable, spec: Mapping[str, Any]) -> Pipeline:
                        tune_smoothing=bool(spec.get("tune_smoothing", False)),
                        min_object_recall=spec.get("min_object_recall"),
                        still_weight=spec.get("still_weight"),
-                       self_training=spec.get("self_training"))
+                       self_training=spec.get("self_training"),
+                       surfaces=spec.get("surfaces"))
 
 
 def select_context(table: CellTable, features: str | Sequence[str],
@@ -815,10 +853,13 @@ def predict_table(model: Pipeline, table: CellTable, *, smooth: bool = False,
     if scores not in ("decision", "proba"):
         raise ValueError(f"scores must be 'decision' or 'proba', got {scores!r}")
     X = table_features(ext, table)
+    from monoobs.classify.surfaces import split_walls
+
     if scores == "proba":
         values = clf.predict_proba(X)
         if not smooth:
-            return np.asarray(clf.classes_)[np.argmax(values, axis=1)]
+            return split_walls(np.asarray(clf.classes_)[np.argmax(values, axis=1)],
+                               clf.surface_labels(X) if hasattr(clf, "surface_labels") else None)
     elif not smooth:
         return clf.predict(X)
     else:
@@ -845,7 +886,8 @@ def predict_table(model: Pipeline, table: CellTable, *, smooth: bool = False,
                                 temporal=temporal if len(np.unique(fr)) > 1 else 0.0,
                                 classes=list(clf.classes_), unknown_threshold=thr, kind=kind)
             pred[idx] = lab[fr, r, c]
-    return pred
+    # the MRF smooths the wall / object decision; a surface model then names its walls
+    return split_walls(pred, clf.surface_labels(X) if hasattr(clf, "surface_labels") else None)
 
 
 def evaluate_table(model: Pipeline, table: CellTable, *, every: int = DEFAULT_EVERY, smooth: bool = False,

@@ -7,7 +7,9 @@ annotator's own labels with ``source='prelabel'`` (cells the annotator paints ar
 labels, ``source='annotator'``).  So unconfirmed pre-labels never reach exports, agreement or
 training, and in blind mode nobody sees anything of another annotator's but what the usual
 rules allow.  ``Project.prelabel`` off: every route answers 404 and the page offers nothing.
-An ``unknown`` prediction, or a class outside the project's label set, is not a pre-label.
+An ``unknown`` prediction, or a class outside the project's label set, is not a pre-label;
+a predicted floor or ceiling is a "wall" pre-label in a project that labels wall / object
+(:func:`monoobs.labels.name_in_label_set`).
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from sqlalchemy.orm import Session
 from app.errors import Invalid, NotFound
 from app.labels import service as label_svc
 from app.models import Frame, Job, PredictionFrame, User
-from monoobs.labels import PREDICTION_NAMES
+from monoobs.labels import name_in_label_set
 
 
 def _check_enabled(frame: Frame) -> None:
@@ -57,8 +59,8 @@ def prelabels(session: Session, frame: Frame, *, job_id: int | None = None,
     cells, skipped = [], 0
     for r in range(min(frame.rows, pred.rows)):
         for c in range(min(frame.cols, pred.cols)):
-            name = PREDICTION_NAMES[int(pred.labels[r][c])]
-            if name in allowed:
+            name = name_in_label_set(int(pred.labels[r][c]), allowed)
+            if name is not None:
                 cells.append({"row": r, "col": c, "label": name})
             else:
                 skipped += 1

@@ -41,7 +41,7 @@ from app.labels import service as label_svc
 from app.models import Frame, Job, PredictionFrame, Project, User, Video
 from app.projects import service as project_svc
 from app.videos import service as video_svc
-from monoobs.labels import OBJECT, PREDICTION_NAMES, UNKNOWN, UNLABELLED
+from monoobs.labels import OBJECT, PREDICTION_NAMES, UNKNOWN, UNLABELLED, name_in_label_set
 from monoobs.overlay import overlay_frame
 from monoobs.video import VideoError, VideoReader
 
@@ -78,8 +78,12 @@ def job_video(session: Session, job: Job) -> Video:
 
 
 def is_four_class(job: Job) -> bool:
-    """Whether the job's model predicts floor and ceiling apart from wall."""
-    return bool({1, 2} & set((job.result or {}).get("classes", [])))
+    """Whether the job's model predicts floor and ceiling apart from wall: a 4-class model,
+    or a wall / object model whose surface split named some walls floor or ceiling."""
+    result = job.result or {}
+    counts = result.get("label_counts") or {}
+    return bool({1, 2} & set(result.get("classes", []))) or any(
+        int(counts.get(k, 0)) > 0 for k in ("1", "2"))
 
 
 def prediction(session: Session, job: Job, index: int) -> PredictionFrame:
@@ -487,10 +491,11 @@ def accept(session: Session, settings: Settings, job: Job, index: int, reviewer:
                 if code == UNKNOWN:
                     skipped += 1
                     continue
-                name = PREDICTION_NAMES[code]
-                if name not in project.label_set:
-                    raise Invalid(f"the prediction of cell ({r}, {c}) is {name!r}, not in the "
-                                  f"project's label set {project.label_set}: correct it")
+                name = name_in_label_set(code, project.label_set)
+                if name is None:
+                    raise Invalid(f"the prediction of cell ({r}, {c}) is "
+                                  f"{PREDICTION_NAMES[code]!r}, not in the project's label "
+                                  f"set {project.label_set}: correct it")
                 edits.append(label_svc.CellEdit(r, c, name))
     edits.extend(cells)
     frame = session.scalar(select(Frame).where(Frame.video_id == video.id, Frame.index == index))

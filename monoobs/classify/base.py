@@ -222,9 +222,26 @@ class VoteClassifier(ClassifierMixin, BaseEstimator):
         the cell."""
         raise NotImplementedError
 
+    #: the fitted surface model of the surface split (:mod:`monoobs.classify.surfaces`), set
+    #: by :func:`monoobs.training.train_model` for recipes with ``"surfaces"``; ``None``: none
+    surfaces_: Any = None
+
     def predict(self, X) -> np.ndarray:
-        """Label per cell by the max vote; ``UNKNOWN`` (4) where no model claims the cell."""
-        return self.labels_from_decision(self.decision_function(X))
+        """Label per cell by the max vote; ``UNKNOWN`` (4) where no model claims the cell; with
+        a surface model, wall cells named wall, floor or ceiling (:meth:`surface_labels`)."""
+        from monoobs.classify.surfaces import split_walls
+
+        return split_walls(self.labels_from_decision(self.decision_function(X)),
+                           self.surface_labels(X))
+
+    def surface_labels(self, X) -> np.ndarray | None:
+        """The surface model's answer (wall, floor or ceiling) for every row of ``X``, or
+        ``None`` when the classifier has no surface model
+        (:func:`monoobs.classify.surfaces.split_walls` applies it to the wall cells)."""
+        model = getattr(self, "surfaces_", None)
+        if model is None or self.mode != "wall_object":
+            return None
+        return np.asarray(model.predict(X))
 
     def labels_from_decision(self, decision: np.ndarray) -> np.ndarray:
         """:meth:`predict` from decision values already computed (``decision_function(X)``),
@@ -244,6 +261,8 @@ class VoteClassifier(ClassifierMixin, BaseEstimator):
         if not keep.any():
             raise ValueError("score needs at least one labelled row")
         pred = self.predict(X)
+        if self.mode == "wall_object":  # a surface split names walls; the target does not
+            pred = collapse_wall_object(pred)
         w = None if sample_weight is None else np.asarray(sample_weight, dtype=float)[keep]
         return float(np.average(pred[keep] == y[keep], weights=w))
 

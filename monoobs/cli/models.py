@@ -91,7 +91,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--every", type=_positive, default=DEFAULT_EVERY)
     p.add_argument("--out", required=True, metavar="CSV")
     p.add_argument("--overlay", metavar="OUT.mp4", help="write the overlaid sampled frames as a video")
-    p.add_argument("--smooth", action="store_true", help="MRF smoothing over cells and frames")
+    p.add_argument("--smooth", action=argparse.BooleanOptionalAction, default=None,
+                   help="MRF smoothing over cells and frames (default: as the model's recipe "
+                        "says: on for the default recipe, off for --paper models)")
     p.add_argument("--workers", type=_positive, default=1,
                    help="frame-parallel processes (default 1)")
     p.add_argument("--dask", metavar="ADDRESS", default=None,
@@ -107,7 +109,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     e.add_argument("sets", nargs="+", metavar="SET")
     e.add_argument("--every", type=_positive, default=DEFAULT_EVERY,
                    help="score every Nth frame of video sets (still-image sets: every image)")
-    e.add_argument("--smooth", action="store_true")
+    e.add_argument("--smooth", action=argparse.BooleanOptionalAction, default=None,
+                   help="score the MRF-smoothed predictions (default: as the model's recipe "
+                        "says: on for the default recipe, off for --paper models)")
     e.add_argument("--json", action="store_true", help="print one JSON object")
     e.add_argument("--report", metavar="DIR", help="also write pictures and a report into DIR")
     e.add_argument("--quiet", action="store_true")
@@ -177,6 +181,16 @@ def _load(path: str):
     from monoobs.training import load_cell_model
 
     return load_cell_model(path)
+
+
+def _smooth(args: argparse.Namespace, model: Any) -> bool:
+    """``--smooth`` / ``--no-smooth`` as given, else the model's recipe (``"smooth"`` in the
+    model file's recipe: the default recipe's answer is the MRF-smoothed one)."""
+    if args.smooth is not None:
+        return bool(args.smooth)
+    header = getattr(model, "model_header_", {}) or {}
+    recipe = (header.get("metadata") or {}).get("recipe") or {}
+    return bool(recipe.get("smooth", False))
 
 
 #: the options of the paper's scheme (``--paper`` and its variants); any of them given
@@ -315,6 +329,7 @@ def run_predict(args: argparse.Namespace) -> int:
     if overlay is not None and overlay.resolve() == out.resolve():
         raise CLIError("--out and --overlay must be different files")
     model = _load(args.model)
+    smooth = _smooth(args, model)
     ext, clf = model.named_steps["features"], model.named_steps["classifier"]
     reader = VideoReader(args.video)  # validates the input before any output exists
     total = len(reader.sample_indices(args.every))
@@ -333,7 +348,7 @@ def run_predict(args: argparse.Namespace) -> int:
                 tqdm(total=total, desc="predict", unit="frame", disable=args.quiet) as bar:
             fh.write(",".join(["frame", "row", "col", "label", "name",
                                *[f"score_{c}" for c in classes]]) + "\n")
-            preds = predict_video(args.video, model, every=args.every, smooth=args.smooth,
+            preds = predict_video(args.video, model, every=args.every, smooth=smooth,
                                   executor=executor,
                                   progress=lambda d, t: bar.update(d - bar.n))
 
@@ -376,7 +391,7 @@ def run_predict(args: argparse.Namespace) -> int:
             if t is not None:
                 t.unlink(missing_ok=True)
     summary = ", ".join(f"{PREDICTION_NAMES[k]} {int(v)}" for k, v in enumerate(counts) if v)
-    print(f"{out}: {n_frames} frames, {summary}")
+    print(f"{out}: {n_frames} frames{' (MRF-smoothed)' if smooth else ''}, {summary}")
     return 0
 
 
@@ -447,7 +462,8 @@ def run_evaluate(args: argparse.Namespace) -> int:
     if counts:
         wall = sum(v for k, v in counts.items() if int(k) in (0, 1, 2))
         majority = 0 if wall >= counts.get("3", 0) else 3
-    pred = predict_table(model, table, smooth=args.smooth)
+    smooth = _smooth(args, model)
+    pred = predict_table(model, table, smooth=smooth)
     evals = evaluate_table(model, table, every=args.every, majority_label=majority, pred=pred)
     if sum(ev.n for ev in evals.values()) == 0:
         raise CLIRuntimeError(f"nothing to score: no labelled cells on the scored frames of "
@@ -465,7 +481,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
         write_report(args.report, {g: {name: ev} for g, ev in evals.items()},
                      overlays=overlays, captions=captions, title=f"monoobs evaluate {name}")
     if args.json:
-        obj = {"model": str(args.model), "every": args.every, "smoothed": bool(args.smooth),
+        obj = {"model": str(args.model), "every": args.every, "smoothed": smooth,
                "misclassification_pct": pooled["misclassification_pct"],
                "majority_baseline_pct": res["pooled"]["majority_baseline_pct"],
                # the baseline answers the training set's majority class (from the model file),
@@ -485,7 +501,8 @@ def run_evaluate(args: argparse.Namespace) -> int:
         print(json.dumps(obj, default=float))
         return 0
     print(table_markdown(res), end="")
-    print(f"object recall {pooled['object_recall']}, unknown {pooled['unknown_pct']:.1f}%")
+    print(f"object recall {pooled['object_recall']}, unknown {pooled['unknown_pct']:.1f}%"
+          f"{', MRF-smoothed' if smooth else ''}")
     return 0
 
 

@@ -101,3 +101,35 @@ def test_next_frames_by_uncertainty_and_change(ctx, project, video, predicted):
     # ann1 labelled every frame: nothing left
     assert ctx.client.get(f"/api/projects/{pid}/next-frames",
                           headers=project["ann1"]["headers"]).json()["total"] == 0
+
+
+def test_named_surfaces_prelabel_as_wall_in_a_wall_object_project(ctx, project, video,
+                                                                  predicted):
+    """A model with the surface split predicts floor and ceiling; in a project that labels
+    wall / object those cells are "wall" pre-labels and accepted as "wall", and the review
+    shows the job as 4-class (floor and ceiling told apart)."""
+    from app.models import Job, PredictionFrame
+
+    A2, R = project["ann2"]["headers"], project["rev"]["headers"]
+    jid = predicted["job"]["id"]
+    f0 = next(f for f in video["frames"] if f["index"] == 0)
+    labels = [list(row) for row in predicted["frames"][0]["labels"]]
+    walls = [(r, c) for r, row in enumerate(labels) for c, v in enumerate(row) if v == 0]
+    assert len(walls) >= 2
+    (r1, c1), (r2, c2) = walls[:2]
+    labels[r1][c1], labels[r2][c2] = 1, 2  # one floor, one ceiling
+    with ctx.session() as s:
+        s.execute(update(PredictionFrame).where(PredictionFrame.job_id == jid,
+                                                PredictionFrame.frame_index == 0)
+                  .values(labels=labels))
+        job = s.get(Job, jid)
+        job.result = {**job.result, "label_counts": {**job.result["label_counts"], "1": 1}}
+        s.execute(update(Project).where(Project.id == project["id"])
+                  .values(label_set=["wall", "object"]))
+        s.commit()
+    pre = ctx.client.get(f"/api/frames/{f0['id']}/prelabels", headers=A2).json()
+    got = {(c["row"], c["col"]): c["label"] for c in pre["cells"]}
+    assert got[(r1, c1)] == "wall" and got[(r2, c2)] == "wall"
+    r = ctx.client.get(f"/api/jobs/{jid}/review", headers=R)
+    assert r.status_code == 200, r.text
+    assert r.json()["four_class"] is True
