@@ -171,7 +171,7 @@ def reference_frame(frame: np.ndarray, prev: np.ndarray | None, cs: int = 80) ->
 
 def end_to_end(ext: FeatureExtractor, pairs: list, tmp: Path) -> None:
     """Per-frame cost of features + classification + MRF smoothing, one core: the paper's
-    sigmoid SVMs and the recommended boosted trees (``monoobs.boost``)."""
+    sigmoid SVMs, the recommended boosted trees (``monoobs.boost``) and the default recipe."""
     from threadpoolctl import threadpool_limits
 
     from monoobs import synth
@@ -194,6 +194,15 @@ def end_to_end(ext: FeatureExtractor, pairs: list, tmp: Path) -> None:
             clf.fit(X[keep], table.y[keep])
             unit = "support vectors" if hasattr(clf, "support_vectors_") else "trees"
             _time_frames(f"{name} with {model_size(clf)} {unit}", ext2, clf, pairs)
+        # the default recipe as `monoobs train` fits it (position columns in its feature step,
+        # the surface split; no stills here, so no mirrored copies), smoothing included below
+        from monoobs.training import DEFAULT_RECIPE, train_spec
+
+        model = train_spec(table, DEFAULT_RECIPE)
+        clf = model.named_steps["classifier"]
+        _time_frames(f"default recipe ({DEFAULT_RECIPE['name']}) with {model_size(clf)} trees"
+                     f"{' + surface split' if clf.surfaces_ is not None else ''}",
+                     model.named_steps["features"], clf, pairs)
 
 
 def _time_frames(what: str, ext: FeatureExtractor, clf, pairs: list) -> None:
@@ -232,6 +241,7 @@ def main() -> None:
     cv2.setNumThreads(1)
     workers = os.cpu_count() or 1
     print(f"monoobs feature benchmark: 640x480, 48 cells/frame, {workers} cores, OpenCV {cv2.__version__}")
+    print("load average at the start: " + " / ".join(f"{v:.2f}" for v in os.getloadavg()))
     with tempfile.TemporaryDirectory() as tmp:
         sets = {"real (bedroom 640x480 + TUM)": real_pairs(),
                 "synthetic": synthetic_pairs(args.frames, Path(tmp))}
@@ -277,6 +287,7 @@ def main() -> None:
             pass
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"peak memory (this process): {peak:.0f} MB")
+    print("load average at the end: " + " / ".join(f"{v:.2f}" for v in os.getloadavg()))
 
 
 if __name__ == "__main__":
