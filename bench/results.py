@@ -178,13 +178,15 @@ def main() -> None:
                                 param_grid=spec.get("grid"),
                                 context=spec.get("context_parts"),
                                 context_candidates=spec.get("context_candidates"),
-                                tune_smoothing=spec.get("tune_smoothing", "smoothing" not in spec))
+                                tune_smoothing=spec.get("tune_smoothing", "smoothing" not in spec),
+                                surfaces=spec.get("surfaces"))
             fit_s = time.time() - t0
             clf = model.named_steps["classifier"]
             sm = {k: v for k, v in (getattr(clf, "smoothing", None) or {}).items() if k != "trials"}
             meta[name] = {"fit_s": fit_s, "search": getattr(clf, "search_results", None),
                           "n_support": model_size(clf), "smoothing": sm,
-                          "four_class": getattr(clf, "mode", None) == "four",
+                          "four_class": (getattr(clf, "mode", None) == "four"
+                                         or getattr(clf, "surfaces_", None) is not None),
                           "model": model}
             vote_on = spec.get("scores", "decision")
             for g, ev in evaluate_table(model, table, every=args.every,
@@ -316,7 +318,11 @@ def main() -> None:
         f"{args.videos + args.extra_train}, sampled every {args.extra_train_every}th frame; "
         f"{n_wide} labelled cells against {n_u}). Hyper-parameters and MRF weights as chosen in "
         "section 1 (no search here); the brightness rows use the boosted trees' choice, so "
-        "brightness and the ten families meet the same learner. Majority% is that of the "
+        "brightness and the ten families meet the same learner; the default recipe's rows are "
+        "its learner and position columns (no stills here, so nothing to "
+        "mirror, no unlabelled video, so no self-training; its MRF weights tuned on held-out "
+        "training videos); the row with the surface split (off by default, `monoobs train "
+        "--surfaces`) shows its 4-class accuracy. Majority% is that of the "
         f"2-scene training set ({label_name(training_majority(u_train))}; the 8-scene set's "
         f"majority is {label_name(training_majority(wide))}).")
     say("")
@@ -327,7 +333,7 @@ def main() -> None:
         f"{best_name} (2 scenes)": {**best_spec, "smoothing": weights_best, "clf": dict(best_params)},
         # what `monoobs train` trains with no options (issue 16: this protocol, 8 scenes, <= 15 %)
         f"default recipe ({DEFAULT_RECIPE['name']}) (2 scenes)":
-            {k: DEFAULT_RECIPE[k] for k in ("features", "context_parts", "clf")},
+            {k: DEFAULT_RECIPE[k] for k in ("features", "context_parts", "clf", "surfaces")},
     }
     un, un_extra = run(unseen, table=u_test, train_table=u_train)
     wide_rows: dict[str, dict] = {
@@ -337,6 +343,10 @@ def main() -> None:
         f"{best_name} ({2 + args.extra_train} scenes)": unseen[f"{best_name} (2 scenes)"],
         f"default recipe ({DEFAULT_RECIPE['name']}) ({2 + args.extra_train} scenes)":
             unseen[f"default recipe ({DEFAULT_RECIPE['name']}) (2 scenes)"],
+        # the surface split (off by default, `monoobs train --surfaces`): its 4-class answer
+        f"default recipe + surface split ({2 + args.extra_train} scenes)":
+            {**unseen[f"default recipe ({DEFAULT_RECIPE['name']}) (2 scenes)"],
+             "surfaces": True},
     }
     wd, wd_extra = run(wide_rows, table=u_test, train_table=wide)
     merged = _merge_tables(un, wd)
@@ -525,9 +535,9 @@ def real_rooms_section(say, out_json: dict, work: Path, recipes: dict[str, dict]
         "strongest trivial baseline). Targets (issue 16): <= 15 % misclassification, object "
         "recall >= 0.90, wall recall >= 0.70, 4-class accuracy >= 0.85. A recipe that answers "
         "wall / object (the paper's) scores every floor and ceiling cell as wrong in 4-class "
-        "accuracy; the default recipe since default-4 names the cells it calls wall as wall, "
-        "floor or ceiling (its surface split, docs/classify.md: the wall / object columns are "
-        "the same with or without it). **The default recipe's answer is the smoothed one** "
+        "accuracy, as does the default recipe (its surface split, which names walls floor or "
+        "ceiling, is off by default: docs/classify.md, docs/results-notes.md). **The default "
+        "recipe's answer is the smoothed one** "
         "(`\"smooth\"` since default-4: `monoobs predict` and `monoobs evaluate` smooth its "
         "models unless `--no-smooth`, as the app's predict job does), so its figures are the "
         "smoothed columns; the unsmoothed columns stay beside them."

@@ -657,11 +657,13 @@ PAPER_RECIPE: dict[str, Any] = {"name": "paper", "features": "all",
 #: Mirrored stills (default-3, ``"mirror"``): the table a recipe is trained on holds each
 #: still-image frame twice, as it is and mirrored left-right (:func:`cell_table` ``mirror``;
 #: whoever builds the table reads the key: :func:`recipe_table`).
-#: Four classes, smoothed (default-4): the surface split (``"surfaces"``,
-#: :mod:`monoobs.classify.surfaces`) names each wall cell wall, floor or ceiling without
-#: changing the wall / object decision, and ``"smooth"`` makes MRF smoothing the model's
-#: default answer (``monoobs predict`` / ``evaluate`` smooth unless ``--no-smooth``; the app's
-#: predict job smooths by default too).
+#: Smoothed (default-4): ``"smooth"`` makes MRF smoothing the model's default answer
+#: (``monoobs predict`` / ``evaluate`` smooth unless ``--no-smooth``; the app's predict job
+#: smooths by default too).  The surface split (``"surfaces"``,
+#: :mod:`monoobs.classify.surfaces`: each wall cell named wall, floor or ceiling, the wall /
+#: object decision unchanged) is built and off: on the real rooms it named as many walls
+#: wrongly as floors and ceilings rightly (docs/results-notes.md); ``monoobs train
+#: --surfaces`` and the app's ``surfaces`` train parameter turn it on.
 DEFAULT_RECIPE: dict[str, Any] = {
     "name": "default-4",
     "features": "all",
@@ -672,7 +674,7 @@ DEFAULT_RECIPE: dict[str, Any] = {
     "min_object_recall": None,
     "self_training": {"fraction": 0.3, "weight": 0.5},
     "mirror": True,
-    "surfaces": True,
+    "surfaces": False,
     "smooth": True,
 }
 

@@ -53,7 +53,7 @@ def _number(params: dict, key: str, default: float) -> float:
 
 # -- train -------------------------------------------------------------------------------------
 TRAIN_KEYS = {"videos", "labels", "features", "classifier", "kernel", "C", "gamma", "coef0",
-              "mode", "search", "min_votes", "name", "self_training"}
+              "mode", "search", "min_votes", "name", "self_training", "surfaces"}
 #: the options of the paper's scheme that the default recipe does not take (it fixes them);
 #: those of :data:`RECIPE_FIXED` are accepted with the value the recipe has
 SCHEME_KEYS = ("features", "kernel", "C", "gamma", "coef0", "mode", "search")
@@ -68,15 +68,16 @@ UNLABELLED_EVERY = 5
 def validate_train(session: Session, project: Project, params: dict,
                    settings: Settings) -> dict:
     """``{"videos": [ids] | None, "labels": "consensus" | "gold" | "annotator:NAME",
-    "classifier": "default" | "svm" | "boosting", "self_training": true, "features": "all",
+    "classifier": "default" | "svm" | "boosting", "self_training": true, "surfaces": false,
+    "features": "all",
     "kernel", "C", "gamma", "coef0", "mode": "wall_object" | "four", "search": bool,
     "min_votes": 1, "name": str}``.
 
     ``classifier`` ``"default"`` (the default) is the library's default recipe, as
     ``monoobs train`` with no options trains it; it fixes its own features and
-    hyper-parameters, so the scheme's options are refused with it, and ``self_training``
-    (default true) pseudo-labels the chosen videos' frames (docs/jobs.md, "The default
-    recipe")."""
+    hyper-parameters, so the scheme's options are refused with it, ``self_training``
+    (default true) pseudo-labels the chosen videos' frames and ``surfaces`` (default: the
+    recipe's, off) adds its surface split (docs/jobs.md, "The default recipe")."""
     unknown = sorted(set(params) - TRAIN_KEYS)
     if unknown:
         raise Invalid(f"unknown train parameters: {', '.join(unknown)}")
@@ -90,8 +91,10 @@ def validate_train(session: Session, project: Project, params: dict,
         if fixed:
             raise Invalid(f"the default recipe fixes {', '.join(fixed)}; choose classifier "
                           "svm or boosting to set them")
-    elif "self_training" in params:
-        raise Invalid("self_training applies to the default recipe only (classifier default)")
+    else:
+        for key in ("self_training", "surfaces"):
+            if key in params:
+                raise Invalid(f"{key} applies to the default recipe only (classifier default)")
     from monoobs.extract import resolve_families
     from monoobs.training import split_feature_spec
 
@@ -135,6 +138,9 @@ def validate_train(session: Session, project: Project, params: dict,
         for key in ("kernel", "C", "gamma", "coef0"):
             del out[key]
         out["self_training"] = _flag(params, "self_training", True)
+        from monoobs.training import DEFAULT_RECIPE
+
+        out["surfaces"] = _flag(params, "surfaces", bool(DEFAULT_RECIPE.get("surfaces")))
     return out
 
 
@@ -234,7 +240,8 @@ def run_train(ctx: JobContext) -> Publish:
                             + ("" if s is None else f", before frame {s}") + ")"
                             for f, e, s, _ in unlabelled))
     if p["classifier"] == "default":
-        spec = {"classifier": "default", "self_training": bool(p.get("self_training"))}
+        spec = {"classifier": "default", "self_training": bool(p.get("self_training")),
+                "surfaces": bool(p.get("surfaces"))}
     else:
         spec = {k: p[k] for k in ("features", "classifier", "kernel", "C", "gamma", "coef0",
                                   "mode", "search")}

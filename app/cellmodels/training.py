@@ -65,7 +65,8 @@ def train_from_sets(train_dirs: Sequence[str], holdout_dirs: Sequence[str], spec
         with ``classifier`` ``"default"`` the library's default recipe is trained as
         ``monoobs train`` trains it (its features, mirrored stills, trees and weights; the
         other keys unused)
-        and ``spec["self_training"]`` (default true) keeps its self-training step.
+        and ``spec["self_training"]`` (default true) keeps its self-training step,
+        ``spec["surfaces"]`` (default: the recipe's) sets its surface split.
     out_path
         Where the model file goes (the caller publishes it under its final name).
     unlabelled
@@ -123,6 +124,8 @@ def train_from_sets(train_dirs: Sequence[str], holdout_dirs: Sequence[str], spec
         recipe: dict[str, Any] = dict(DEFAULT_RECIPE)
         if not self_training:
             recipe["self_training"] = None
+        if "surfaces" in spec:
+            recipe["surfaces"] = bool(spec["surfaces"])
         extractor = FeatureExtractor(recipe_families(recipe))
         table = recipe_table(train_sets, extractor, recipe, progress=step)
         if not (table.y != UNLABELLED).any():
@@ -158,6 +161,7 @@ def train_from_sets(train_dirs: Sequence[str], holdout_dirs: Sequence[str], spec
     if default:
         clf = model.named_steps["classifier"]
         summary["self_training"] = (clf.search_results or {}).get("self_training")
+        summary["surfaces"] = (clf.search_results or {}).get("surfaces")
     return {
         "training_summary": summary,
         "evaluation": evaluation,

@@ -70,6 +70,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="default recipe: choose the operating point (a threshold on the object "
                         "margin) by grouped CV so out-of-fold object recall is >= R (needs >= 2 "
                         "sets); stored in the model file")
+    t.add_argument("--surfaces", action=argparse.BooleanOptionalAction, default=None,
+                   help="default recipe: also name the cells it calls wall as wall, floor or "
+                        "ceiling (the surface split, docs/classify.md; off by default: on real "
+                        "rooms it named as many walls wrongly as rightly)")
     t.add_argument("--unlabelled", nargs="+", default=None, metavar="VIDEO",
                    help="default recipe: unlabelled real videos (files or image folders) for "
                         "its self-training step (the steady, most confident 30%% of their "
@@ -241,6 +245,8 @@ def run_train(args: argparse.Namespace) -> int:
         raise CLIError("--search needs at least 2 sets (folds are grouped by set)")
     if args.min_object_recall is not None and (args.paper or custom):
         raise CLIError("--min-object-recall applies to the default recipe only")
+    if args.surfaces is not None and (args.paper or custom):
+        raise CLIError("--surfaces applies to the default recipe only")
     if args.unlabelled and (args.paper or custom):
         raise CLIError("--unlabelled applies to the default recipe only (the paper's scheme "
                        "has no self-training step)")
@@ -257,6 +263,8 @@ def run_train(args: argparse.Namespace) -> int:
             if len(args.sets) < 2:
                 raise CLIError("--min-object-recall needs at least 2 sets (folds are grouped by set)")
             recipe["min_object_recall"] = args.min_object_recall
+        if args.surfaces is not None:
+            recipe["surfaces"] = bool(args.surfaces)
         sets = _read_sets(args.sets)
         extractor = FeatureExtractor(recipe_families(recipe))
         table = _table(sets, extractor, args.quiet, recipe)
@@ -278,8 +286,12 @@ def run_train(args: argparse.Namespace) -> int:
         pseudo = "" if st is None else (
             f", {st['pseudo_labelled']} of {st['unlabelled_cells']} unlabelled cells "
             "pseudo-labelled")
-        print(f"{out}: default recipe ({recipe['name']}) on {ext.n_features_out_} features "
-              f"from {len(sets)} set(s){pseudo}, object threshold {clf.object_threshold:.3g}")
+        split = (" + surface split" if clf.surfaces_ is not None else
+                 " (surface split: fewer than two surfaces labelled)" if recipe.get("surfaces")
+                 else "")
+        print(f"{out}: default recipe ({recipe['name']}){split} on {ext.n_features_out_} "
+              f"features from {len(sets)} set(s){pseudo}, object threshold "
+              f"{clf.object_threshold:.3g}")
         return 0
     features = args.features or "all"
     base_features, _ = split_feature_spec(features)

@@ -131,11 +131,55 @@ def test_self_training_off_and_the_paper_scheme_on_request(ctx, labelled60, tmp_
     ({"classifier": "svm", "self_training": True}, "self_training applies to the default"),
     ({"self_training": "yes"}, "self_training must be true or false"),
     ({"classifier": "forest"}, "classifier must be one of default, svm, boosting"),
+    ({"classifier": "boosting", "surfaces": True}, "surfaces applies to the default"),
+    ({"surfaces": 1}, "surfaces must be true or false"),
 ])
 def test_bad_default_recipe_submissions_are_422(ctx, labelled60, params, text):
     r = ctx.client.post(f"/api/projects/{labelled60['pid']}/jobs", headers=labelled60["H"],
                         json={"kind": "train", "params": params})
     assert r.status_code == 422 and text in r.json()["detail"], r.text
+
+
+def test_the_surface_split_on_request_names_floors(ctx, labelled60, tmp_path):
+    """Off by default; ``surfaces: true`` fits the split on the labelled surfaces (the bottom
+    row relabelled floor here), stored with the model, and its predict job gives the plain
+    model's wall / object answer with some walls renamed at most."""
+    H = labelled60["H"]
+    _, plain = _train(ctx, labelled60, {"self_training": False})
+    assert plain["training_summary"]["surfaces"] is None
+    assert _load(ctx, labelled60, plain, tmp_path).named_steps["classifier"].surfaces_ is None
+    frames = ctx.client.get(f"/api/videos/{labelled60['vid']}/frames", headers=H).json()
+    for f in frames:  # the bottom row (no square there) becomes floor
+        cells = [{"row": f["rows"] - 1, "col": c, "label": "floor"} for c in range(f["cols"])]
+        assert ctx.client.put(f"/api/frames/{f['id']}/labels", json={"cells": cells},
+                              headers=H).status_code == 200
+    job, model = _train(ctx, labelled60, {"self_training": False, "surfaces": True})
+    params = ctx.client.get(f"/api/jobs/{job['id']}", headers=H).json()["params"]
+    assert params["surfaces"] is True
+    # frames 0 and 20 train, each also mirrored (the recipe's mirrored stills): 2 x 2 x 4
+    # floor cells
+    assert model["training_summary"]["surfaces"]["cells"]["floor"] == 16
+    pipe = _load(ctx, labelled60, model, tmp_path)
+    assert pipe.model_header_["metadata"]["recipe"]["surfaces"] is True
+    clf = pipe.named_steps["classifier"]
+    assert clf.surfaces_ is not None and clf.surfaces_.classes_.tolist() == [0, 1]
+
+    def predicted(m):
+        r = ctx.client.post(f"/api/projects/{labelled60['pid']}/jobs", headers=H, json={
+            "kind": "predict", "params": {"model_id": m["id"], "video_id": labelled60["vid"],
+                                          "every": 20}})
+        assert r.status_code == 202, r.text
+        job = wait_job(ctx, r.json()["url"], H)
+        assert job["status"] == "done", job["error"]
+        rows = ctx.client.get(f"/api/jobs/{job['id']}/predictions?limit=100",
+                              headers=H).json()["frames"]
+        return np.array([f["labels"] for f in rows])
+
+    # the wall / object answer is the plain model's (the floor labels collapse to wall, so
+    # both fitted the same wall / object trees); the split only renames walls
+    a, b = predicted(plain), predicted(model)
+    assert a.shape == b.shape and set(np.unique(a).tolist()) <= {0, 3}
+    assert np.array_equal(np.where(b == 1, 0, b), a)
 
 
 def _video(vid, *, frames=100, kind="video", stored="v.mp4"):

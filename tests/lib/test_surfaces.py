@@ -1,6 +1,7 @@
-"""The surface split (recipe default-4): walls named wall / floor / ceiling without touching
-the wall / object decision, through every prediction path; and the recipe's smoothed default
-in ``monoobs predict`` / ``evaluate``."""
+"""The surface split (``monoobs train --surfaces``; off in the default recipe): walls named
+wall / floor / ceiling without touching the wall / object decision, through every prediction
+path; and the default recipe's smoothed answer (default-4) in ``monoobs predict`` /
+``evaluate``."""
 
 import json
 
@@ -153,9 +154,18 @@ def test_default_recipe_smooths_unless_told_and_paper_does_not(root, tmp_path, c
     small = {**training.DEFAULT_RECIPE, "features": ",".join(FEATS),
              "clf": {**training.DEFAULT_RECIPE["clf"], "max_iter": 20}}
     monkeypatch.setattr(training, "DEFAULT_RECIPE", small)
-    assert small["surfaces"] is True and small["smooth"] is True
+    assert small["surfaces"] is False and small["smooth"] is True
+    plain = tmp_path / "plain.model"
+    assert main(["train", str(root / "a"), "--out", str(plain), "--quiet"]) == 0
+    assert load_cell_model(plain).named_steps["classifier"].surfaces_ is None
     model = tmp_path / "d.model"
-    assert main(["train", str(root / "a"), "--out", str(model), "--quiet"]) == 0
+    assert main(["train", str(root / "a"), "--surfaces", "--out", str(model), "--quiet"]) == 0
+    assert "+ surface split" in capsys.readouterr().out
+    from monoobs.classify import read_model_header
+
+    assert read_model_header(model)["metadata"]["recipe"]["surfaces"] is True
+    assert main(["train", str(root / "a"), "--paper", "--surfaces", "--out",
+                 str(tmp_path / "x.model")]) == 2
     paper = tmp_path / "p.model"
     assert main(["train", str(root / "a"), "--paper", "--features", ",".join(FEATS),
                  "--out", str(paper), "--quiet"]) == 0
@@ -180,8 +190,10 @@ def test_default_recipe_smooths_unless_told_and_paper_does_not(root, tmp_path, c
         assert np.array_equal(got, want)
     names = {ln.split(",")[4] for ln in out["default"].splitlines()[1:]}
     assert names <= {"wall", "floor", "ceiling", "object"} and names & {"floor", "ceiling"}
-    # evaluate: smoothed by the recipe, not for the paper's scheme; --no-smooth turns it off
-    for path, flags, want_smoothed in ((model, [], True), (model, ["--no-smooth"], False),
+    # evaluate: smoothed by the recipe (with or without the split), not for the paper's scheme;
+    # --no-smooth turns it off
+    for path, flags, want_smoothed in ((model, [], True), (plain, [], True),
+                                       (model, ["--no-smooth"], False),
                                        (paper, [], False), (paper, ["--smooth"], True)):
         assert main(["evaluate", str(path), str(root / "b"), "--json", "--every", "10",
                      *flags]) == 0
