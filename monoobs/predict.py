@@ -372,7 +372,8 @@ class _Shipment:
 #: prev or -1)
 Chunk = tuple[list[Any], list[tuple[int, int, int]]]
 #: a chunk's result per frame: (index, labels (rows, cols) -- or the feature rows (n_cells, k)
-#: without a classifier --, scores (rows, cols, k) or None, seconds)
+#: without a classifier --, scores (rows, cols, k) or None, seconds, the surface model's
+#: answer for every cell (rows, cols) or None: :mod:`monoobs.classify.surfaces`)
 RawResult = tuple[int, np.ndarray, np.ndarray | None, float, np.ndarray | None]
 
 
