@@ -106,8 +106,8 @@ def test_next_frames_by_uncertainty_and_change(ctx, project, video, predicted):
 def test_named_surfaces_prelabel_as_wall_in_a_wall_object_project(ctx, project, video,
                                                                   predicted):
     """A model with the surface split predicts floor and ceiling; in a project that labels
-    wall / object those cells are "wall" pre-labels and accepted as "wall", and the review
-    shows the job as 4-class (floor and ceiling told apart)."""
+    wall / object those cells are "wall" pre-labels and are accepted as "wall" by a
+    reviewer, and the review shows the job as 4-class (floor and ceiling told apart)."""
     from app.models import Job, PredictionFrame
 
     A2, R = project["ann2"]["headers"], project["rev"]["headers"]
@@ -133,3 +133,10 @@ def test_named_surfaces_prelabel_as_wall_in_a_wall_object_project(ctx, project, 
     r = ctx.client.get(f"/api/jobs/{jid}/review", headers=R)
     assert r.status_code == 200, r.text
     assert r.json()["four_class"] is True
+    # accepting the frame as a reviewer stores them as "wall" too (not refused as outside the
+    # project's label set)
+    r = ctx.client.post(f"/api/jobs/{jid}/frames/0/review", headers=R, json={"cells": []})
+    assert r.status_code == 200, r.text
+    mine = ctx.client.get(f"/api/frames/{r.json()['frame_id']}/labels", headers=R).json()
+    got = {(c["row"], c["col"]): c["label"] for c in mine["cells"]}
+    assert got[(r1, c1)] == "wall" and got[(r2, c2)] == "wall"
