@@ -43,3 +43,20 @@ def wait_job(ctx, url: str, headers: dict, timeout: float = 180) -> dict:
             return job
         time.sleep(0.1)
     raise AssertionError(f"{url} did not end: {job}")
+
+
+def square_clip(path, *, frames: int, step: int, seed: int):
+    """Write an mp4 of 320x240 noise (``seed``) with a white square moving ``step`` px a frame
+    (4 x 3 cells of 80) to ``path``; returns ``path``."""
+    import numpy as np
+
+    from monoobs.video import write_video
+
+    rng = np.random.default_rng(seed)
+    images = []
+    for i in range(frames):
+        f = rng.integers(0, 255, (240, 320, 3), dtype=np.uint8)
+        f[50:120, 10 + step * i: 80 + step * i] = 255
+        images.append(f)
+    write_video(path, images, fps=25.0)
+    return path

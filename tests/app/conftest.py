@@ -14,7 +14,6 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from tests.live_server import PG_HOST, PG_PORT, pg_admin_connection
@@ -172,17 +171,9 @@ def ctx(settings, job_pool) -> Iterator[Ctx]:
 @pytest.fixture(scope="session")
 def small_video(tmp_path_factory) -> Path:
     """A 30-frame 320x240 mp4 of noise with a moving square (4 x 3 cells of 80)."""
-    from monoobs.video import write_video
+    from tests.support import square_clip
 
-    rng = np.random.default_rng(0)
-    frames = []
-    for i in range(30):
-        f = rng.integers(0, 255, (240, 320, 3), dtype=np.uint8)
-        f[50:120, 10 + 5 * i: 80 + 5 * i] = 255
-        frames.append(f)
-    path = tmp_path_factory.mktemp("video") / "clip.mp4"
-    write_video(path, frames, fps=25.0)
-    return path
+    return square_clip(tmp_path_factory.mktemp("video") / "clip.mp4", frames=30, step=5, seed=0)
 
 
 @pytest.fixture

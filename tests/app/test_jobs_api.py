@@ -11,6 +11,7 @@ import pytest
 from app.errors import Invalid
 from app.jobs import runner as runner_mod
 from tests.app import jobs_work as work
+from tests.support import wait_job
 
 
 @pytest.fixture
@@ -40,16 +41,6 @@ def kinds():
     finally:
         runner_mod.HANDLERS.clear(), runner_mod.HANDLERS.update(saved_h)
         runner_mod.VALIDATORS.clear(), runner_mod.VALIDATORS.update(saved_v)
-
-
-def _wait(ctx, url, H, timeout=60):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        job = ctx.client.get(url, headers=H).json()
-        if job["status"] in ("done", "failed", "cancelled"):
-            return job
-        time.sleep(0.05)
-    raise AssertionError(f"{url} did not end")
 
 
 def _events(ctx, url, H) -> list[tuple[str, dict]]:
@@ -97,7 +88,7 @@ def test_cancel_a_running_job(ctx, project, kinds):
     t0 = time.monotonic()
     r = ctx.client.post(f"{job['url']}/cancel", headers=H)
     assert r.status_code == 202 and r.json()["cancel_requested"] is True
-    ended = _wait(ctx, job["url"], H, timeout=10)
+    ended = wait_job(ctx, job["url"], H, timeout=10)
     assert ended["status"] == "cancelled" and time.monotonic() - t0 < 5
     assert ended["result"] == {} and ended["done"] < 500
     again = ctx.client.post(f"{job['url']}/cancel", headers=H)
@@ -127,4 +118,4 @@ def test_annotators_get_404_reviewers_may_run_jobs(ctx, project, video, kinds):
         r = getattr(ctx.client, method)(path, headers=A, **({"json": {"kind": "predict"}}
                                                              if method == "post" else {}))
         assert r.status_code == 404, (method, path, r.status_code)
-    assert _wait(ctx, f"/api/jobs/{jid}", H)["status"] == "done"
+    assert wait_job(ctx, f"/api/jobs/{jid}", H, timeout=60)["status"] == "done"

@@ -16,17 +16,10 @@ from tests.support import wait_job
 @pytest.fixture(scope="module")
 def clip60(tmp_path_factory) -> Path:
     """60 frames of 320x240 noise with a moving white square (4 x 3 cells of 80)."""
-    from monoobs.video import write_video
+    from tests.support import square_clip
 
-    rng = np.random.default_rng(1)
-    frames = []
-    for i in range(60):
-        f = rng.integers(0, 255, (240, 320, 3), dtype=np.uint8)
-        f[50:120, 10 + 3 * i: 80 + 3 * i] = 255
-        frames.append(f)
-    path = tmp_path_factory.mktemp("clip60") / "clip60.mp4"
-    write_video(path, frames, fps=25.0)
-    return path
+    return square_clip(tmp_path_factory.mktemp("clip60") / "clip60.mp4", frames=60, step=3,
+                       seed=1)
 
 
 @pytest.fixture

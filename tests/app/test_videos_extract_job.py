@@ -4,17 +4,7 @@ API: upload -> extract job -> labels -> train job -> predict job.  A broken uplo
 
 from __future__ import annotations
 
-import time
-
-
-def _wait(ctx, url, H, timeout=240):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        job = ctx.client.get(url, headers=H).json()
-        if job["status"] in ("done", "failed", "cancelled"):
-            return job
-        time.sleep(0.1)
-    raise AssertionError(f"{url} did not end")
+from tests.support import wait_job
 
 
 def _upload(ctx, project, name, data):
@@ -28,7 +18,7 @@ def test_upload_extract_label_train_predict(ctx, project, small_video):
     r = _upload(ctx, project, "clip.mp4", small_video.read_bytes())
     assert r.status_code == 202, r.text
     assert r.headers["location"] == r.json()["url"] and r.json()["kind"] == "extract"
-    job = _wait(ctx, r.json()["url"], H)
+    job = wait_job(ctx, r.json()["url"], H, timeout=240)
     assert job["status"] == "done", job["error"]
     assert job["total"] == job["done"] == 3  # 30 frames, every 10
     vid = job["result"]["video_id"]
@@ -44,12 +34,12 @@ def test_upload_extract_label_train_predict(ctx, project, small_video):
                               headers=project["ann1"]["headers"]).status_code == 200
     t = ctx.client.post(f"/api/projects/{project['id']}/jobs", headers=H,
                         json={"kind": "train", "params": {}}).json()
-    trained = _wait(ctx, t["url"], H)
+    trained = wait_job(ctx, t["url"], H, timeout=240)
     assert trained["status"] == "done", trained["error"]
     p = ctx.client.post(f"/api/projects/{project['id']}/jobs", headers=H, json={
         "kind": "predict", "params": {"model_id": trained["result"]["model_id"],
                                       "video_id": vid, "every": 10}}).json()
-    predicted = _wait(ctx, p["url"], H)
+    predicted = wait_job(ctx, p["url"], H, timeout=240)
     assert predicted["status"] == "done" and predicted["result"]["frames"] == 3
 
 
@@ -57,7 +47,7 @@ def test_a_broken_upload_fails_its_job_and_leaves_nothing(ctx, project):
     H = project["admin"]["headers"]
     r = _upload(ctx, project, "broken.mp4", b"\x00\x00\x00\x18ftypmp42" + b"\x17" * 5000)
     assert r.status_code == 202, r.text
-    job = _wait(ctx, r.json()["url"], H)
+    job = wait_job(ctx, r.json()["url"], H, timeout=240)
     assert job["status"] == "failed" and "broken.mp4" in job["error"]
     assert str(ctx.settings.data_dir) not in job["error"]  # no server path in the message
     leftovers = [p for p in ctx.files() if p.parent.name not in ("models",)
