@@ -179,7 +179,8 @@ def main() -> None:
                                 context=spec.get("context_parts"),
                                 context_candidates=spec.get("context_candidates"),
                                 tune_smoothing=spec.get("tune_smoothing", "smoothing" not in spec),
-                                surfaces=spec.get("surfaces"))
+                                surfaces=spec.get("surfaces"),
+                                normalise_families=spec.get("normalise_families"))
             fit_s = time.time() - t0
             clf = model.named_steps["classifier"]
             sm = {k: v for k, v in (getattr(clf, "smoothing", None) or {}).items() if k != "trials"}
@@ -322,7 +323,10 @@ def main() -> None:
         "its learner and position columns (no stills here, so nothing to "
         "mirror, no unlabelled video, so no self-training; its MRF weights tuned on held-out "
         "training videos); the row with the surface split (off by default, `monoobs train "
-        "--surfaces`) shows its 4-class accuracy. Majority% is that of the "
+        "--surfaces`) shows its 4-class accuracy; the row 'default + z-scores of "
+        f"{', '.join(NORMALISED)}' adds those families' columns z-scored within each frame "
+        f"(`monoobs train --normalise {','.join(NORMALISED)}`, off by default: section 0 has "
+        "the same recipe on the real rooms). Majority% is that of the "
         f"2-scene training set ({label_name(training_majority(u_train))}; the 8-scene set's "
         f"majority is {label_name(training_majority(wide))}).")
     say("")
@@ -333,7 +337,8 @@ def main() -> None:
         f"{best_name} (2 scenes)": {**best_spec, "smoothing": weights_best, "clf": dict(best_params)},
         # what `monoobs train` trains with no options (issue 16: this protocol, 8 scenes, <= 15 %)
         f"default recipe ({DEFAULT_RECIPE['name']}) (2 scenes)":
-            {k: DEFAULT_RECIPE[k] for k in ("features", "context_parts", "clf", "surfaces")},
+            {k: DEFAULT_RECIPE[k] for k in ("features", "context_parts", "clf", "surfaces",
+                                             "normalise_families")},
     }
     un, un_extra = run(unseen, table=u_test, train_table=u_train)
     wide_rows: dict[str, dict] = {
@@ -347,6 +352,9 @@ def main() -> None:
         f"default recipe + surface split ({2 + args.extra_train} scenes)":
             {**unseen[f"default recipe ({DEFAULT_RECIPE['name']}) (2 scenes)"],
              "surfaces": True},
+        # per-frame z-scores of the Hessian and texture families (`monoobs train --normalise`)
+        f"default + z-scores of {', '.join(NORMALISED)} ({2 + args.extra_train} scenes)":
+            normalised_recipe(unseen[f"default recipe ({DEFAULT_RECIPE['name']}) (2 scenes)"]),
     }
     wd, wd_extra = run(wide_rows, table=u_test, train_table=wide)
     merged = _merge_tables(un, wd)
@@ -614,11 +622,26 @@ def _one_thread() -> None:
     threadpool_limits(1)
 
 
+#: the families whose per-frame z-scores the "--normalise" rows add (``monoobs train
+#: --normalise hessian,texture``; off in the default recipe)
+NORMALISED = ("hessian", "texture")
+
+
+def normalised_recipe(recipe: dict) -> dict:
+    """``recipe`` with the per-frame z-scores of :data:`NORMALISED` (what ``monoobs train
+    --normalise hessian,texture`` trains)."""
+    return {**recipe, "context_parts": f"{recipe['context_parts']},zscore",
+            "normalise_families": list(NORMALISED)}
+
+
 def real_recipes() -> dict[str, dict]:
-    """The recipes compared in section 0: the default recipe and the paper's scheme."""
+    """The recipes compared in section 0: the default recipe, the same with the per-frame
+    z-scores of :data:`NORMALISED`, and the paper's scheme."""
     from monoobs.training import DEFAULT_RECIPE, PAPER_RECIPE
 
     return {f"default recipe ({DEFAULT_RECIPE['name']})": dict(DEFAULT_RECIPE),
+            f"default + z-scores of {', '.join(NORMALISED)} (--normalise)":
+                normalised_recipe(dict(DEFAULT_RECIPE)),
             "paper (sigmoid SVMs, libsvm defaults)": dict(PAPER_RECIPE)}
 
 

@@ -71,12 +71,18 @@ def resolve_parts(parts: str | Sequence[str]) -> tuple[str, ...]:
     return tuple(p for p in ALL_PARTS if p in names)
 
 
-def context_names(base_names: Sequence[str], parts: str | Sequence[str] = CONTEXT_PARTS) -> list[str]:
-    """Column names of :func:`context_features` for features named ``base_names``."""
+def context_names(base_names: Sequence[str], parts: str | Sequence[str] = CONTEXT_PARTS, *,
+                  normalise_columns: Sequence[int] | np.ndarray | None = None) -> list[str]:
+    """Column names of :func:`context_features` for features named ``base_names``
+    (``normalise_columns``: as for :func:`context_features`)."""
     out: list[str] = []
+    normalised = (list(base_names) if normalise_columns is None
+                  else [base_names[int(i)] for i in normalise_columns])
     for p in resolve_parts(parts):
         if p == "position":
             out += ["ctx_row", "ctx_col"]
+        elif p in NORMALISE_KINDS:
+            out += [f"{_PREFIX[p]}{n}" for n in normalised]
         else:
             out += [f"{_PREFIX[p]}{n}" for n in base_names]
     return out
@@ -85,7 +91,8 @@ def context_names(base_names: Sequence[str], parts: str | Sequence[str] = CONTEX
 def context_features(X: ArrayLike, rows: ArrayLike, cols: ArrayLike, frame_ids: ArrayLike, *,
                      groups: ArrayLike | None = None,
                      parts: str | Sequence[str] = CONTEXT_PARTS,
-                     grid: tuple[int, int] | None = None) -> np.ndarray:
+                     grid: tuple[int, int] | None = None,
+                     normalise_columns: Sequence[int] | np.ndarray | None = None) -> np.ndarray:
     """Context blocks for per-cell rows of any number of frames (and videos).
 
     Parameters
@@ -105,16 +112,22 @@ def context_features(X: ArrayLike, rows: ArrayLike, cols: ArrayLike, frame_ids: 
     grid : (n_rows, n_cols), optional
         Grid shape for the position block (default: the largest row / column + 1 of each
         frame's cells).
+    normalise_columns : sequence of int, optional
+        The columns of ``X`` the ``zscore``, ``rank`` and ``mean`` parts normalise (in that
+        order); default all of them.  The ``frame`` and ``neighbour`` blocks always cover
+        every column.
 
     Returns
     -------
-    ndarray, shape (n_cells, k): per part, ``n_features`` columns (frame, neighbour) or 2
-    (position), as named by :func:`context_names`.
+    ndarray, shape (n_cells, k): per part, ``n_features`` columns (frame, neighbour),
+    ``len(normalise_columns)`` (zscore, rank, mean) or 2 (position), as named by
+    :func:`context_names`.
 
     Raises
     ------
     ValueError
-        Mismatched lengths, negative positions, or two rows on one (frame, row, col).
+        Mismatched lengths, negative positions, two rows on one (frame, row, col), or a
+        ``normalise_columns`` index outside ``X``'s columns.
     """
     X = np.asarray(X, dtype=np.float64)
     frame_ids = np.asarray(frame_ids)
@@ -131,8 +144,11 @@ def context_features(X: ArrayLike, rows: ArrayLike, cols: ArrayLike, frame_ids: 
     if n and (rows.min() < 0 or cols.min() < 0):
         raise ValueError("rows and cols must be >= 0")
     sel = resolve_parts(parts)
+    norm_cols = None if normalise_columns is None else np.asarray(normalise_columns, dtype=np.int64)
+    if norm_cols is not None and norm_cols.size and (norm_cols.min() < 0 or norm_cols.max() >= d):
+        raise ValueError(f"normalise_columns must index the {d} columns of X")
     if n == 0:
-        return np.zeros((0, len(context_names([""] * d, sel))))
+        return np.zeros((0, len(context_names([""] * d, sel, normalise_columns=norm_cols))))
     # one integer id per (group, frame)
     if groups is None:
         _, fi = np.unique(np.asarray(frame_ids), return_inverse=True)
@@ -186,9 +202,10 @@ def context_features(X: ArrayLike, rows: ArrayLike, cols: ArrayLike, frame_ids: 
         half = (gc - 1) / 2.0
         c = np.divide(np.abs(cols - half), half, out=np.zeros(n), where=half > 0)
         out.append(np.stack([r, c], axis=1))
+    X_norm = X if norm_cols is None else X[:, norm_cols]
     for kind in NORMALISE_KINDS:
         if kind in sel:
-            out.append(frame_normalise(X, fi, kind=kind))
+            out.append(frame_normalise(X_norm, fi, kind=kind))
     return np.concatenate(out, axis=1)
 
 
@@ -206,7 +223,13 @@ class ContextFeatureExtractor(FeatureExtractor):
     features, cell_size, edge, n_components, random_state
         As for :class:`FeatureExtractor` (the base per-cell features).
     context : "all", str or sequence of str, default "all"
-        Context parts (:data:`CONTEXT_PARTS`).
+        Context parts (:data:`CONTEXT_PARTS`, or any of :data:`ALL_PARTS`).
+    normalise_families : sequence of str, optional
+        The base families whose columns the per-frame normalised parts (``zscore``, ``rank``,
+        ``mean``) cover; default every base column.  E.g. ``("hessian", "texture")``: the
+        scale of a wall's texture (tiles, blocks, grain) changes from building to building,
+        and those families' values relative to their frame carry over where their absolute
+        values do not (docs/results-notes.md, recipe default-5).
 
     Frames come whole (a frame's rows are its grid cells, row-major), so :meth:`transform`,
     :meth:`transform_frame` and :meth:`fit_transform` know every cell's position.  Precomputed
@@ -216,20 +239,37 @@ class ContextFeatureExtractor(FeatureExtractor):
 
     def __init__(self, features: str | Sequence[str] = "all", *, cell_size: int = DEFAULT_CELL_SIZE,
                  edge: Any = "drop", n_components: int = 8, random_state: int = 0,
-                 context: str | Sequence[str] = "all") -> None:
+                 context: str | Sequence[str] = "all",
+                 normalise_families: Sequence[str] | None = None) -> None:
         super().__init__(features, cell_size=cell_size, edge=edge, n_components=n_components,
                          random_state=random_state)
         self.context = context
+        self.normalise_families = normalise_families
 
     def fit_raw(self, raw: dict[str, np.ndarray]) -> ContextFeatureExtractor:
         super().fit_raw(raw)
         self.context_parts_ = resolve_parts(self.context)
         base = [str(v) for v in self.feature_names_out_]
         self.n_base_features_ = len(base)
-        self.feature_names_out_ = np.asarray(base + context_names(base, self.context_parts_),
-                                             dtype=object)
+        self.normalise_columns_ = self._normalise_columns()
+        self.feature_names_out_ = np.asarray(
+            base + context_names(base, self.context_parts_,
+                                 normalise_columns=self.normalise_columns_), dtype=object)
         self.n_features_out_ = len(self.feature_names_out_)
         return self
+
+    def _normalise_columns(self) -> np.ndarray | None:
+        fams = self.normalise_families
+        if fams is None:
+            return None
+        fams = [fams] if isinstance(fams, str) else list(fams)
+        slices = self.family_slices()
+        unknown = [f for f in fams if f not in slices]
+        if unknown or not fams:
+            raise ValueError(f"normalise_families must name some of the base families "
+                             f"{', '.join(slices)}; got {fams}")
+        width = self.n_base_features_
+        return np.concatenate([np.arange(width)[slices[f]] for f in fams])
 
     def transform_base(self, raw: dict[str, np.ndarray]) -> np.ndarray:
         """The base feature rows (without context) from raw blocks."""
@@ -243,8 +283,11 @@ class ContextFeatureExtractor(FeatureExtractor):
             raise ValueError("ContextFeatureExtractor.transform_raw needs rows, cols and frame_ids "
                              "of the cells (context is computed within each frame)")
         X = super().transform_raw(raw)
+        # models saved before normalise_families existed normalise every column
+        cols_n = getattr(self, "normalise_columns_", None)
         return np.hstack([X, context_features(X, rows, cols, frame_ids, groups=groups,
-                                              parts=self.context_parts_)])
+                                              parts=self.context_parts_,
+                                              normalise_columns=cols_n)])
 
     def _frame_meta(self, frame: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         g = grid_shape(frame.shape[0], frame.shape[1], cell_size=int(self.cell_size),

@@ -187,6 +187,7 @@ def run_experiment(train_dirs: Sequence[Path], test_dirs: Sequence[Path], *, eve
                             classifier=make_classifier(spec.get("clf")),
                             param_grid=grid,
                             context=spec.get("context_parts"),
+                            normalise_families=spec.get("normalise_families"),
                             context_candidates=(spec.get("context_candidates")
                                                 if len(train_sets) >= 2 else None),
                             tune_smoothing=bool(spec.get("tune_smoothing")) and smooth)

@@ -354,7 +354,8 @@ def train_model(table: CellTable, *, features: str | Sequence[str] = "all",
                 min_object_recall: float | None = None,
                 still_weight: float | None = None,
                 self_training: Mapping[str, float] | None = None,
-                surfaces: bool | Mapping[str, Any] | None = None) -> Pipeline:
+                surfaces: bool | Mapping[str, Any] | None = None,
+                normalise_families: Sequence[str] | None = None) -> Pipeline:
     """Fit the PCA bases and the classifier on a cell table; returns the fitted pipeline.
 
     ``features`` selects the families used (a subset of those computed in ``table``); a
@@ -370,6 +371,9 @@ def train_model(table: CellTable, *, features: str | Sequence[str] = "all",
     ``[None, "position", "all"]``) the context parts are chosen first, by the grouped CV score
     of ``classifier`` as given (:func:`select_context`); the choice and the scores are kept in
     the classifier's ``search_results["context"]`` (a parameter, so ``clone`` keeps it).
+    ``normalise_families`` restricts the per-frame normalised context parts (``zscore``,
+    ``rank``, ``mean``) to those base families' columns
+    (:class:`~monoobs.context.ContextFeatureExtractor`).
 
     ``still_weight`` (a classifier whose ``fit`` takes ``sample_weight``): the cells of
     still-image sets (not videos) together weigh ``still_weight`` times the cells of the video
@@ -410,7 +414,8 @@ def train_model(table: CellTable, *, features: str | Sequence[str] = "all",
     if extractor is not None:
         ext = extractor
     elif context is not None:
-        ext = ContextFeatureExtractor(base, context=context)
+        ext = ContextFeatureExtractor(base, context=context,
+                                      normalise_families=normalise_families)
     else:
         ext = FeatureExtractor(base)
     fams = resolve_families(ext.features)
@@ -676,6 +681,10 @@ DEFAULT_RECIPE: dict[str, Any] = {
     "mirror": True,
     "surfaces": False,
     "smooth": True,
+    # per-frame z-scores of some families (``monoobs train --normalise``): off, see
+    # docs/results-notes.md (2026-12-22 13:48): they help on unseen synthetic buildings and
+    # cost on the real rooms
+    "normalise_families": None,
 }
 
 
@@ -707,7 +716,7 @@ def train_spec(table: CellTable, spec: Mapping[str, Any]) -> Pipeline:
     table : the training cells
     spec : ``{"features", "clf": classifier parameters (:func:`make_classifier`), "grid",
         "context_parts", "context_candidates", "tune_smoothing", "min_object_recall",
-        "still_weight", "self_training", "surfaces"}``, every key optional (``"name"``,
+        "still_weight", "self_training", "surfaces", "normalise_families"}``, every key optional (``"name"``,
         ``"mirror"`` (read by :func:`recipe_table`), ``"smooth"`` (read by the predicting
         commands) and other keys are ignored here)
 
@@ -723,7 +732,8 @@ def train_spec(table: CellTable, spec: Mapping[str, Any]) -> Pipeline:
                        min_object_recall=spec.get("min_object_recall"),
                        still_weight=spec.get("still_weight"),
                        self_training=spec.get("self_training"),
-                       surfaces=spec.get("surfaces"))
+                       surfaces=spec.get("surfaces"),
+                       normalise_families=spec.get("normalise_families"))
 
 
 def select_context(table: CellTable, features: str | Sequence[str],

@@ -74,6 +74,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="default recipe: also name the cells it calls wall as wall, floor or "
                         "ceiling (the surface split, docs/classify.md; off by default: on real "
                         "rooms it named as many walls wrongly as rightly)")
+    t.add_argument("--normalise", default=None, metavar="FAMILIES",
+                   help="default recipe: also give it these families' columns z-scored within "
+                        "each frame (comma-separated, e.g. hessian,texture; off by default: on "
+                        "synthetic buildings never seen it cut misclassification by 8 points, "
+                        "on the real rooms it cost 1-4; docs/classify.md)")
     t.add_argument("--unlabelled", nargs="+", default=None, metavar="VIDEO",
                    help="default recipe: unlabelled real videos (files or image folders) for "
                         "its self-training step (the steady, most confident 30%% of their "
@@ -247,6 +252,16 @@ def run_train(args: argparse.Namespace) -> int:
         raise CLIError("--min-object-recall applies to the default recipe only")
     if args.surfaces is not None and (args.paper or custom):
         raise CLIError("--surfaces applies to the default recipe only")
+    if args.normalise is not None and (args.paper or custom):
+        raise CLIError("--normalise applies to the default recipe only")
+    normalise = None
+    if args.normalise is not None:
+        normalise = [f.strip() for f in args.normalise.split(",") if f.strip()]
+        known = resolve_families(DEFAULT_RECIPE["features"])
+        bad = [f for f in normalise if f not in known]
+        if bad or not normalise:
+            raise CLIError(f"--normalise: expected some of {', '.join(known)}; got "
+                           f"{args.normalise!r}")
     if args.unlabelled and (args.paper or custom):
         raise CLIError("--unlabelled applies to the default recipe only (the paper's scheme "
                        "has no self-training step)")
@@ -265,6 +280,10 @@ def run_train(args: argparse.Namespace) -> int:
             recipe["min_object_recall"] = args.min_object_recall
         if args.surfaces is not None:
             recipe["surfaces"] = bool(args.surfaces)
+        if normalise:
+            parts = [p.strip() for p in str(recipe["context_parts"] or "").split(",") if p.strip()]
+            recipe["context_parts"] = ",".join(parts + ([] if "zscore" in parts else ["zscore"]))
+            recipe["normalise_families"] = normalise
         sets = _read_sets(args.sets)
         extractor = FeatureExtractor(recipe_families(recipe))
         table = _table(sets, extractor, args.quiet, recipe)
@@ -289,6 +308,8 @@ def run_train(args: argparse.Namespace) -> int:
         split = (" + surface split" if clf.surfaces_ is not None else
                  " (surface split: fewer than two surfaces labelled)" if recipe.get("surfaces")
                  else "")
+        if recipe.get("normalise_families"):
+            split += f" + per-frame z-scores of {', '.join(recipe['normalise_families'])}"
         print(f"{out}: default recipe ({recipe['name']}){split} on {ext.n_features_out_} "
               f"features from {len(sets)} set(s){pseudo}, object threshold "
               f"{clf.object_threshold:.3g}")

@@ -97,3 +97,55 @@ def test_extractor_frame_path_equals_table_path():
     with pytest.raises(ValueError, match="needs rows"):
         ext.transform_raw(raw)
     assert ext.get_params()["context"] == "all"
+
+
+def test_normalise_columns_by_hand():
+    # one frame of 2x2 cells, three columns; z-score only columns 2 and 0 (that order)
+    X = np.array([[1.0, 10.0, 0.0],
+                  [3.0, 20.0, 4.0],
+                  [5.0, 30.0, 4.0],
+                  [7.0, 40.0, 8.0]])
+    f, r, c = _grid_rows(1, 2, 2)
+    Z = context_features(X, r, c, f, parts="zscore", normalise_columns=[2, 0])
+    # column 2: mean 4, population std sqrt((16 + 0 + 0 + 16) / 4) = sqrt(8)
+    # column 0: mean 4, std sqrt((9 + 1 + 1 + 9) / 4) = sqrt(5)
+    np.testing.assert_allclose(Z[:, 0], np.array([-4.0, 0.0, 0.0, 4.0]) / np.sqrt(8.0))
+    np.testing.assert_allclose(Z[:, 1], np.array([-3.0, -1.0, 1.0, 3.0]) / np.sqrt(5.0))
+    assert Z.shape == (4, 2)
+    # "mean" with the same columns: x minus the frame's mean; position is unaffected
+    M = context_features(X, r, c, f, parts="position,mean", normalise_columns=[1])
+    np.testing.assert_allclose(M[:, 2], [-15.0, -5.0, 5.0, 15.0])
+    np.testing.assert_allclose(M[:, :2], [[0, 1], [0, 1], [1, 1], [1, 1]])
+    # the frame block still covers every column
+    F = context_features(X, r, c, f, parts="frame,zscore", normalise_columns=[0])
+    assert F.shape == (4, 3 + 1)
+    assert context_names(["a", "b", "c"], "frame,zscore", normalise_columns=[0]) == [
+        "ctx_frame__a", "ctx_frame__b", "ctx_frame__c", "ctx_z__a"]
+    with pytest.raises(ValueError, match="normalise_columns"):
+        context_features(X, r, c, f, parts="zscore", normalise_columns=[3])
+
+
+def test_extractor_normalises_only_the_named_families():
+    rng = np.random.default_rng(2)
+    frames = [rng.integers(0, 255, (160, 240), dtype=np.uint8) for _ in range(2)]
+    fams = ["brightness", "entropy", "hessian"]
+    every = ContextFeatureExtractor(fams, context="position,zscore").fit(frames)
+    some = ContextFeatureExtractor(fams, context="position,zscore",
+                                   normalise_families=["hessian", "brightness"]).fit(frames)
+    Xa, Xs = every.transform(frames), some.transform(frames)
+    sl = some.family_slices()
+    names_a, names_s = list(every.get_feature_names_out()), list(some.get_feature_names_out())
+    n_base = some.n_base_features_
+    # the named families' z-score columns (in the order named), and nothing else
+    want = [f"ctx_z__{n}" for fam in ("hessian", "brightness")
+            for n in names_a[:n_base][sl[fam]]]
+    assert names_s[n_base + 2:] == want
+    assert Xs.shape[1] == n_base + 2 + len(want)
+    np.testing.assert_allclose(Xs[:, : n_base + 2], Xa[:, : n_base + 2])
+    for j, name in enumerate(want):
+        np.testing.assert_allclose(Xs[:, n_base + 2 + j], Xa[:, names_a.index(name)])
+    # an old model (pickled before normalise_families existed) normalises every column
+    del some.normalise_columns_
+    assert some.transform(frames).shape == Xa.shape
+    with pytest.raises(ValueError, match="normalise_families"):
+        ContextFeatureExtractor(fams, context="zscore", normalise_families=["hog"]).fit(frames)

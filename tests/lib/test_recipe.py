@@ -248,3 +248,36 @@ def test_leave_one_frame_out_scores_each_frame_by_a_model_without_it(table):
     assert both["pooled"].summary() == res["smoothed"]["pooled"].summary()
     with pytest.raises(ValueError, match="at least 2 frames"):
         leave_one_frame_out(stills.subset(stills.groups == names[0]), spec)
+
+
+def test_train_normalise_adds_frame_z_scores_of_the_named_families(root, tmp_path, capsys,
+                                                                   monkeypatch):
+    from monoobs import training
+    from monoobs.classify import read_model_header
+
+    small = {**training.DEFAULT_RECIPE, "features": ",".join(FEATS),
+             "clf": {**training.DEFAULT_RECIPE["clf"], "max_iter": 10}}
+    monkeypatch.setattr(training, "DEFAULT_RECIPE", small)
+    assert small["normalise_families"] is None  # off by default
+    out = tmp_path / "n.model"
+    assert main(["train", str(root / "a"), "--normalise", "hessian", "--out", str(out),
+                 "--quiet"]) == 0
+    assert "per-frame z-scores of hessian" in capsys.readouterr().out
+    recipe = read_model_header(out)["metadata"]["recipe"]
+    assert recipe["normalise_families"] == ["hessian"]
+    assert recipe["context_parts"] == "position,zscore"
+    model = load_cell_model(out)
+    ext = model.named_steps["features"]
+    names = [str(n) for n in ext.get_feature_names_out()]
+    hess = [n for n in names[: ext.n_base_features_] if n.startswith("hessian")]
+    assert [n for n in names if n.startswith("ctx_z__")] == [f"ctx_z__{n}" for n in hess]
+    # the file's model predicts what the recipe trained on the same table
+    table = cell_table([read_labelled_set(root / "a")], FeatureExtractor(FEATS))
+    again = train_spec(table, recipe)
+    np.testing.assert_array_equal(predict_table(model, table), predict_table(again, table))
+    # bad input: a one-line error, no file
+    for bad in (["--normalise", "hog"], ["--normalise", ","],
+                ["--paper", "--normalise", "hessian"]):
+        target = tmp_path / "bad.model"
+        assert main(["train", str(root / "a"), *bad, "--out", str(target)]) == 2
+        assert "--normalise" in capsys.readouterr().err and not target.exists()
