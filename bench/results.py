@@ -326,7 +326,10 @@ def main() -> None:
         "--surfaces`) shows its 4-class accuracy; the row 'default + z-scores of "
         f"{', '.join(NORMALISED)}' adds those families' columns z-scored within each frame "
         f"(`monoobs train --normalise {','.join(NORMALISED)}`, off by default: section 0 has "
-        "the same recipe on the real rooms). Majority% is that of the "
+        "the same recipe on the real rooms); the row '" + RELATIVE_NAME + "' also ranks every "
+        "family's columns within each frame, z-scores all of them and answers with per-class "
+        "models of wall, floor, ceiling and object (collapsed to wall / object here; section 0 "
+        "has it on the real rooms). Majority% is that of the "
         f"2-scene training set ({label_name(training_majority(u_train))}; the 8-scene set's "
         f"majority is {label_name(training_majority(wide))}).")
     say("")
@@ -355,6 +358,8 @@ def main() -> None:
         # per-frame z-scores of the Hessian and texture families (`monoobs train --normalise`)
         f"default + z-scores of {', '.join(NORMALISED)} ({2 + args.extra_train} scenes)":
             normalised_recipe(unseen[f"default recipe ({DEFAULT_RECIPE['name']}) (2 scenes)"]),
+        f"{RELATIVE_NAME} ({2 + args.extra_train} scenes)":
+            relative_recipe(unseen[f"default recipe ({DEFAULT_RECIPE['name']}) (2 scenes)"]),
     }
     wd, wd_extra = run(wide_rows, table=u_test, train_table=wide)
     merged = _merge_tables(un, wd)
@@ -634,14 +639,29 @@ def normalised_recipe(recipe: dict) -> dict:
             "normalise_families": list(NORMALISED)}
 
 
+#: the row name of :func:`relative_recipe`
+RELATIVE_NAME = "default + z-scores and ranks of all families, 4-class"
+
+
+def relative_recipe(recipe: dict) -> dict:
+    """``recipe`` made scene-relative: every family's columns z-scored and ranked within each
+    frame, and per-class models for wall, floor, ceiling and object (``mode="four"``, which has
+    no self-training step): the best of the screen on section 3 (``bench/unseen_variants.py``),
+    not a default (it costs the real rooms)."""
+    return {**recipe, "context_parts": f"{recipe['context_parts']},zscore,rank",
+            "clf": {**recipe["clf"], "mode": "four"}, "self_training": None}
+
+
 def real_recipes() -> dict[str, dict]:
     """The recipes compared in section 0: the default recipe, the same with the per-frame
-    z-scores of :data:`NORMALISED`, and the paper's scheme."""
+    z-scores of :data:`NORMALISED`, the scene-relative variant of :func:`relative_recipe`, and
+    the paper's scheme."""
     from monoobs.training import DEFAULT_RECIPE, PAPER_RECIPE
 
     return {f"default recipe ({DEFAULT_RECIPE['name']})": dict(DEFAULT_RECIPE),
             f"default + z-scores of {', '.join(NORMALISED)} (--normalise)":
                 normalised_recipe(dict(DEFAULT_RECIPE)),
+            RELATIVE_NAME: relative_recipe(dict(DEFAULT_RECIPE)),
             "paper (sigmoid SVMs, libsvm defaults)": dict(PAPER_RECIPE)}
 
 
