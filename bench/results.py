@@ -635,8 +635,9 @@ NORMALISED = ("hessian", "texture")
 def normalised_recipe(recipe: dict) -> dict:
     """``recipe`` with the per-frame z-scores of :data:`NORMALISED` (what ``monoobs train
     --normalise hessian,texture`` trains)."""
-    return {**recipe, "context_parts": f"{recipe['context_parts']},zscore",
-            "normalise_families": list(NORMALISED)}
+    from monoobs.training import normalised_recipe as with_z
+
+    return with_z(recipe, NORMALISED)
 
 
 #: the row name of :func:`relative_recipe`

@@ -52,6 +52,7 @@ __all__ = [
     "load_cell_model",
     "make_classifier",
     "mirrored_rows",
+    "normalised_recipe",
     "model_size",
     "predict_table",
     "recipe_families",
@@ -686,6 +687,38 @@ DEFAULT_RECIPE: dict[str, Any] = {
     # cost on the real rooms
     "normalise_families": None,
 }
+
+
+def normalised_recipe(recipe: Mapping[str, Any], families: Sequence[str]) -> dict[str, Any]:
+    """``recipe`` with the per-frame z-scores of ``families`` added to its context
+    (``monoobs train --normalise``, the app's ``normalise`` train parameter).
+
+    Parameters
+    ----------
+    recipe : a recipe with context parts (the default recipe's ``"position"``)
+    families : some of the recipe's feature families, e.g. ``("hessian", "texture")``
+
+    Returns
+    -------
+    dict
+        The recipe with ``"zscore"`` among its ``"context_parts"`` and ``"normalise_families"``
+        set (:class:`~monoobs.context.ContextFeatureExtractor` ``normalise_families``).
+
+    Raises
+    ------
+    ValueError
+        For no family, a family the recipe does not compute, or a recipe without context.
+    """
+    fams = [str(f).strip() for f in families if str(f).strip()]
+    known = resolve_families(recipe_families(recipe))
+    bad = [f for f in fams if f not in known]
+    if bad or not fams:
+        raise ValueError(f"expected some of {', '.join(known)}; got {', '.join(fams) or 'none'}")
+    if not recipe.get("context_parts"):
+        raise ValueError("the recipe has no context parts to add per-frame z-scores to")
+    parts = [p.strip() for p in str(recipe["context_parts"]).split(",") if p.strip()]
+    return {**recipe, "context_parts": ",".join(parts + ([] if "zscore" in parts else ["zscore"])),
+            "normalise_families": list(dict.fromkeys(fams))}
 
 
 def recipe_table(sets: Sequence[LabelledSet], extractor: FeatureExtractor,

@@ -6,6 +6,7 @@ from __future__ import annotations
 import shutil
 from collections import defaultdict
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -53,7 +54,7 @@ def _number(params: dict, key: str, default: float) -> float:
 
 # -- train -------------------------------------------------------------------------------------
 TRAIN_KEYS = {"videos", "labels", "features", "classifier", "kernel", "C", "gamma", "coef0",
-              "mode", "search", "min_votes", "name", "self_training", "surfaces"}
+              "mode", "search", "min_votes", "name", "self_training", "surfaces", "normalise"}
 #: the options of the paper's scheme that the default recipe does not take (it fixes them);
 #: those of :data:`RECIPE_FIXED` are accepted with the value the recipe has
 SCHEME_KEYS = ("features", "kernel", "C", "gamma", "coef0", "mode", "search")
@@ -69,7 +70,7 @@ def validate_train(session: Session, project: Project, params: dict,
                    settings: Settings) -> dict:
     """``{"videos": [ids] | None, "labels": "consensus" | "gold" | "annotator:NAME",
     "classifier": "default" | "svm" | "boosting", "self_training": true, "surfaces": false,
-    "features": "all",
+    "normalise": null | ["hessian", ...], "features": "all",
     "kernel", "C", "gamma", "coef0", "mode": "wall_object" | "four", "search": bool,
     "min_votes": 1, "name": str}``.
 
@@ -77,7 +78,9 @@ def validate_train(session: Session, project: Project, params: dict,
     ``monoobs train`` with no options trains it; it fixes its own features and
     hyper-parameters, so the scheme's options are refused with it, ``self_training``
     (default true) pseudo-labels the chosen videos' frames and ``surfaces`` (default: the
-    recipe's, off) adds its surface split (docs/jobs.md, "The default recipe")."""
+    recipe's, off) adds its surface split and ``normalise`` (default none) the per-frame
+    z-scores of the named families (``monoobs train --normalise``; docs/jobs.md, "The default
+    recipe")."""
     unknown = sorted(set(params) - TRAIN_KEYS)
     if unknown:
         raise Invalid(f"unknown train parameters: {', '.join(unknown)}")
@@ -92,7 +95,7 @@ def validate_train(session: Session, project: Project, params: dict,
             raise Invalid(f"the default recipe fixes {', '.join(fixed)}; choose classifier "
                           "svm or boosting to set them")
     else:
-        for key in ("self_training", "surfaces"):
+        for key in ("self_training", "surfaces", "normalise"):
             if key in params:
                 raise Invalid(f"{key} applies to the default recipe only (classifier default)")
     from monoobs.extract import resolve_families
@@ -141,7 +144,23 @@ def validate_train(session: Session, project: Project, params: dict,
         from monoobs.training import DEFAULT_RECIPE
 
         out["surfaces"] = _flag(params, "surfaces", bool(DEFAULT_RECIPE.get("surfaces")))
+        out["normalise"] = _normalise(params.get("normalise"))
     return out
+
+
+def _normalise(value: Any) -> list[str] | None:
+    """The ``normalise`` train parameter: ``None`` or a non-empty list of the default recipe's
+    families (:func:`monoobs.training.normalised_recipe` checks them)."""
+    if value is None:
+        return None
+    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+        raise Invalid(f"normalise must be a list of feature family names, got {value!r}")
+    from monoobs.training import DEFAULT_RECIPE, normalised_recipe
+
+    try:
+        return list(normalised_recipe(DEFAULT_RECIPE, value)["normalise_families"])
+    except ValueError as exc:
+        raise Invalid(f"normalise: {exc}") from None
 
 
 def _write_set(settings, frames: list[tuple[Frame, np.ndarray]], cell_size: int,
@@ -241,7 +260,7 @@ def run_train(ctx: JobContext) -> Publish:
                             for f, e, s, _ in unlabelled))
     if p["classifier"] == "default":
         spec = {"classifier": "default", "self_training": bool(p.get("self_training")),
-                "surfaces": bool(p.get("surfaces"))}
+                "surfaces": bool(p.get("surfaces")), "normalise": p.get("normalise")}
     else:
         spec = {k: p[k] for k in ("features", "classifier", "kernel", "C", "gamma", "coef0",
                                   "mode", "search")}

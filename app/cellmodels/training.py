@@ -66,7 +66,8 @@ def train_from_sets(train_dirs: Sequence[str], holdout_dirs: Sequence[str], spec
         ``monoobs train`` trains it (its features, mirrored stills, trees and weights; the
         other keys unused)
         and ``spec["self_training"]`` (default true) keeps its self-training step,
-        ``spec["surfaces"]`` (default: the recipe's) sets its surface split.
+        ``spec["surfaces"]`` (default: the recipe's) sets its surface split,
+        ``spec["normalise"]`` (families, default none) adds their per-frame z-scores.
     out_path
         Where the model file goes (the caller publishes it under its final name).
     unlabelled
@@ -95,6 +96,7 @@ def train_from_sets(train_dirs: Sequence[str], holdout_dirs: Sequence[str], spec
         concat_tables,
         evaluate_table,
         mirrored_rows,
+        normalised_recipe,
         recipe_families,
         recipe_frame_count,
         recipe_table,
@@ -126,6 +128,8 @@ def train_from_sets(train_dirs: Sequence[str], holdout_dirs: Sequence[str], spec
             recipe["self_training"] = None
         if "surfaces" in spec:
             recipe["surfaces"] = bool(spec["surfaces"])
+        if spec.get("normalise"):
+            recipe = normalised_recipe(recipe, spec["normalise"])
         extractor = FeatureExtractor(recipe_families(recipe))
         table = recipe_table(train_sets, extractor, recipe, progress=step)
         if not (table.y != UNLABELLED).any():

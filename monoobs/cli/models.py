@@ -236,6 +236,7 @@ def run_train(args: argparse.Namespace) -> int:
         concat_tables,
         make_classifier,
         mirrored_rows,
+        normalised_recipe,
         recipe_families,
         save_cell_model,
         split_feature_spec,
@@ -254,14 +255,12 @@ def run_train(args: argparse.Namespace) -> int:
         raise CLIError("--surfaces applies to the default recipe only")
     if args.normalise is not None and (args.paper or custom):
         raise CLIError("--normalise applies to the default recipe only")
-    normalise = None
+    recipe = dict(DEFAULT_RECIPE)
     if args.normalise is not None:
-        normalise = [f.strip() for f in args.normalise.split(",") if f.strip()]
-        known = resolve_families(DEFAULT_RECIPE["features"])
-        bad = [f for f in normalise if f not in known]
-        if bad or not normalise:
-            raise CLIError(f"--normalise: expected some of {', '.join(known)}; got "
-                           f"{args.normalise!r}")
+        try:
+            recipe = normalised_recipe(recipe, args.normalise.split(","))
+        except ValueError as exc:
+            raise CLIError(f"--normalise {args.normalise!r}: {exc}") from None
     if args.unlabelled and (args.paper or custom):
         raise CLIError("--unlabelled applies to the default recipe only (the paper's scheme "
                        "has no self-training step)")
@@ -271,7 +270,6 @@ def run_train(args: argparse.Namespace) -> int:
     if not args.paper and not custom:
         # the default recipe (docs/classify.md): fixed hyper-parameters, the operating point
         # chosen by grouped CV when there are >= 2 sets
-        recipe = dict(DEFAULT_RECIPE)
         if args.min_object_recall is not None:
             if not 0.0 < args.min_object_recall <= 1.0:
                 raise CLIError(f"--min-object-recall must be in (0, 1], got {args.min_object_recall}")
@@ -280,10 +278,6 @@ def run_train(args: argparse.Namespace) -> int:
             recipe["min_object_recall"] = args.min_object_recall
         if args.surfaces is not None:
             recipe["surfaces"] = bool(args.surfaces)
-        if normalise:
-            parts = [p.strip() for p in str(recipe["context_parts"] or "").split(",") if p.strip()]
-            recipe["context_parts"] = ",".join(parts + ([] if "zscore" in parts else ["zscore"]))
-            recipe["normalise_families"] = normalise
         sets = _read_sets(args.sets)
         extractor = FeatureExtractor(recipe_families(recipe))
         table = _table(sets, extractor, args.quiet, recipe)

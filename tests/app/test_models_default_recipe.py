@@ -126,6 +126,10 @@ def test_self_training_off_and_the_paper_scheme_on_request(ctx, labelled60, tmp_
     ({"classifier": "forest"}, "classifier must be one of default, svm, boosting"),
     ({"classifier": "boosting", "surfaces": True}, "surfaces applies to the default"),
     ({"surfaces": 1}, "surfaces must be true or false"),
+    ({"classifier": "svm", "normalise": ["hessian"]}, "normalise applies to the default"),
+    ({"normalise": "hessian"}, "normalise must be a list of feature family names"),
+    ({"normalise": ["colour"]}, "normalise: expected some of"),
+    ({"normalise": []}, "normalise: expected some of"),
 ])
 def test_bad_default_recipe_submissions_are_422(ctx, labelled60, params, text):
     r = ctx.client.post(f"/api/projects/{labelled60['pid']}/jobs", headers=labelled60["H"],
@@ -173,6 +177,28 @@ def test_the_surface_split_on_request_names_floors(ctx, labelled60, tmp_path):
     a, b = predicted(plain), predicted(model)
     assert a.shape == b.shape and set(np.unique(a).tolist()) <= {0, 3}
     assert np.array_equal(np.where(b == 1, 0, b), a)
+
+
+def test_normalise_adds_frame_z_scores_of_the_named_families(ctx, labelled60, tmp_path):
+    """``normalise: ["hessian"]`` trains the recipe with the Hessian family's per-frame
+    z-scores (as ``monoobs train --normalise hessian``), recorded in the job's parameters and
+    the model file's recipe; without it the model has no z-score column."""
+    H = labelled60["H"]
+    _, plain = _train(ctx, labelled60, {"self_training": False})
+    names = [str(n) for n in
+             _load(ctx, labelled60, plain, tmp_path).named_steps["features"].feature_names_out_]
+    assert not [n for n in names if n.startswith("ctx_z__")]
+    job, model = _train(ctx, labelled60, {"self_training": False, "normalise": ["hessian"]})
+    assert ctx.client.get(f"/api/jobs/{job['id']}", headers=H).json()["params"]["normalise"] \
+        == ["hessian"]
+    pipe = _load(ctx, labelled60, model, tmp_path)
+    recipe = pipe.model_header_["metadata"]["recipe"]
+    assert recipe["normalise_families"] == ["hessian"]
+    assert recipe["context_parts"] == "position,zscore"
+    ext = pipe.named_steps["features"]
+    hess = [str(n) for n in ext.feature_names_out_[ext.family_slices()["hessian"]]]
+    assert [str(n) for n in ext.feature_names_out_ if str(n).startswith("ctx_z__")] == [
+        f"ctx_z__{n}" for n in hess]
 
 
 def _video(vid, *, frames=100, kind="video", stored="v.mp4"):
