@@ -171,7 +171,8 @@ def reference_frame(frame: np.ndarray, prev: np.ndarray | None, cs: int = 80) ->
 
 def end_to_end(ext: FeatureExtractor, pairs: list, tmp: Path) -> None:
     """Per-frame cost of features + classification + MRF smoothing, one core: the paper's
-    sigmoid SVMs, the recommended boosted trees (``monoobs.boost``) and the default recipe."""
+    sigmoid SVMs, the recommended boosted trees (``monoobs.boost``), the default recipe, and the
+    default recipe with ``--normalise hessian,texture``."""
     from threadpoolctl import threadpool_limits
 
     from monoobs import synth
@@ -202,6 +203,13 @@ def end_to_end(ext: FeatureExtractor, pairs: list, tmp: Path) -> None:
         clf = model.named_steps["classifier"]
         _time_frames(f"default recipe ({DEFAULT_RECIPE['name']}) with {model_size(clf)} trees"
                      f"{' + surface split' if clf.surfaces_ is not None else ''}",
+                     model.named_steps["features"], clf, pairs)
+        # the same with `monoobs train --normalise hessian,texture` (per-frame z-scores)
+        from monoobs.training import normalised_recipe
+
+        model = train_spec(table, normalised_recipe(DEFAULT_RECIPE, ("hessian", "texture")))
+        clf = model.named_steps["classifier"]
+        _time_frames(f"default recipe + --normalise hessian,texture with {model_size(clf)} trees",
                      model.named_steps["features"], clf, pairs)
 
 
