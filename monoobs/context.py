@@ -229,7 +229,7 @@ class ContextFeatureExtractor(FeatureExtractor):
         ``mean``) cover; default every base column.  E.g. ``("hessian", "texture")``: the
         scale of a wall's texture (tiles, blocks, grain) changes from building to building,
         and those families' values relative to their frame carry over where their absolute
-        values do not (docs/results-notes.md, recipe default-5).
+        values do not (``monoobs train --normalise``, off in the default recipe: docs/classify.md).
 
     Frames come whole (a frame's rows are its grid cells, row-major), so :meth:`transform`,
     :meth:`transform_frame` and :meth:`fit_transform` know every cell's position.  Precomputed

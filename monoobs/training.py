@@ -696,7 +696,8 @@ def normalised_recipe(recipe: Mapping[str, Any], families: Sequence[str]) -> dic
     Parameters
     ----------
     recipe : a recipe with context parts (the default recipe's ``"position"``)
-    families : some of the recipe's feature families, e.g. ``("hessian", "texture")``
+    families : some of the recipe's feature families, e.g. ``("hessian", "texture")`` (a
+        string is read as a comma-separated list)
 
     Returns
     -------
@@ -709,6 +710,8 @@ def normalised_recipe(recipe: Mapping[str, Any], families: Sequence[str]) -> dic
     ValueError
         For no family, a family the recipe does not compute, or a recipe without context.
     """
+    if isinstance(families, str):
+        families = families.split(",")
     fams = [str(f).strip() for f in families if str(f).strip()]
     known = resolve_families(recipe_families(recipe))
     bad = [f for f in fams if f not in known]

@@ -78,7 +78,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="default recipe: also give it these families' columns z-scored within "
                         "each frame (comma-separated, e.g. hessian,texture; off by default: on "
                         "synthetic buildings never seen it cut misclassification by 8 points, "
-                        "on the real rooms it cost 1-4; docs/classify.md)")
+                        "on the real rooms it cost 0.7-4; docs/classify.md)")
     t.add_argument("--unlabelled", nargs="+", default=None, metavar="VIDEO",
                    help="default recipe: unlabelled real videos (files or image folders) for "
                         "its self-training step (the steady, most confident 30%% of their "
