@@ -1,6 +1,6 @@
 """Screen recipe variants on the synthetic unseen-building protocol, fast (issue 16).
 
-    python bench/unseen_variants.py [--work /tmp/acc-results] [--only NAME ...]
+    python bench/unseen_variants.py [--work /tmp/acc-results] [--only NAME ...] [--test-seed S]
 
 The inputs of section 3 of docs/results.md with 8 training scenes: seeds 1-2 every 8th frame
 plus seeds 10-15 every 24th (each its own building: palette and props), tested on seeds 3-9
@@ -11,6 +11,11 @@ so nothing to mirror; no unlabelled video) with one change.  The feature extract
 the training table only, as in section 3, so the screen is the protocol; what it leaves out is
 the smoothing-weight search: every variant is smoothed with the weights section 3's default row
 chose (spatial 1.0, temporal 0.5).
+
+``--test-seed S`` tests on 7 other buildings instead (the test videos of ``synth_sets(seed=S)``:
+seeds S+2..S+8, rendered under ``--work/unseen-testS``; S > 15 keeps them apart from every
+training seed): section 3's 7 test videos are one draw of buildings, and the spread between
+draws is several points (docs/results-notes.md, 2026-12-22 13:48).
 
 Prints one markdown row a variant: pooled misclassification %, smoothed, object and wall
 recall (smoothed), and the per-video smoothed misclassification %.  The test set is 56 frames
@@ -61,6 +66,7 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "+ z-score of hessian and texture, 100 trees": {
         "ctx": "position,zscore", "normalise_families": ["hessian", "texture"],
         "clf": {"max_iter": 100}},
+    "+ z-score + rank, 4-class": {"ctx": "position,zscore,rank", "clf": {"mode": "four"}},
     "+ z-score of hessian and texture, 4-class": {
         "ctx": "position,zscore", "normalise_families": ["hessian", "texture"],
         "clf": {"mode": "four"}},
@@ -72,8 +78,12 @@ VIDEOS, FRAMES, EVERY, TRAIN_EVERY, EXTRA, EXTRA_EVERY = 9, 400, 50, 8, 6, 24
 SPATIAL, TEMPORAL = 1.0, 0.5
 
 
-def unseen_tables(work: Path, *, randomisation: str | None = None):
-    """(8-scene training table, test table) of section 3, cached under ``work / "cache"``."""
+def unseen_tables(work: Path, *, randomisation: str | None = None,
+                  test_seed: int | None = None):
+    """(8-scene training table, test table) of section 3, cached under ``work / "cache"``.
+    With ``test_seed`` the test table is 7 other buildings: the test videos of
+    ``synth_sets(seed=test_seed)`` (seeds ``test_seed + 2 .. test_seed + 8``, rendered under
+    ``work / "unseen-test<seed>"``); pick a seed whose videos are not training ones (> 15)."""
     import results as R
 
     from monoobs.dataset import read_labelled_set
@@ -90,12 +100,16 @@ def unseen_tables(work: Path, *, randomisation: str | None = None):
     def table(dirs):
         key = {"v": 1, "videos": [str(p) for p in dirs],
                "mtimes": [p.joinpath("manifest.json").stat().st_mtime for p in dirs]}
-        name = "-".join(p.name for p in dirs)[:120]
+        name = (dirs[0].parent.name + "-" + "-".join(p.name for p in dirs))[:120]
         return R._cached_table(
             work / "cache" / f"unseen{tag}-{name}.pkl", key,
             lambda: cell_table([read_labelled_set(p) for p in dirs],
                                FeatureExtractor(R.ALL_FAMILIES)))
 
+    if test_seed is not None:
+        _, test_dirs = synth_sets(work / f"unseen-test{test_seed}", n_videos=VIDEOS, n_train=2,
+                                  frames=FRAMES, every=EVERY, train_every=TRAIN_EVERY,
+                                  seed=test_seed)
     return table(train_dirs), table(test_dirs)
 
 
@@ -107,7 +121,13 @@ def main() -> None:
     ap.add_argument("--train-randomised", metavar="PRESET", default=None,
                     help="train on the 8 scenes rendered under this domain-randomisation "
                          "preset (same seeds and walks); the test videos stay plain")
+    ap.add_argument("--test-seed", type=int, default=None, metavar="S",
+                    help="test on 7 other buildings (seeds S+2..S+8; S > 15) instead of "
+                         "section 3's")
     args = ap.parse_args()
+    if args.test_seed is not None and args.test_seed <= VIDEOS + EXTRA:
+        ap.error(f"--test-seed must be > {VIDEOS + EXTRA} (seeds 1..{VIDEOS + EXTRA} are "
+                 "section 3's)")
     from sklearn.pipeline import Pipeline
     from threadpoolctl import threadpool_limits
 
@@ -124,7 +144,7 @@ def main() -> None:
 
     threadpool_limits(1)
     work = Path(args.work)
-    train, test = unseen_tables(work)
+    train, test = unseen_tables(work, test_seed=args.test_seed)
     if args.train_randomised:
         train, _ = unseen_tables(work, randomisation=args.train_randomised)
     keep = train.y != UNLABELLED

@@ -77,7 +77,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--normalise", default=None, metavar="FAMILIES",
                    help="default recipe: also give it these families' columns z-scored within "
                         "each frame (comma-separated, e.g. hessian,texture; off by default: on "
-                        "synthetic buildings never seen it cut misclassification by 8 points, "
+                        "synthetic buildings never seen it cut misclassification by 3-8 points, "
                         "on the real rooms it cost 0.7-4; docs/classify.md)")
     t.add_argument("--unlabelled", nargs="+", default=None, metavar="VIDEO",
                    help="default recipe: unlabelled real videos (files or image folders) for "
