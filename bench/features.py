@@ -172,7 +172,7 @@ def reference_frame(frame: np.ndarray, prev: np.ndarray | None, cs: int = 80) ->
 def end_to_end(ext: FeatureExtractor, pairs: list, tmp: Path) -> None:
     """Per-frame cost of features + classification + MRF smoothing, one core: the paper's
     sigmoid SVMs, the recommended boosted trees (``monoobs.boost``), the default recipe, and the
-    default recipe with ``--normalise hessian,texture``."""
+    default recipe with ``--normalise none`` (no per-frame z-scores)."""
     from threadpoolctl import threadpool_limits
 
     from monoobs import synth
@@ -204,12 +204,12 @@ def end_to_end(ext: FeatureExtractor, pairs: list, tmp: Path) -> None:
         _time_frames(f"default recipe ({DEFAULT_RECIPE['name']}) with {model_size(clf)} trees"
                      f"{' + surface split' if clf.surfaces_ is not None else ''}",
                      model.named_steps["features"], clf, pairs)
-        # the same with `monoobs train --normalise hessian,texture` (per-frame z-scores)
+        # the same without its per-frame z-scores (`monoobs train --normalise none`)
         from monoobs.training import normalised_recipe
 
-        model = train_spec(table, normalised_recipe(DEFAULT_RECIPE, ("hessian", "texture")))
+        model = train_spec(table, normalised_recipe(DEFAULT_RECIPE, None))
         clf = model.named_steps["classifier"]
-        _time_frames(f"default recipe + --normalise hessian,texture with {model_size(clf)} trees",
+        _time_frames(f"default recipe with --normalise none, {model_size(clf)} trees",
                      model.named_steps["features"], clf, pairs)
 
 

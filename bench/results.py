@@ -323,10 +323,10 @@ def main() -> None:
         "its learner and position columns (no stills here, so nothing to "
         "mirror, no unlabelled video, so no self-training; its MRF weights tuned on held-out "
         "training videos); the row with the surface split (off by default, `monoobs train "
-        "--surfaces`) shows its 4-class accuracy; the row 'default + z-scores of "
-        f"{', '.join(NORMALISED)}' adds those families' columns z-scored within each frame "
-        f"(`monoobs train --normalise {','.join(NORMALISED)}`, off by default: section 0 has "
-        "the same recipe on the real rooms); the row '" + RELATIVE_NAME + "' also ranks every "
+        "--surfaces`) shows its 4-class accuracy; the default recipe z-scores the Hessian and "
+        "texture families' columns within each frame (since default-5), and the row '"
+        + PLAIN_NAME + "' leaves that out (section 0 has the same row on the real rooms); "
+        "the row '" + RELATIVE_NAME + "' ranks every "
         "family's columns within each frame, z-scores all of them and answers with per-class "
         "models of wall, floor, ceiling and object (collapsed to wall / object here; section 0 "
         "has it on the real rooms). Majority% is that of the "
@@ -355,9 +355,9 @@ def main() -> None:
         f"default recipe + surface split ({2 + args.extra_train} scenes)":
             {**unseen[f"default recipe ({DEFAULT_RECIPE['name']}) (2 scenes)"],
              "surfaces": True},
-        # per-frame z-scores of the Hessian and texture families (`monoobs train --normalise`)
-        f"default + z-scores of {', '.join(NORMALISED)} ({2 + args.extra_train} scenes)":
-            normalised_recipe(unseen[f"default recipe ({DEFAULT_RECIPE['name']}) (2 scenes)"]),
+        # the default without its per-frame z-scores (`monoobs train --normalise none`)
+        f"{PLAIN_NAME} ({2 + args.extra_train} scenes)":
+            plain_recipe(unseen[f"default recipe ({DEFAULT_RECIPE['name']}) (2 scenes)"]),
         f"{RELATIVE_NAME} ({2 + args.extra_train} scenes)":
             relative_recipe(unseen[f"default recipe ({DEFAULT_RECIPE['name']}) (2 scenes)"]),
     }
@@ -627,17 +627,16 @@ def _one_thread() -> None:
     threadpool_limits(1)
 
 
-#: the families whose per-frame z-scores the "--normalise" rows add (``monoobs train
-#: --normalise hessian,texture``; off in the default recipe)
-NORMALISED = ("hessian", "texture")
+#: the row name of :func:`plain_recipe`: the default recipe without its per-frame z-scores
+PLAIN_NAME = "default without per-frame z-scores (--normalise none, as default-4)"
 
 
-def normalised_recipe(recipe: dict) -> dict:
-    """``recipe`` with the per-frame z-scores of :data:`NORMALISED` (what ``monoobs train
-    --normalise hessian,texture`` trains)."""
-    from monoobs.training import normalised_recipe as with_z
+def plain_recipe(recipe: dict) -> dict:
+    """``recipe`` without per-frame z-scores (what ``monoobs train --normalise none`` trains:
+    the features of recipe default-4)."""
+    from monoobs.training import normalised_recipe
 
-    return with_z(recipe, NORMALISED)
+    return normalised_recipe(recipe, None)
 
 
 #: the row name of :func:`relative_recipe`
@@ -649,19 +648,21 @@ def relative_recipe(recipe: dict) -> dict:
     frame, and per-class models for wall, floor, ceiling and object (``mode="four"``, which has
     no self-training step): the best of the screen on section 3 (``bench/unseen_variants.py``),
     not a default (it costs the real rooms)."""
-    return {**recipe, "context_parts": f"{recipe['context_parts']},zscore,rank",
+    from monoobs.training import normalised_recipe
+
+    parts = normalised_recipe(recipe, None)["context_parts"]
+    return {**recipe, "context_parts": f"{parts},zscore,rank", "normalise_families": None,
             "clf": {**recipe["clf"], "mode": "four"}, "self_training": None}
 
 
 def real_recipes() -> dict[str, dict]:
-    """The recipes compared in section 0: the default recipe, the same with the per-frame
-    z-scores of :data:`NORMALISED`, the scene-relative variant of :func:`relative_recipe`, and
+    """The recipes compared in section 0: the default recipe, the same without its per-frame
+    z-scores (:func:`plain_recipe`), the scene-relative variant of :func:`relative_recipe`, and
     the paper's scheme."""
     from monoobs.training import DEFAULT_RECIPE, PAPER_RECIPE
 
     return {f"default recipe ({DEFAULT_RECIPE['name']})": dict(DEFAULT_RECIPE),
-            f"default + z-scores of {', '.join(NORMALISED)} (--normalise)":
-                normalised_recipe(dict(DEFAULT_RECIPE)),
+            PLAIN_NAME: plain_recipe(dict(DEFAULT_RECIPE)),
             RELATIVE_NAME: relative_recipe(dict(DEFAULT_RECIPE)),
             "paper (sigmoid SVMs, libsvm defaults)": dict(PAPER_RECIPE)}
 

@@ -670,10 +670,16 @@ PAPER_RECIPE: dict[str, Any] = {"name": "paper", "features": "all",
 #: object decision unchanged) is built and off: on the real rooms it named as many walls
 #: wrongly as floors and ceilings rightly (docs/results-notes.md); ``monoobs train
 #: --surfaces`` and the app's ``surfaces`` train parameter turn it on.
+#: Frame-relative texture (default-5, ``"normalise_families"``): the Hessian and texture
+#: families' columns also z-scored within each frame (the ``zscore`` context part restricted
+#: to them): on unseen synthetic buildings 3.4 points better on average over four draws of 7
+#: buildings, on the real rooms the same within noise over four draws of the synthetic
+#: training video (docs/results-notes.md, 2026-12-22 13:48); ``monoobs train --normalise
+#: none`` trains default-4's features.
 DEFAULT_RECIPE: dict[str, Any] = {
-    "name": "default-4",
+    "name": "default-5",
     "features": "all",
-    "context_parts": "position",
+    "context_parts": "position,zscore",
     "clf": {"model": "boosting", "max_iter": 50, "max_leaf_nodes": 15, "learning_rate": 0.2,
             "unknown_threshold": None},
     "still_weight": 1.0,
@@ -682,44 +688,51 @@ DEFAULT_RECIPE: dict[str, Any] = {
     "mirror": True,
     "surfaces": False,
     "smooth": True,
-    # per-frame z-scores of some families (``monoobs train --normalise``): off, see
-    # docs/results-notes.md (2026-12-22 13:48): they help on unseen synthetic buildings and
-    # cost on the real rooms
-    "normalise_families": None,
+    # the families whose per-frame z-scores the ``zscore`` part holds (``monoobs train
+    # --normalise``)
+    "normalise_families": ["hessian", "texture"],
 }
 
 
-def normalised_recipe(recipe: Mapping[str, Any], families: Sequence[str]) -> dict[str, Any]:
-    """``recipe`` with the per-frame z-scores of ``families`` added to its context
-    (``monoobs train --normalise``, the app's ``normalise`` train parameter).
+def normalised_recipe(recipe: Mapping[str, Any],
+                      families: Sequence[str] | str | None) -> dict[str, Any]:
+    """``recipe`` with the per-frame z-scores of ``families`` as its ``zscore`` context part
+    (``monoobs train --normalise``, the app's ``normalise`` train parameter), or without any
+    per-frame z-scores.
 
     Parameters
     ----------
-    recipe : a recipe with context parts (the default recipe's ``"position"``)
+    recipe : a recipe with context parts (the default recipe's ``"position,zscore"``)
     families : some of the recipe's feature families, e.g. ``("hessian", "texture")`` (a
-        string is read as a comma-separated list)
+        string is read as a comma-separated list); ``None`` or ``"none"``: no z-scores (the
+        ``zscore`` part is dropped, as in recipe default-4)
 
     Returns
     -------
     dict
         The recipe with ``"zscore"`` among its ``"context_parts"`` and ``"normalise_families"``
-        set (:class:`~monoobs.context.ContextFeatureExtractor` ``normalise_families``).
+        set (:class:`~monoobs.context.ContextFeatureExtractor` ``normalise_families``), or
+        with neither.
 
     Raises
     ------
     ValueError
         For no family, a family the recipe does not compute, or a recipe without context.
     """
+    parts = [p.strip() for p in str(recipe.get("context_parts") or "").split(",") if p.strip()]
+    if families is None or (isinstance(families, str) and families.strip() == "none"):
+        rest = [p for p in parts if p != "zscore"]
+        return {**recipe, "context_parts": ",".join(rest) or None, "normalise_families": None}
     if isinstance(families, str):
         families = families.split(",")
     fams = [str(f).strip() for f in families if str(f).strip()]
     known = resolve_families(recipe_families(recipe))
     bad = [f for f in fams if f not in known]
     if bad or not fams:
-        raise ValueError(f"expected some of {', '.join(known)}; got {', '.join(fams) or 'none'}")
-    if not recipe.get("context_parts"):
+        raise ValueError(f"expected some of {', '.join(known)}, or none; got "
+                         f"{', '.join(fams) or 'nothing'}")
+    if not parts:
         raise ValueError("the recipe has no context parts to add per-frame z-scores to")
-    parts = [p.strip() for p in str(recipe["context_parts"]).split(",") if p.strip()]
     return {**recipe, "context_parts": ",".join(parts + ([] if "zscore" in parts else ["zscore"])),
             "normalise_families": list(dict.fromkeys(fams))}
 

@@ -70,7 +70,7 @@ def validate_train(session: Session, project: Project, params: dict,
                    settings: Settings) -> dict:
     """``{"videos": [ids] | None, "labels": "consensus" | "gold" | "annotator:NAME",
     "classifier": "default" | "svm" | "boosting", "self_training": true, "surfaces": false,
-    "normalise": null | ["hessian", ...], "features": "all",
+    "normalise": ["hessian", "texture"] | false, "features": "all",
     "kernel", "C", "gamma", "coef0", "mode": "wall_object" | "four", "search": bool,
     "min_votes": 1, "name": str}``.
 
@@ -78,8 +78,8 @@ def validate_train(session: Session, project: Project, params: dict,
     ``monoobs train`` with no options trains it; it fixes its own features and
     hyper-parameters, so the scheme's options are refused with it, ``self_training``
     (default true) pseudo-labels the chosen videos' frames and ``surfaces`` (default: the
-    recipe's, off) adds its surface split and ``normalise`` (default none) the per-frame
-    z-scores of the named families (``monoobs train --normalise``; docs/jobs.md, "The default
+    recipe's, off) adds its surface split and ``normalise`` (default the recipe's hessian and
+    texture; ``false``: none) names the families it z-scores within each frame (``monoobs train --normalise``; docs/jobs.md, "The default
     recipe")."""
     unknown = sorted(set(params) - TRAIN_KEYS)
     if unknown:
@@ -148,15 +148,18 @@ def validate_train(session: Session, project: Project, params: dict,
     return out
 
 
-def _normalise(value: Any) -> list[str] | None:
-    """The ``normalise`` train parameter: ``None`` or a non-empty list of the default recipe's
-    families (:func:`monoobs.training.normalised_recipe` checks them)."""
-    if value is None:
-        return None
-    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
-        raise Invalid(f"normalise must be a list of feature family names, got {value!r}")
+def _normalise(value: Any) -> list[str]:
+    """The ``normalise`` train parameter as the families the recipe z-scores within each frame:
+    absent (``None``): the default recipe's (hessian, texture); a non-empty list of its
+    families: those; ``false``: none (``[]``, as recipe default-4)."""
     from monoobs.training import DEFAULT_RECIPE, normalised_recipe
 
+    if value is None:
+        return list(DEFAULT_RECIPE.get("normalise_families") or [])
+    if value is False:
+        return []
+    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+        raise Invalid(f"normalise must be a list of feature family names or false, got {value!r}")
     try:
         return list(normalised_recipe(DEFAULT_RECIPE, value)["normalise_families"])
     except ValueError as exc:

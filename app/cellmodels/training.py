@@ -67,7 +67,8 @@ def train_from_sets(train_dirs: Sequence[str], holdout_dirs: Sequence[str], spec
         other keys unused)
         and ``spec["self_training"]`` (default true) keeps its self-training step,
         ``spec["surfaces"]`` (default: the recipe's) sets its surface split,
-        ``spec["normalise"]`` (families, default none) adds their per-frame z-scores.
+        ``spec["normalise"]`` (families; ``[]``: none; default the recipe's) sets the
+        families it z-scores within each frame.
     out_path
         Where the model file goes (the caller publishes it under its final name).
     unlabelled
@@ -128,8 +129,8 @@ def train_from_sets(train_dirs: Sequence[str], holdout_dirs: Sequence[str], spec
             recipe["self_training"] = None
         if "surfaces" in spec:
             recipe["surfaces"] = bool(spec["surfaces"])
-        if spec.get("normalise"):
-            recipe = normalised_recipe(recipe, spec["normalise"])
+        if spec.get("normalise") is not None:  # [] : none; absent: the recipe's
+            recipe = normalised_recipe(recipe, spec["normalise"] or None)
         extractor = FeatureExtractor(recipe_families(recipe))
         table = recipe_table(train_sets, extractor, recipe, progress=step)
         if not (table.y != UNLABELLED).any():

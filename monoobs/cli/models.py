@@ -74,11 +74,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="default recipe: also name the cells it calls wall as wall, floor or "
                         "ceiling (the surface split, docs/classify.md; off by default: on real "
                         "rooms it named as many walls wrongly as rightly)")
-    t.add_argument("--normalise", default=None, metavar="FAMILIES",
-                   help="default recipe: also give it these families' columns z-scored within "
-                        "each frame (comma-separated, e.g. hessian,texture; off by default: on "
-                        "synthetic buildings never seen it cut misclassification by 3-8 points, "
-                        "on the real rooms it cost 0.7-4; docs/classify.md)")
+    t.add_argument("--normalise", default=None, metavar="FAMILIES|none",
+                   help="default recipe: the families whose columns it also z-scores within "
+                        "each frame (comma-separated; default hessian,texture, recipe "
+                        "default-5), or none for no per-frame z-scores (as default-4); "
+                        "docs/classify.md")
     t.add_argument("--unlabelled", nargs="+", default=None, metavar="VIDEO",
                    help="default recipe: unlabelled real videos (files or image folders) for "
                         "its self-training step (the steady, most confident 30%% of their "
@@ -258,7 +258,7 @@ def run_train(args: argparse.Namespace) -> int:
     recipe = dict(DEFAULT_RECIPE)
     if args.normalise is not None:
         try:
-            recipe = normalised_recipe(recipe, args.normalise.split(","))
+            recipe = normalised_recipe(recipe, args.normalise)
         except ValueError as exc:
             raise CLIError(f"--normalise {args.normalise!r}: {exc}") from None
     if args.unlabelled and (args.paper or custom):
@@ -302,8 +302,8 @@ def run_train(args: argparse.Namespace) -> int:
         split = (" + surface split" if clf.surfaces_ is not None else
                  " (surface split: fewer than two surfaces labelled)" if recipe.get("surfaces")
                  else "")
-        if recipe.get("normalise_families"):
-            split += f" + per-frame z-scores of {', '.join(recipe['normalise_families'])}"
+        split += (f" with per-frame z-scores of {', '.join(recipe['normalise_families'])}"
+                  if recipe.get("normalise_families") else " without per-frame z-scores")
         print(f"{out}: default recipe ({recipe['name']}){split} on {ext.n_features_out_} "
               f"features from {len(sets)} set(s){pseudo}, object threshold "
               f"{clf.object_threshold:.3g}")

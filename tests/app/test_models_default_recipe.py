@@ -127,7 +127,8 @@ def test_self_training_off_and_the_paper_scheme_on_request(ctx, labelled60, tmp_
     ({"classifier": "boosting", "surfaces": True}, "surfaces applies to the default"),
     ({"surfaces": 1}, "surfaces must be true or false"),
     ({"classifier": "svm", "normalise": ["hessian"]}, "normalise applies to the default"),
-    ({"normalise": "hessian"}, "normalise must be a list of feature family names"),
+    ({"normalise": "hessian"}, "normalise must be a list of feature family names or false"),
+    ({"normalise": True}, "normalise must be a list of feature family names or false"),
     ({"normalise": ["colour"]}, "normalise: expected some of"),
     ({"normalise": []}, "normalise: expected some of"),
 ])
@@ -179,26 +180,33 @@ def test_the_surface_split_on_request_names_floors(ctx, labelled60, tmp_path):
     assert np.array_equal(np.where(b == 1, 0, b), a)
 
 
-def test_normalise_adds_frame_z_scores_of_the_named_families(ctx, labelled60, tmp_path):
-    """``normalise: ["hessian"]`` trains the recipe with the Hessian family's per-frame
-    z-scores (as ``monoobs train --normalise hessian``), recorded in the job's parameters and
-    the model file's recipe; without it the model has no z-score column."""
+def test_normalise_sets_the_families_z_scored_within_each_frame(ctx, labelled60, tmp_path):
+    """By default the recipe's Hessian and texture columns are also z-scored within each frame
+    (default-5); ``normalise: ["hessian"]`` keeps the Hessian's only, ``normalise: false``
+    none (as ``monoobs train --normalise none``); the job's parameters and the model file's
+    recipe record which."""
     H = labelled60["H"]
-    _, plain = _train(ctx, labelled60, {"self_training": False})
-    names = [str(n) for n in
-             _load(ctx, labelled60, plain, tmp_path).named_steps["features"].feature_names_out_]
-    assert not [n for n in names if n.startswith("ctx_z__")]
-    job, model = _train(ctx, labelled60, {"self_training": False, "normalise": ["hessian"]})
-    assert ctx.client.get(f"/api/jobs/{job['id']}", headers=H).json()["params"]["normalise"] \
-        == ["hessian"]
-    pipe = _load(ctx, labelled60, model, tmp_path)
-    recipe = pipe.model_header_["metadata"]["recipe"]
-    assert recipe["normalise_families"] == ["hessian"]
+
+    def z_of(params):
+        job, model = _train(ctx, labelled60, {"self_training": False, **params})
+        pipe = _load(ctx, labelled60, model, tmp_path)
+        ext = pipe.named_steps["features"]
+        sl = ext.family_slices()
+        names = [str(n) for n in ext.feature_names_out_]
+        fams = [f for f in ext.families_
+                if any(f"ctx_z__{n}" in names for n in names[sl[f]])]
+        got = ctx.client.get(f"/api/jobs/{job['id']}", headers=H).json()["params"]["normalise"]
+        return fams, got, pipe.model_header_["metadata"]["recipe"]
+
+    fams, got, recipe = z_of({})
+    assert fams == ["hessian", "texture"] and got == ["hessian", "texture"]
+    assert recipe["normalise_families"] == ["hessian", "texture"]
+    fams, got, recipe = z_of({"normalise": ["hessian"]})
+    assert fams == ["hessian"] and got == ["hessian"]
     assert recipe["context_parts"] == "position,zscore"
-    ext = pipe.named_steps["features"]
-    hess = [str(n) for n in ext.feature_names_out_[ext.family_slices()["hessian"]]]
-    assert [str(n) for n in ext.feature_names_out_ if str(n).startswith("ctx_z__")] == [
-        f"ctx_z__{n}" for n in hess]
+    fams, got, recipe = z_of({"normalise": False})
+    assert fams == [] and got == [] and recipe["normalise_families"] is None
+    assert recipe["context_parts"] == "position"
 
 
 def _video(vid, *, frames=100, kind="video", stored="v.mp4"):

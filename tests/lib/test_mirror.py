@@ -97,7 +97,7 @@ def test_video_sets_are_not_mirrored_and_progress_counts_the_copies(tmp_path, st
     assert mirrored_rows(table)[table.groups == "rooms"].sum() == 12
     assert len(seen) == recipe_frame_count([walk, rooms], {"mirror": True}) == len(walk) + 4
     assert recipe_frame_count([walk, rooms], {}) == len(walk) + 2
-    assert DEFAULT_RECIPE["mirror"] is True and DEFAULT_RECIPE["name"] == "default-4"
+    assert DEFAULT_RECIPE["mirror"] is True and DEFAULT_RECIPE["name"] == "default-5"
 
 
 def test_a_mirror_image_goes_with_its_frame_and_is_never_scored(stills, monkeypatch):

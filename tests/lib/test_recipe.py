@@ -138,6 +138,7 @@ def test_default_train_records_the_recipe_and_evaluate_json_keys(root, tmp_path,
 
     # a small default recipe (three cheap families, few trees) through the real CLI path
     small = {**training.DEFAULT_RECIPE, "features": ",".join(FEATS),
+             "normalise_families": ["hessian"],
              "clf": {**training.DEFAULT_RECIPE["clf"], "max_iter": 20}}
     monkeypatch.setattr(training, "DEFAULT_RECIPE", small)
     out = tmp_path / "d.model"
@@ -250,31 +251,51 @@ def test_leave_one_frame_out_scores_each_frame_by_a_model_without_it(table):
         leave_one_frame_out(stills.subset(stills.groups == names[0]), spec)
 
 
-def test_train_normalise_adds_frame_z_scores_of_the_named_families(root, tmp_path, capsys,
-                                                                   monkeypatch):
+def test_train_normalise_sets_the_families_z_scored_within_each_frame(root, tmp_path, capsys,
+                                                                     monkeypatch):
     from monoobs import training
     from monoobs.classify import read_model_header
 
+    assert training.DEFAULT_RECIPE["normalise_families"] == ["hessian", "texture"]
+    assert training.DEFAULT_RECIPE["context_parts"] == "position,zscore"
+    # the default's structure on a small feature set (texture is not computed here)
     small = {**training.DEFAULT_RECIPE, "features": ",".join(FEATS),
+             "normalise_families": ["hessian"],
              "clf": {**training.DEFAULT_RECIPE["clf"], "max_iter": 10}}
     monkeypatch.setattr(training, "DEFAULT_RECIPE", small)
-    assert small["normalise_families"] is None  # off by default
+
+    def z_columns(path):
+        ext = load_cell_model(path).named_steps["features"]
+        names = [str(n) for n in ext.get_feature_names_out()]
+        return names[: ext.n_base_features_], [n for n in names if n.startswith("ctx_z__")]
+
+    default = tmp_path / "d.model"
+    assert main(["train", str(root / "a"), "--out", str(default), "--quiet"]) == 0
+    assert "with per-frame z-scores of hessian" in capsys.readouterr().out
+    base, z = z_columns(default)
+    assert z == [f"ctx_z__{n}" for n in base if n.startswith("hessian")] and z
     out = tmp_path / "n.model"
-    assert main(["train", str(root / "a"), "--normalise", "hessian", "--out", str(out),
+    assert main(["train", str(root / "a"), "--normalise", "entropy,hessian", "--out", str(out),
                  "--quiet"]) == 0
-    assert "per-frame z-scores of hessian" in capsys.readouterr().out
     recipe = read_model_header(out)["metadata"]["recipe"]
-    assert recipe["normalise_families"] == ["hessian"]
+    assert recipe["normalise_families"] == ["entropy", "hessian"]
     assert recipe["context_parts"] == "position,zscore"
-    model = load_cell_model(out)
-    ext = model.named_steps["features"]
-    names = [str(n) for n in ext.get_feature_names_out()]
-    hess = [n for n in names[: ext.n_base_features_] if n.startswith("hessian")]
-    assert [n for n in names if n.startswith("ctx_z__")] == [f"ctx_z__{n}" for n in hess]
+    base, z = z_columns(out)
+    assert z == ([f"ctx_z__{n}" for n in base if n.startswith("entropy")]
+                 + [f"ctx_z__{n}" for n in base if n.startswith("hessian")])
     # the file's model predicts what the recipe trained on the same table
     table = cell_table([read_labelled_set(root / "a")], FeatureExtractor(FEATS))
     again = train_spec(table, recipe)
+    model = load_cell_model(out)
     np.testing.assert_array_equal(predict_table(model, table), predict_table(again, table))
+    # none: no per-frame z-scores (default-4's features)
+    plain = tmp_path / "p.model"
+    assert main(["train", str(root / "a"), "--normalise", "none", "--out", str(plain),
+                 "--quiet"]) == 0
+    assert "without per-frame z-scores" in capsys.readouterr().out
+    assert z_columns(plain)[1] == []
+    recipe = read_model_header(plain)["metadata"]["recipe"]
+    assert recipe["context_parts"] == "position" and recipe["normalise_families"] is None
     # bad input: a one-line error, no file
     for bad in (["--normalise", "hog"], ["--normalise", ","],
                 ["--paper", "--normalise", "hessian"]):

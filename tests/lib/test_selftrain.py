@@ -221,6 +221,7 @@ def test_train_with_unlabelled_video_records_the_pseudo_labels(root, tmp_path, c
     from monoobs import training
 
     small = {**training.DEFAULT_RECIPE, "features": ",".join(FEATS),
+             "normalise_families": ["hessian"],
              "clf": {**training.DEFAULT_RECIPE["clf"], "max_iter": 20}}
     monkeypatch.setattr(training, "DEFAULT_RECIPE", small)
     video = data_dir / "sam2-bedroom-video" / "bedroom.mp4"

@@ -152,6 +152,7 @@ def test_default_recipe_smooths_unless_told_and_paper_does_not(root, tmp_path, c
     from monoobs import training
 
     small = {**training.DEFAULT_RECIPE, "features": ",".join(FEATS),
+             "normalise_families": ["hessian"],
              "clf": {**training.DEFAULT_RECIPE["clf"], "max_iter": 20}}
     monkeypatch.setattr(training, "DEFAULT_RECIPE", small)
     assert small["surfaces"] is False and small["smooth"] is True
