@@ -48,10 +48,12 @@ sys.path.insert(0, str(ROOT / "bench"))
 
 import numpy as np  # noqa: E402
 
-#: name -> changes to the default recipe ("ctx": context parts or None, "features", "clf":
-#: classifier parameters, "still_weight", "synth": False = no synthetic cells, "colour": "add")
-VARIANTS: dict[str, dict[str, Any]] = {
+#: the context variants both screens run (this one and ``bench/unseen_variants.py``): name ->
+#: changes to the default recipe ("ctx": context parts or None; a variant that names "ctx"
+#: normalises every family unless it names "normalise_families" too, see :func:`extractor`)
+CONTEXT_VARIANTS: dict[str, dict[str, Any]] = {
     "default recipe": {},
+    "default-4 (no per-frame z-scores)": {"ctx": "position"},
     "4-class (mode four)": {"clf": {"mode": "four"}},
     "no context": {"ctx": None},
     "+ frame (minus frame median)": {"ctx": "frame,position"},
@@ -60,6 +62,13 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "+ per-frame z-score": {"ctx": "position,zscore"},
     "+ per-frame rank": {"ctx": "position,rank"},
     "+ minus frame mean": {"ctx": "position,mean"},
+}
+
+#: name -> changes to the default recipe ("ctx", "normalise_families": as for
+#: :data:`CONTEXT_VARIANTS`, "features", "clf": classifier parameters, "still_weight", "synth":
+#: False = no synthetic cells, "colour": "add")
+VARIANTS: dict[str, dict[str, Any]] = {
+    **CONTEXT_VARIANTS,
     "real cells only": {"synth": False},
     "still weight 0.3": {"still_weight": 0.3},
     "still weight 3": {"still_weight": 3.0},
@@ -78,6 +87,24 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "+ colour, 4-class": {"colour": "add", "clf": {"mode": "four"}},
     "+ colour, real cells only": {"colour": "add", "synth": False},
 }
+
+
+def extractor(change: dict[str, Any]) -> Any:
+    """The (unfitted) feature step of the default recipe with ``change``: its families and
+    context parts, and the families its per-frame normalised parts cover: the recipe's
+    (default-5: hessian, texture) when the variant keeps its context, every family when it
+    names its own ``"ctx"`` (unless it names ``"normalise_families"`` too)."""
+    from monoobs.context import ContextFeatureExtractor
+    from monoobs.extract import FeatureExtractor
+    from monoobs.training import DEFAULT_RECIPE
+
+    ctx = change.get("ctx", DEFAULT_RECIPE["context_parts"])
+    fam = change.get("features", DEFAULT_RECIPE["features"])
+    if ctx is None:
+        return FeatureExtractor(fam)
+    norm = change.get("normalise_families",
+                      None if "ctx" in change else DEFAULT_RECIPE.get("normalise_families"))
+    return ContextFeatureExtractor(fam, context=ctx, normalise_families=norm)
 
 
 def cell_colour(bgr: np.ndarray) -> np.ndarray:
@@ -158,10 +185,8 @@ def main() -> None:
     import results as R
     from threadpoolctl import threadpool_limits
 
-    from monoobs.context import ContextFeatureExtractor
     from monoobs.dataset import read_labelled_set
     from monoobs.evaluate import evaluate
-    from monoobs.extract import FeatureExtractor
     from monoobs.labels import UNLABELLED
     from monoobs.training import (
         DEFAULT_RECIPE,
@@ -188,11 +213,9 @@ def main() -> None:
         if args.only and name not in args.only:
             continue
         t0 = time.time()
-        ctx = change.get("ctx", DEFAULT_RECIPE["context_parts"])
-        fam = change.get("features", DEFAULT_RECIPE["features"])
-        key = (ctx, str(fam))
+        ext = extractor(change)
+        key = (str(ext.get_params()), )
         if key not in cache:
-            ext = FeatureExtractor(fam) if ctx is None else ContextFeatureExtractor(fam, context=ctx)
             cache[key] = table_features(ext.fit_raw(table.raw), table)
         X = cache[key]
         if change.get("colour"):
@@ -222,7 +245,6 @@ def synthetic_mix(work: Path, *, extra: int = 6,
     import results as R
     from threadpoolctl import threadpool_limits
 
-    from monoobs.context import ContextFeatureExtractor
     from monoobs.dataset import read_labelled_set
     from monoobs.evaluate import evaluate
     from monoobs.experiment import synth_sets
@@ -278,7 +300,7 @@ def synthetic_mix(work: Path, *, extra: int = 6,
         for k in keys[1:]:
             synth = concat_tables(synth, pool[k])
         table = concat_tables(real, synth)
-        ext = ContextFeatureExtractor("all", context=DEFAULT_RECIPE["context_parts"])
+        ext = extractor({})
         X = table_features(ext.fit_raw(table.raw), table)
         evals = []
         for _, test in _test_masks(real, len(table.y)):
@@ -298,7 +320,6 @@ def self_training(work: Path, *, fractions: tuple[float, ...] = (0.3, 0.6),
     import results as R
     from threadpoolctl import threadpool_limits
 
-    from monoobs.context import ContextFeatureExtractor
     from monoobs.evaluate import evaluate
     from monoobs.extract import FeatureExtractor
     from monoobs.grid import grid_shape
@@ -328,7 +349,7 @@ def self_training(work: Path, *, fractions: tuple[float, ...] = (0.3, 0.6),
     n_real, n_synth = len(real.y), len(synth.y)
     kind = np.zeros(len(table.y), dtype=np.int64)  # 0 real, 1 synthetic, 2 bedroom
     kind[n_real:n_real + n_synth], kind[n_real + n_synth:] = 1, 2
-    ext = ContextFeatureExtractor("all", context=DEFAULT_RECIPE["context_parts"])
+    ext = extractor({})
     X_all = None if strict else table_features(ext.fit_raw(table.raw), table)
     bed_rows = np.flatnonzero(kind == 2)
     fold_X: dict[str, np.ndarray] = {}
@@ -339,7 +360,7 @@ def self_training(work: Path, *, fractions: tuple[float, ...] = (0.3, 0.6),
             return X_all
         if held not in fold_X:
             seen = ~test
-            e = ContextFeatureExtractor("all", context=DEFAULT_RECIPE["context_parts"])
+            e = extractor({})
             fold_X[held] = table_features(e.fit_raw({k: v[seen] for k, v in table.raw.items()}),
                                           table)
         return fold_X[held]

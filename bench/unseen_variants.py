@@ -6,8 +6,10 @@ The inputs of section 3 of docs/results.md with 8 training scenes: seeds 1-2 eve
 plus seeds 10-15 every 24th (each its own building: palette and props), tested on seeds 3-9
 every 50th frame (``bench/results.py``'s videos under ``--work/unseen``, rendered when
 missing; the cell tables are cached under ``--work/cache``).  Every variant is the default
-recipe (:data:`monoobs.training.DEFAULT_RECIPE`: its learner and position columns; no stills,
-so nothing to mirror; no unlabelled video) with one change.  The feature extractor is fitted on
+recipe (:data:`monoobs.training.DEFAULT_RECIPE`: its learner and context columns; no stills,
+so nothing to mirror; no unlabelled video) with one change; the table of docs/results-notes.md
+(2026-12-22 13:48) was run while the default was default-4, whose row is now
+"default-4 (no per-frame z-scores)".  The feature extractor is fitted on
 the training table only, as in section 3, so the screen is the protocol; what it leaves out is
 the smoothing-weight search: every variant is smoothed with the weights section 3's default row
 chose (spatial 1.0, temporal 0.5).
@@ -35,20 +37,12 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "bench"))
 
+from real_variants import CONTEXT_VARIANTS, extractor  # noqa: E402
 
-#: name -> changes to the default recipe ("ctx": context parts or None, "features", "clf":
-#: classifier parameters, "normalise_families": the families the per-frame normalised parts
-#: cover, None = all)
+#: name -> changes to the default recipe ("ctx", "normalise_families": as for
+#: ``real_variants.CONTEXT_VARIANTS``, "features", "clf": classifier parameters)
 VARIANTS: dict[str, dict[str, Any]] = {
-    "default recipe": {},
-    "no context": {"ctx": None},
-    "+ frame (minus frame median)": {"ctx": "frame,position"},
-    "+ neighbour differences": {"ctx": "neighbour,position"},
-    "+ frame + neighbour": {"ctx": "all"},
-    "+ per-frame z-score": {"ctx": "position,zscore"},
-    "+ per-frame rank": {"ctx": "position,rank"},
-    "+ minus frame mean": {"ctx": "position,mean"},
-    "4-class (mode four)": {"clf": {"mode": "four"}},
+    **CONTEXT_VARIANTS,
     "200 trees, 31 leaves, rate 0.1": {"clf": {"max_iter": 200, "max_leaf_nodes": 31,
                                                "learning_rate": 0.1}},
     "min_samples_leaf 100": {"clf": {"min_samples_leaf": 100}},
@@ -131,9 +125,7 @@ def main() -> None:
     from sklearn.pipeline import Pipeline
     from threadpoolctl import threadpool_limits
 
-    from monoobs.context import ContextFeatureExtractor
     from monoobs.evaluate import Evaluation
-    from monoobs.extract import FeatureExtractor
     from monoobs.labels import UNLABELLED
     from monoobs.training import (
         DEFAULT_RECIPE,
@@ -157,11 +149,7 @@ def main() -> None:
         if args.only and name not in args.only:
             continue
         t0 = time.time()
-        ctx = change.get("ctx", DEFAULT_RECIPE["context_parts"])
-        fam = change.get("features", DEFAULT_RECIPE["features"])
-        norm = change.get("normalise_families", DEFAULT_RECIPE.get("normalise_families"))
-        ext = (FeatureExtractor(fam) if ctx is None
-               else ContextFeatureExtractor(fam, context=ctx, normalise_families=norm))
+        ext = extractor(change)
         ext.fit_raw(train.raw)
         X = table_features(ext, train)
         clf = make_classifier({**DEFAULT_RECIPE["clf"], **change.get("clf", {})})
